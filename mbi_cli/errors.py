@@ -1,0 +1,29 @@
+"""Exception types of mbi.
+
+The library raises only these, each with a sentence the user can act on; only
+``mbi_cli.cli`` turns them into output and an exit code.
+"""
+
+
+class MbiError(Exception):
+    """Base class of every error mbi raises on purpose."""
+
+
+class ConfigError(MbiError):
+    """A configuration file or override is invalid (names the file and the key path)."""
+
+
+class DataFormatError(MbiError):
+    """A data or model file is missing, of the wrong kind or version, or malformed."""
+
+
+class InputError(MbiError, ValueError):
+    """An argument passed to a library function has the wrong shape, type or value."""
+
+
+class NotFittedError(MbiError):
+    """A model was used before it held any samples."""
+
+
+class PlantError(MbiError):
+    """A plant (simulator or hardware) failed or was used wrongly."""
