@@ -1,0 +1,457 @@
+"""The LLR estimator: Algorithm 1 (prediction) and Algorithm 2 (online learning)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from mbi_cli.errors import DataFormatError, InputError, NotFittedError
+from mbi_cli.io.hdf5 import atomic_h5, open_mbi, read_attr, read_dataset, read_str_list, str_list
+from mbi_cli.llr import kernels
+
+#: File kinds that hold an LLR memory.
+MEMORY_KINDS = ("llr", "reference", "inverse")
+
+
+def _as_bool_vector(value, n: int, name: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(n, dtype=bool)
+    arr = np.asarray(value)
+    if arr.shape != (n,):
+        raise InputError(f"{name}: expected {n} values (one per input), got shape {arr.shape}")
+    return arr.astype(bool)
+
+
+class LLR:
+    """Local linear regression over a bounded sample memory (Sections II-III of the paper).
+
+    Parameters
+    ----------
+    n_inputs, n_outputs : int
+        Dimensions ``d_in`` of x and ``d_out`` of y.
+    k : int
+        Number of nearest neighbours of each local fit (>= 1).
+    weights : sequence of float, shape (d_in,), optional
+        Weights ``w_d > 0`` of the weighted L1 metric ``sum_d w_d |x_d - q_d|`` (default 1).
+    periodic : sequence of bool, shape (d_in,), optional
+        Input dimensions that are angles with period 2*pi.
+    n_max : int or None
+        Memory capacity for :meth:`learn` (memory management removes the least relevant
+        sample beyond it). None: unbounded (a static memory filled with :meth:`add`).
+    gamma : float in (0, 1]
+        Relevance forgetting factor of the running average.
+    adjust : bool
+        Sample adjustment (Section III-B): neighbours' outputs are set to the local fit.
+    guard : bool
+        Extrapolation guard for :meth:`predict` (see below).
+    ridge : float
+        Relative ridge on the local slopes (see below).
+    replace : {"relevance", "oldest"}
+        Which sample :meth:`learn` removes beyond ``n_max``: the least relevant (the paper's
+        memory management) or the oldest (first-in-first-out, a baseline for comparison).
+    input_names, output_names : sequence of str, optional
+        Names stored with the memory (for files and plots).
+
+    Notes
+    -----
+    Decisions the paper leaves open:
+
+    * **Periodic inputs.** Distances use wrapped differences, and the local fit is made in
+      coordinates centred on the query, ``z_i = w * wrap(x_i - q)``, so the prediction is the
+      fit's value at ``z = 0``. A function sampled across +/-pi is therefore predicted
+      continuously there, and the result does not change if the whole data set is rotated.
+      Outputs are never wrapped: model state *changes* rather than angles.
+    * **Small memories.** With fewer than k samples, the fit uses all there are; with one
+      sample the prediction is its output. An empty memory raises NotFittedError.
+    * **Singular local systems.** The slopes solve the centred normal equations with a ridge
+      ``ridge * trace(Zc^T Zc) / d_in`` (Cholesky); if the neighbours do not spread at all, or
+      the factorisation fails even with a 1e6 times stronger ridge, the slopes are zero and the
+      prediction is the neighbours' mean. Never NaN.
+    * **Extrapolation guard.** When on, the local model is evaluated at the query clamped,
+      dimension by dimension, to the bounding box of its k neighbours (in query-centred,
+      wrapped coordinates), so a prediction never extends the local plane beyond the inputs
+      that support it. :meth:`predict_with_info` tells when the clamp was active.
+    * **Learning** uses the plain local fit at the new sample (the guard is not applied), and
+      the first sample into an empty memory gets relevance 0 (there is no model to compare).
+    * **Ties.** Equal distances, and equal relevances at eviction, resolve to the older
+      sample, so results do not depend on where samples sit in memory.
+    * **Bad input.** NaN/inf or a wrong shape raises InputError naming the argument.
+    """
+
+    def __init__(
+        self,
+        n_inputs: int,
+        n_outputs: int,
+        k: int,
+        weights: Sequence[float] | np.ndarray | None = None,
+        periodic: Sequence[bool] | np.ndarray | None = None,
+        n_max: int | None = None,
+        gamma: float = 0.9,
+        adjust: bool = True,
+        guard: bool = False,
+        ridge: float = 1e-12,
+        replace: str = "relevance",
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> None:
+        for name, v in (("n_inputs", n_inputs), ("n_outputs", n_outputs), ("k", k)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise InputError(f"{name}: expected an integer >= 1, got {v!r}")
+        if n_max is not None and (
+            isinstance(n_max, bool) or not isinstance(n_max, int | np.integer) or n_max < 1
+        ):
+            raise InputError(f"n_max: expected an integer >= 1 or None, got {n_max!r}")
+        if not isinstance(gamma, int | float) or not (0.0 < float(gamma) <= 1.0):
+            raise InputError(f"gamma: expected a number in (0, 1], got {gamma!r}")
+        if not isinstance(ridge, int | float) or not (0.0 <= float(ridge) < 1.0):
+            raise InputError(f"ridge: expected a number in [0, 1), got {ridge!r}")
+        if replace not in ("relevance", "oldest"):
+            raise InputError(f"replace: expected 'relevance' or 'oldest', got {replace!r}")
+        self.replace = replace
+        self.n_inputs = int(n_inputs)
+        self.n_outputs = int(n_outputs)
+        self.k = int(k)
+        w = np.ones(self.n_inputs) if weights is None else np.asarray(weights, dtype=float)
+        if w.shape != (self.n_inputs,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise InputError(
+                f"weights: expected {self.n_inputs} finite positive numbers, got {weights!r}"
+            )
+        self.weights = w
+        self.periodic = _as_bool_vector(periodic, self.n_inputs, "periodic")
+        self.n_max = None if n_max is None else int(n_max)
+        self.gamma = float(gamma)
+        self.adjust = bool(adjust)
+        self.guard = bool(guard)
+        self.ridge = float(ridge)
+        self.input_names = self._names(input_names, self.n_inputs, "input_names", "x")
+        self.output_names = self._names(output_names, self.n_outputs, "output_names", "y")
+        self._period = np.where(self.periodic, kernels.TWO_PI, 0.0)
+        cap = (self.n_max + 1) if self.n_max is not None else 64
+        self._alloc(cap)
+        self._n = 0
+        self._next_id = 0
+        self._info = np.empty(4)
+        self._nb_idx = np.empty(self.k, dtype=np.int64)
+        self._nb_dist = np.empty(self.k)
+
+    # ------------------------------------------------------------------ memory
+    @staticmethod
+    def _names(names, n: int, arg: str, prefix: str) -> tuple[str, ...]:
+        if names is None:
+            return tuple(f"{prefix}{i}" for i in range(n))
+        names = tuple(str(s) for s in names)
+        if len(names) != n:
+            raise InputError(f"{arg}: expected {n} names, got {len(names)}")
+        return names
+
+    def _alloc(self, cap: int) -> None:
+        self._X = np.zeros((self.n_inputs, cap))
+        self._Y = np.zeros((cap, self.n_outputs))
+        self._eps = np.zeros(cap)
+        self._ids = np.zeros(cap, dtype=np.int64)
+
+    def _grow(self, need: int) -> None:
+        cap = self._eps.shape[0]
+        if need <= cap:
+            return
+        new_cap = max(need, 2 * cap)
+        X, Y, eps, ids, n = self._X, self._Y, self._eps, self._ids, self._n
+        self._alloc(new_cap)
+        self._X[:, :n] = X[:, :n]
+        self._Y[:n] = Y[:n]
+        self._eps[:n] = eps[:n]
+        self._ids[:n] = ids[:n]
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Stored inputs, shape (n, d_in) (a copy; periodic entries wrapped to [-pi, pi))."""
+        return self._X[:, : self._n].T.copy()
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Stored outputs, shape (n, d_out) (a copy)."""
+        return self._Y[: self._n].copy()
+
+    @property
+    def relevance(self) -> np.ndarray:
+        """Relevance eps_i of each stored sample, shape (n,) (a copy)."""
+        return self._eps[: self._n].copy()
+
+    @property
+    def ids(self) -> np.ndarray:
+        """Insertion number of each stored sample, shape (n,) (a copy)."""
+        return self._ids[: self._n].copy()
+
+    @property
+    def n_inserted(self) -> int:
+        """Samples inserted since the memory was created (including evicted ones)."""
+        return self._next_id
+
+    # ------------------------------------------------------------------ checks
+    def _check_rows(self, a, name: str, width: int) -> np.ndarray:
+        arr = np.asarray(a, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != width:
+            raise InputError(
+                f"{name}: expected shape ({width},) or (m, {width}), got {np.shape(a)}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{name}: contains NaN or inf")
+        return arr
+
+    # ------------------------------------------------------------------ API
+    def add(self, X, Y) -> LLR:
+        """Insert samples as they are (no learning step), e.g. from demonstrations.
+
+        Parameters
+        ----------
+        X : (m, d_in) or (d_in,)
+        Y : (m, d_out) or (d_out,)
+
+        Their relevance is 0. With a bounded memory (``n_max``) adding beyond capacity is an
+        error: use :meth:`learn` for memory management.
+        """
+        X = self._check_rows(X, "X", self.n_inputs)
+        Y = self._check_rows(Y, "Y", self.n_outputs)
+        if X.shape[0] != Y.shape[0]:
+            raise InputError(f"X and Y: {X.shape[0]} inputs but {Y.shape[0]} outputs")
+        m = X.shape[0]
+        if self.n_max is not None and self._n + m > self.n_max:
+            raise InputError(f"X: adding {m} samples to {self._n} exceeds n_max={self.n_max}")
+        self._grow(self._n + m + 1)
+        Xw = X.copy()
+        for row in Xw:
+            kernels.wrap_inputs(row, self._period)
+        sl = slice(self._n, self._n + m)
+        self._X[:, sl] = Xw.T
+        self._Y[sl] = Y
+        self._eps[sl] = 0.0
+        self._ids[sl] = np.arange(self._next_id, self._next_id + m)
+        self._n += m
+        self._next_id += m
+        return self
+
+    def predict_with_info(self, x) -> tuple[np.ndarray, np.ndarray | bool]:
+        """Algorithm 1, also telling where the extrapolation guard clamped the query.
+
+        Parameters
+        ----------
+        x : (d_in,) or (m, d_in)
+
+        Returns
+        -------
+        y : (d_out,) or (m, d_out)
+        guarded : bool or (m,) bool
+        """
+        if self._n == 0:
+            raise NotFittedError("LLR.predict: the memory is empty (add or learn samples first)")
+        arr = np.asarray(x, dtype=float)
+        single = arr.ndim == 1
+        if single:
+            if arr.shape != (self.n_inputs,):
+                raise InputError(
+                    f"x: expected shape ({self.n_inputs},) or (m, {self.n_inputs}), got {arr.shape}"
+                )
+            Q = arr[None, :]
+        elif arr.ndim == 2 and arr.shape[1] == self.n_inputs:
+            Q = np.ascontiguousarray(arr)
+        else:
+            raise InputError(
+                f"x: expected shape ({self.n_inputs},) or (m, {self.n_inputs}), got {arr.shape}"
+            )
+        out = np.empty((Q.shape[0], self.n_outputs))
+        guarded = np.empty(Q.shape[0], dtype=np.bool_)
+        status = kernels.predict_batch(
+            self._X, self._Y, self._ids, self._n, self.weights, self._period, Q,
+            self.k, self.ridge, self.guard, out, guarded,
+        )  # fmt: skip
+        if status != kernels.OK:
+            raise InputError("x: contains NaN or inf")
+        if single:
+            return out[0], bool(guarded[0])
+        return out, guarded
+
+    def predict(self, x) -> np.ndarray:
+        """Algorithm 1: the local affine fit of the k nearest samples, evaluated at ``x``.
+
+        Parameters
+        ----------
+        x : (d_in,) or (m, d_in)
+
+        Returns
+        -------
+        (d_out,) or (m, d_out)
+        """
+        return self.predict_with_info(x)[0]
+
+    def learn(self, x, y) -> dict:
+        """Algorithm 2 (LLR_Learn) for one sample: relevance, adjustment, insertion, eviction.
+
+        Parameters
+        ----------
+        x : (d_in,)
+        y : (d_out,)
+
+        Returns
+        -------
+        dict
+            ``relevance`` of the new sample, ``evicted_id`` (None if nothing was removed) and
+            ``n_neighbours`` used by the local fit.
+        """
+        xa = np.array(x, dtype=float)  # a copy: the kernel wraps it in place
+        ya = np.asarray(y, dtype=float)
+        if xa.shape != (self.n_inputs,):
+            raise InputError(f"x: expected shape ({self.n_inputs},), got {np.shape(x)}")
+        if ya.shape != (self.n_outputs,):
+            raise InputError(f"y: expected shape ({self.n_outputs},), got {np.shape(y)}")
+        if self.n_max is None:
+            self._grow(self._n + 1)
+        n_max = 0 if self.n_max is None else self.n_max
+        n = kernels.learn_one(
+            self._X, self._Y, self._eps, self._ids, self._n, n_max, self.weights,
+            self._period, xa, ya, self.k, self.gamma, self.adjust, self.ridge,
+            self.replace == "oldest", self._next_id, self._info,
+        )  # fmt: skip
+        if n < 0:
+            bad = "x" if not np.all(np.isfinite(xa)) else "y"
+            raise InputError(f"{bad}: contains NaN or inf")
+        self._n = n
+        self._next_id += 1
+        ev = int(self._info[1])
+        return {
+            "relevance": float(self._info[0]),
+            "evicted_id": None if ev < 0 else ev,
+            "n_neighbours": int(self._info[3]),
+        }
+
+    def neighbours(self, x) -> np.ndarray:
+        """Insertion ids of the k nearest samples to ``x`` ``(d_in,)``, nearest first."""
+        xa = self._check_rows(x, "x", self.n_inputs)[0].copy()
+        if self._n == 0:
+            raise NotFittedError("LLR.neighbours: the memory is empty")
+        kernels.wrap_inputs(xa, self._period)
+        kk = kernels.knn(
+            self._X, self._ids, self._n, self.weights, self._period, xa,
+            min(self.k, self._n), self._nb_idx, self._nb_dist,
+        )  # fmt: skip
+        return self._ids[self._nb_idx[:kk]].copy()
+
+    # ------------------------------------------------------------------ files
+    def hyperparameters(self) -> dict:
+        """The constructor arguments, enough to rebuild an empty model of the same kind."""
+        return {
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "k": self.k,
+            "weights": self.weights.tolist(),
+            "periodic": self.periodic.tolist(),
+            "n_max": self.n_max,
+            "gamma": self.gamma,
+            "adjust": self.adjust,
+            "guard": self.guard,
+            "ridge": self.ridge,
+            "replace": self.replace,
+            "input_names": list(self.input_names),
+            "output_names": list(self.output_names),
+        }
+
+    def write_group(self, g) -> None:
+        """Write the memory into the HDF5 group ``g`` (layout in ``docs/formats.md``)."""
+        n = self._n
+        comp = {"compression": "gzip", "compression_opts": 4} if n >= 1024 else {}
+        g.create_dataset("inputs", data=self._X[:, :n].T, **comp)
+        g.create_dataset("outputs", data=self._Y[:n], **comp)
+        g.create_dataset("relevance", data=self._eps[:n], **comp)
+        g.create_dataset("ids", data=self._ids[:n], **comp)
+        g.attrs["k"] = self.k
+        g.attrs["weights"] = self.weights
+        g.attrs["periodic"] = self.periodic
+        g.attrs["n_max"] = -1 if self.n_max is None else self.n_max
+        g.attrs["gamma"] = self.gamma
+        g.attrs["adjust"] = self.adjust
+        g.attrs["guard"] = self.guard
+        g.attrs["ridge"] = self.ridge
+        g.attrs["replace"] = self.replace
+        g.attrs["next_id"] = self._next_id
+        g.attrs["input_names"] = str_list(self.input_names)
+        g.attrs["output_names"] = str_list(self.output_names)
+
+    @classmethod
+    def read_group(cls, g, path: str | os.PathLike) -> LLR:
+        """Rebuild a model from a group written by :meth:`write_group`."""
+        try:
+            X = read_dataset(g, "inputs", path, (None, None))
+            n, d = X.shape
+            Y = read_dataset(g, "outputs", path, (n, None))
+            eps = read_dataset(g, "relevance", path, (n,))
+            ids = read_dataset(g, "ids", path, (n,))
+            n_max = int(read_attr(g, "n_max", path))
+            model = cls(
+                n_inputs=d,
+                n_outputs=Y.shape[1],
+                k=int(read_attr(g, "k", path)),
+                weights=np.asarray(read_attr(g, "weights", path), dtype=float),
+                periodic=np.asarray(read_attr(g, "periodic", path), dtype=bool),
+                n_max=None if n_max < 0 else n_max,
+                gamma=float(read_attr(g, "gamma", path)),
+                adjust=bool(read_attr(g, "adjust", path)),
+                guard=bool(read_attr(g, "guard", path)),
+                ridge=float(read_attr(g, "ridge", path)),
+                replace=str(read_attr(g, "replace", path)),
+                input_names=read_str_list(g, "input_names", path),
+                output_names=read_str_list(g, "output_names", path),
+            )
+        except InputError as exc:
+            raise DataFormatError(f"{path}: invalid LLR memory: {exc}") from None
+        if model.n_max is not None and n > model.n_max:
+            raise DataFormatError(f"{path}: memory holds {n} samples, more than n_max")
+        for name, arr in (("inputs", X), ("outputs", Y), ("relevance", eps)):
+            if not np.all(np.isfinite(arr)):
+                raise DataFormatError(f"{path}: dataset '{name}' contains NaN or inf")
+        model._grow(n + 1)
+        model._X[:, :n] = X.T
+        model._Y[:n] = Y
+        model._eps[:n] = eps
+        model._ids[:n] = ids.astype(np.int64)
+        model._n = n
+        model._next_id = int(read_attr(g, "next_id", path))
+        return model
+
+    def save(self, path: str | os.PathLike, kind: str = "llr", config_yaml: str = "") -> None:
+        """Write the memory to an HDF5 file atomically (an exact round trip).
+
+        Parameters
+        ----------
+        path : target file; replaced only once the new file is complete
+        kind : file kind, one of ``"llr"``, ``"reference"``, ``"inverse"``
+        config_yaml : YAML of the config that produced the model, stored as root attribute
+        """
+        if kind not in MEMORY_KINDS:
+            raise InputError(f"kind: expected one of {MEMORY_KINDS}, got {kind!r}")
+        with atomic_h5(path, kind, config_yaml) as f:
+            self.write_group(f.create_group("memory"))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, kinds: Sequence[str] = MEMORY_KINDS) -> LLR:
+        """Read a memory written by :meth:`save`.
+
+        Raises DataFormatError when the file is missing, truncated, not an LLR memory, or
+        inconsistent; the message names the file and what was wrong.
+        """
+        with open_mbi(path, kinds) as f:
+            if "memory" not in f:
+                raise DataFormatError(f"{path}: missing group '/memory'")
+            return cls.read_group(f["memory"], path)
+
+    def __repr__(self) -> str:
+        return (
+            f"LLR(n_inputs={self.n_inputs}, n_outputs={self.n_outputs}, k={self.k}, "
+            f"n={self._n}, n_max={self.n_max}, gamma={self.gamma}, adjust={self.adjust}, "
+            f"guard={self.guard})"
+        )
