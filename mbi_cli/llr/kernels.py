@@ -177,7 +177,7 @@ def local_fit(X, Y, w, period, q, nb_idx, kk, ridge, Zc, ybar, zbar, B) -> None:
     if not trace > 0.0:
         return
     lam = ridge * trace / d
-    for attempt in range(2):
+    for _attempt in range(2):
         ok = True
         L = np.zeros((d, d))
         for a in range(d):
