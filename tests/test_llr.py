@@ -227,3 +227,25 @@ def test_bad_samples_and_queries():
     # nothing was changed by the rejected calls
     for a, b in zip(before, (model.inputs, model.outputs, model.relevance), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_query_and_learn_equals_predict_then_learn():
+    rng = np.random.default_rng(9)
+    kw = {"k": 6, "weights": [1.0, 0.5], "periodic": [True, False], "n_max": 60, "guard": True}
+    a, b = LLR(2, 1, **kw), LLR(2, 1, **kw)
+    for _ in range(10):
+        x = rng.uniform(-3, 3, 2)
+        a.learn(x, [np.sin(x[0])])
+        b.learn(x, [np.sin(x[0])])
+    for _ in range(300):
+        q, x = rng.uniform(-4, 4, 2), rng.uniform(-4, 4, 2)
+        y = [np.sin(x[0]) * x[1] + 0.01 * rng.normal()]
+        want, want_guard = a.predict_with_info(q)
+        want_info = a.learn(x, y)
+        got, got_guard, got_info = b.query_and_learn(q, x, y)
+        np.testing.assert_array_equal(got, want)
+        assert got_guard == want_guard and got_info == want_info
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    np.testing.assert_array_equal(a.relevance, b.relevance)
+    with pytest.raises(InputError, match="q: contains NaN"):
+        b.query_and_learn([np.nan, 0.0], [0.0, 0.0], [0.0])

@@ -11,8 +11,9 @@ Memory layout, shared by every kernel:
 - only the first ``n`` slots are in use. On eviction the last sample moves into the freed
   slot, so the in-use part stays contiguous.
 
-``period`` ``(d_in,)`` is 2*pi for periodic dimensions and 0 for the others; ``w`` the metric
-weights. All kernels are compiled with ``cache=True`` so a second process starts warm.
+``wp`` ``(2, d_in)`` holds the metric weights (row 0) and the periods (row 1: 2*pi for
+periodic dimensions, 0 for the others). All kernels are compiled with ``cache=True`` so a
+second process starts warm.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 from numba import njit
 
 TWO_PI = 2.0 * np.pi
-_BLOCK = 256  # samples per distance block: the block stays in L1 while it is selected from
+_BLOCK = 2048  # samples per distance block: the block's distances stay in L1/L2 across dims
 
 # Status codes returned by kernels that validate their input.
 OK = 0
@@ -54,70 +55,106 @@ def wrap_inputs(x: np.ndarray, period: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def knn(X, ids, n, w, period, q, k, nb_idx, nb_dist) -> int:
-    """Find the k nearest samples to ``q`` in the weighted, wrapped L1 metric.
+def distances(X, n, wp, q, out) -> None:
+    """Weighted, wrapped L1 distance of every stored sample to ``q``.
 
     Parameters
     ----------
     X : (d_in, capacity) float64
-    ids : (capacity,) int64
     n : int, samples in use
-    w, period : (d_in,) float64
+    wp : (2, d_in) float64, metric weights (row 0) and periods (row 1, 0 = not periodic)
     q : (d_in,) float64, periodic entries wrapped
-    k : int
-    nb_idx : (k,) int64, out: slots of the neighbours, nearest first
-    nb_dist : (k,) float64, out: their distances
+    out : (>= n,) float64, out
+    """
+    d = X.shape[0]
+    for start in range(0, n, _BLOCK):
+        stop = min(start + _BLOCK, n)
+        o = out[start:stop]
+        o[:] = 0.0
+        for j in range(d):
+            _accumulate(X[j, start:stop], q[j], wp[0, j], wp[1, j], o)
+
+
+@njit(cache=True)
+def distances2(X, n, wp, q1, q2, out1, out2) -> None:
+    """:func:`distances` to two points in one pass over memory (query + learning step)."""
+    d = X.shape[0]
+    for start in range(0, n, _BLOCK):
+        stop = min(start + _BLOCK, n)
+        o1 = out1[start:stop]
+        o2 = out2[start:stop]
+        o1[:] = 0.0
+        o2[:] = 0.0
+        for j in range(d):
+            row = X[j, start:stop]
+            _accumulate(row, q1[j], wp[0, j], wp[1, j], o1)
+            _accumulate(row, q2[j], wp[0, j], wp[1, j], o2)
+
+
+@njit(cache=True, inline="always")
+def _accumulate(row, qj, wj, pj, o) -> None:
+    # separate loops so that each one vectorises
+    if pj > 0.0:
+        for i in range(row.shape[0]):
+            a = abs(row[i] - qj)
+            o[i] += wj * min(a, pj - a)
+    else:
+        for i in range(row.shape[0]):
+            o[i] += wj * abs(row[i] - qj)
+
+
+@njit(cache=True)
+def select(dist, ids, n, k, nb_idx, nb_dist) -> int:
+    """The k smallest of ``dist[:n]``, nearest first; equal distances: the older sample first.
+
+    Parameters
+    ----------
+    dist : (>= n,) float64
+    ids : (capacity,) int64
+    nb_idx : (>= k,) int64, out: slots of the neighbours
+    nb_dist : (>= k,) float64, out: their distances
 
     Returns
     -------
     int
-        Number of neighbours found, ``min(k, n)``. Equal distances: the older sample first.
+        Number of neighbours found, ``min(k, n)``.
     """
-    d = X.shape[0]
-    buf = np.empty(_BLOCK)
     cnt = 0
-    for start in range(0, n, _BLOCK):
-        stop = min(start + _BLOCK, n)
-        m = stop - start
-        for i in range(m):
-            buf[i] = 0.0
-        for j in range(d):
-            qj = q[j]
-            wj = w[j]
-            pj = period[j]
-            row = X[j]
-            if pj > 0.0:
-                for i in range(m):
-                    a = abs(row[start + i] - qj)
-                    buf[i] += wj * min(a, pj - a)
-            else:
-                for i in range(m):
-                    buf[i] += wj * abs(row[start + i] - qj)
-        for i in range(m):
-            di = buf[i]
-            s = start + i
-            if cnt == k:
-                last = nb_dist[k - 1]
-                if di > last or (di == last and ids[s] > ids[nb_idx[k - 1]]):
-                    continue
-                pos = k - 1
-            else:
-                pos = cnt
-                cnt += 1
-            # insertion into the sorted neighbour list, (distance, id) ascending
-            while pos > 0 and (
-                nb_dist[pos - 1] > di or (nb_dist[pos - 1] == di and ids[nb_idx[pos - 1]] > ids[s])
-            ):
-                nb_dist[pos] = nb_dist[pos - 1]
-                nb_idx[pos] = nb_idx[pos - 1]
-                pos -= 1
-            nb_dist[pos] = di
-            nb_idx[pos] = s
+    thr = np.inf
+    for s in range(n):
+        di = dist[s]
+        if di > thr:
+            continue
+        if cnt == k:
+            if di == thr and ids[s] > ids[nb_idx[k - 1]]:
+                continue
+            pos = k - 1
+        else:
+            pos = cnt
+            cnt += 1
+        # insertion into the sorted list, (distance, id) ascending
+        while pos > 0 and (
+            nb_dist[pos - 1] > di or (nb_dist[pos - 1] == di and ids[nb_idx[pos - 1]] > ids[s])
+        ):
+            nb_dist[pos] = nb_dist[pos - 1]
+            nb_idx[pos] = nb_idx[pos - 1]
+            pos -= 1
+        nb_dist[pos] = di
+        nb_idx[pos] = s
+        if cnt == k:
+            thr = nb_dist[k - 1]
     return cnt
 
 
 @njit(cache=True)
-def local_fit(X, Y, w, period, q, nb_idx, kk, ridge, Zc, ybar, zbar, B) -> None:
+def knn(X, ids, n, wp, q, k, nb_idx, nb_dist, buf) -> int:
+    """Find the k nearest samples to ``q`` (``buf`` (>= n,) is scratch). See :func:`select`."""
+    distances(X, n, wp, q, buf)
+    return select(buf, ids, n, k, nb_idx, nb_dist)
+
+
+@njit(cache=True)
+def local_fit(X, Y, wp, q, nb_idx, kk, ridge, Zt, ybar, zbar, B) -> None:
     """Fit the local affine model through the ``kk`` neighbours, centred on the query.
 
     Coordinates: ``z_i = w * wrapped(x_i - q)``, so the query sits at z = 0 and the
@@ -130,47 +167,57 @@ def local_fit(X, Y, w, period, q, nb_idx, kk, ridge, Zc, ybar, zbar, B) -> None:
     Parameters
     ----------
     X : (d_in, capacity), Y : (capacity, d_out)
+    wp : (2, d_in), weights and periods
     q : (d_in,)
     nb_idx : (>= kk,) int64
-    Zc : (>= kk, d_in) out, centred neighbour coordinates
+    Zt : (d_in, >= kk) out, centred neighbour coordinates, transposed (``Zc.T``)
     ybar : (d_out,) out, zbar : (d_in,) out, B : (d_in, d_out) out
     """
     d = X.shape[0]
     m = Y.shape[1]
     inv = 1.0 / kk
+    Yt = np.empty((m, kk))
     for j in range(d):
-        zbar[j] = 0.0
+        wj = wp[0, j]
+        pj = wp[1, j]
+        qj = q[j]
+        acc = 0.0
+        for i in range(kk):
+            z = wj * _wrapdiff(X[j, nb_idx[i]], qj, pj)
+            Zt[j, i] = z
+            acc += z
+        zbar[j] = acc * inv
+        for i in range(kk):
+            Zt[j, i] -= zbar[j]
     for o in range(m):
-        ybar[o] = 0.0
-    for i in range(kk):
-        s = nb_idx[i]
-        for j in range(d):
-            z = w[j] * _wrapdiff(X[j, s], q[j], period[j])
-            Zc[i, j] = z
-            zbar[j] += z
-        for o in range(m):
-            ybar[o] += Y[s, o]
-    for j in range(d):
-        zbar[j] *= inv
-    for o in range(m):
-        ybar[o] *= inv
-    for i in range(kk):
-        for j in range(d):
-            Zc[i, j] -= zbar[j]
+        acc = 0.0
+        for i in range(kk):
+            v = Y[nb_idx[i], o]
+            Yt[o, i] = v
+            acc += v
+        ybar[o] = acc * inv
+        for i in range(kk):
+            Yt[o, i] -= ybar[o]
 
-    G = np.zeros((d, d))
-    R = np.zeros((d, m))
+    # normal equations: G = Zc^T Zc (lower triangle), R = Zc^T Yc; rows are contiguous
+    G = np.empty((d, d))
+    R = np.empty((d, m))
     trace = 0.0
-    for i in range(kk):
-        s = nb_idx[i]
-        for a in range(d):
-            za = Zc[i, a]
-            for b in range(a + 1):
-                G[a, b] += za * Zc[i, b]
-            for o in range(m):
-                R[a, o] += za * (Y[s, o] - ybar[o])
     for a in range(d):
+        za = Zt[a]
+        for b in range(a + 1):
+            zb = Zt[b]
+            acc = 0.0
+            for i in range(kk):
+                acc += za[i] * zb[i]
+            G[a, b] = acc
         trace += G[a, a]
+        for o in range(m):
+            yo = Yt[o]
+            acc = 0.0
+            for i in range(kk):
+                acc += za[i] * yo[i]
+            R[a, o] = acc
     for a in range(d):
         for o in range(m):
             B[a, o] = 0.0
@@ -227,118 +274,100 @@ def _eval_at(zpoint, zbar, ybar, B, out) -> None:
 
 
 @njit(cache=True)
-def predict_batch(X, Y, ids, n, w, period, Q, k, ridge, guard, out, guarded) -> int:
-    """Algorithm 1 for each row of ``Q``.
-
-    Parameters
-    ----------
-    Q : (n_q, d_in) float64, queries (wrapped here, on a copy)
-    out : (n_q, d_out) float64, out: predictions
-    guarded : (n_q,) bool, out: True where the extrapolation guard moved the query
-    guard : bool
-        When True the local model is evaluated at the query clamped, per dimension, to the
-        bounding box of its neighbours (in the query-centred coordinates).
-
-    Returns
-    -------
-    int
-        ``OK``, or ``NON_FINITE`` when a query holds NaN or inf (nothing is predicted then).
-    """
-    nq = Q.shape[0]
-    d = X.shape[0]
-    m = Y.shape[1]
-    for r in range(nq):
-        for j in range(d):
-            if not np.isfinite(Q[r, j]):
-                return NON_FINITE
+def _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out) -> bool:
+    """Algorithm 1 at one wrapped query; returns whether the guard moved the query."""
     kk_max = min(k, n)
     nb_idx = np.empty(kk_max, dtype=np.int64)
     nb_dist = np.empty(kk_max)
-    Zc = np.empty((kk_max, d))
+    kk = knn(X, ids, n, wp, q, kk_max, nb_idx, nb_dist, buf)
+    return _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, guard, out)
+
+
+@njit(cache=True)
+def _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, guard, out) -> bool:
+    """Local fit through the given neighbours, evaluated at q (clamped if ``guard``)."""
+    d = X.shape[0]
+    m = Y.shape[1]
+    Zt = np.empty((d, kk))
     ybar = np.empty(m)
     zbar = np.empty(d)
     B = np.empty((d, m))
-    q = np.empty(d)
+    local_fit(X, Y, wp, q, nb_idx, kk, ridge, Zt, ybar, zbar, B)
     zp = np.zeros(d)
-    for r in range(nq):
+    moved = False
+    if guard:
         for j in range(d):
-            q[j] = Q[r, j]
-        wrap_inputs(q, period)
-        kk = knn(X, ids, n, w, period, q, kk_max, nb_idx, nb_dist)
-        local_fit(X, Y, w, period, q, nb_idx, kk, ridge, Zc, ybar, zbar, B)
-        moved = False
-        for j in range(d):
-            zp[j] = 0.0
-        if guard:
-            for j in range(d):
-                lo = np.inf
-                hi = -np.inf
-                for i in range(kk):
-                    z = Zc[i, j] + zbar[j]
-                    lo = min(lo, z)
-                    hi = max(hi, z)
-                if lo > 0.0:
-                    zp[j] = lo
-                    moved = True
-                elif hi < 0.0:
-                    zp[j] = hi
-                    moved = True
-        _eval_at(zp, zbar, ybar, B, out[r])
-        guarded[r] = moved
+            lo = np.inf
+            hi = -np.inf
+            for i in range(kk):
+                z = Zt[j, i] + zbar[j]
+                lo = min(lo, z)
+                hi = max(hi, z)
+            if lo > 0.0:
+                zp[j] = lo
+                moved = True
+            elif hi < 0.0:
+                zp[j] = hi
+                moved = True
+    _eval_at(zp, zbar, ybar, B, out)
+    return moved
+
+
+@njit(cache=True)
+def _all_finite(a) -> bool:
+    for v in a.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True)
+def predict_one(X, Y, ids, n, wp, x, k, ridge, guard, buf, out) -> int:
+    """Algorithm 1 for one query ``x`` ``(d_in,)`` into ``out`` ``(d_out,)``.
+
+    ``guard``: evaluate the local model at the query clamped, per dimension, to the bounding
+    box of its neighbours (query-centred coordinates). Returns ``NON_FINITE`` (-1) when x holds
+    NaN or inf, else 1 when the guard moved the query and 0 when not.
+    """
+    if not _all_finite(x):
+        return -NON_FINITE
+    q = x.copy()
+    wrap_inputs(q, wp[1])
+    return 1 if _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out) else 0
+
+
+@njit(cache=True)
+def predict_batch(X, Y, ids, n, wp, Q, k, ridge, guard, buf, out, guarded) -> int:
+    """Algorithm 1 for each row of ``Q`` ``(n_q, d_in)``.
+
+    Writes ``out`` ``(n_q, d_out)`` and ``guarded`` ``(n_q,)`` (see :func:`predict_one`).
+    Returns ``OK``, or ``NON_FINITE`` when a query holds NaN or inf (nothing predicted).
+    """
+    if not _all_finite(Q):
+        return NON_FINITE
+    q = np.empty(X.shape[0])
+    for r in range(Q.shape[0]):
+        q[:] = Q[r]
+        wrap_inputs(q, wp[1])
+        guarded[r] = _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out[r])
     return OK
 
 
 @njit(cache=True)
-def learn_one(
-    X, Y, eps, ids, n, n_max, w, period, x, y, k, gamma, adjust, ridge, evict_oldest, new_id, info
-):
-    """Algorithm 2 (LLR_Learn) for one new sample ``(x, y)``.
-
-    1. find the k nearest neighbours of x and fit the local model;
-    2. the new sample's relevance is its squared residual ``||y - f(x)||^2`` (0 when the
-       memory is empty: there is no model to compare with);
-    3. insert the sample into slot ``n``;
-    4-7. for each neighbour i: ``eps_i <- gamma eps_i + (1 - gamma) ||y_i - f(x_i)||^2`` and,
-       if ``adjust``, ``y_i <- f(x_i)``;
-    8. if the memory then holds more than ``n_max`` samples (``n_max > 0``), remove the
-       least relevant one (equal relevance: the oldest), or with ``evict_oldest`` the oldest
-       one (the first-in-first-out baseline of Fig. 1); the last slot moves into its place.
-
-    The local model is the plain fit at x (the extrapolation guard is for predictions only).
-    ``X``/``Y``/``eps``/``ids`` need ``n + 1`` slots.
-
-    Parameters
-    ----------
-    x : (d_in,) float64, wrapped here in place
-    y : (d_out,) float64
-    info : (4,) float64, out: [eps_new, evicted id (-1 if none), evicted slot, n neighbours]
-
-    Returns
-    -------
-    int
-        The new number of samples in use, or -1 when x or y holds NaN or inf (memory unchanged).
-    """
+def _learn_with(
+    X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
+    new_id, info,
+):  # fmt: skip
+    """Steps 1-8 of Algorithm 2 given the neighbours of the (wrapped) new input x."""
     d = X.shape[0]
     m = Y.shape[1]
-    for j in range(d):
-        if not np.isfinite(x[j]):
-            return -1
-    for o in range(m):
-        if not np.isfinite(y[o]):
-            return -1
-    wrap_inputs(x, period)
-    kk = 0
     eps_new = 0.0
-    if n > 0:
-        kk_max = min(k, n)
-        nb_idx = np.empty(kk_max, dtype=np.int64)
-        nb_dist = np.empty(kk_max)
-        Zc = np.empty((kk_max, d))
+    if kk > 0:
+        Zt = np.empty((d, kk))
         ybar = np.empty(m)
         zbar = np.empty(d)
         B = np.empty((d, m))
-        kk = knn(X, ids, n, w, period, x, kk_max, nb_idx, nb_dist)
-        local_fit(X, Y, w, period, x, nb_idx, kk, ridge, Zc, ybar, zbar, B)
+        local_fit(X, Y, wp, x, nb_idx, kk, ridge, Zt, ybar, zbar, B)
         for o in range(m):
             f = ybar[o]
             for j in range(d):
@@ -351,7 +380,7 @@ def learn_one(
             for o in range(m):
                 f = ybar[o]
                 for j in range(d):
-                    f += Zc[i, j] * B[j, o]
+                    f += Zt[j, i] * B[j, o]
                 fi[o] = f
                 r2 += (Y[s, o] - f) ** 2
             eps[s] = gamma * eps[s] + (1.0 - gamma) * r2
@@ -391,4 +420,92 @@ def learn_one(
             eps[jmin] = eps[last]
             ids[jmin] = ids[last]
         n -= 1
+    return n
+
+
+@njit(cache=True)
+def learn_one(
+    X, Y, eps, ids, n, n_max, wp, x, y, k, gamma, adjust, ridge, evict_oldest, new_id, info,
+    buf,
+):  # fmt: skip
+    """Algorithm 2 (LLR_Learn) for one new sample ``(x, y)``.
+
+    1. find the k nearest neighbours of x and fit the local model;
+    2. the new sample's relevance is its squared residual ``||y - f(x)||^2`` (0 when the
+       memory is empty: there is no model to compare with);
+    3. insert the sample into slot ``n``;
+    4-7. for each neighbour i: ``eps_i <- gamma eps_i + (1 - gamma) ||y_i - f(x_i)||^2`` and,
+       if ``adjust``, ``y_i <- f(x_i)``;
+    8. if the memory then holds more than ``n_max`` samples (``n_max > 0``), remove the
+       least relevant one (equal relevance: the oldest), or with ``evict_oldest`` the oldest
+       one (the first-in-first-out baseline of Fig. 1); the last slot moves into its place.
+
+    The local model is the plain fit at x (the extrapolation guard is for predictions only).
+    ``X``/``Y``/``eps``/``ids`` need ``n + 1`` slots.
+
+    Parameters
+    ----------
+    x : (d_in,) float64 (not modified), y : (d_out,) float64
+    info : (4,) float64, out: [eps_new, evicted id (-1 if none), evicted slot, n neighbours]
+    buf : (>= n,) float64, scratch
+
+    Returns
+    -------
+    int
+        The new number of samples in use, or -1 when x or y holds NaN or inf (memory unchanged).
+    """
+    if not (_all_finite(x) and _all_finite(y)):
+        return -1
+    xw = x.copy()
+    wrap_inputs(xw, wp[1])
+    kk_max = min(k, n)
+    nb_idx = np.empty(max(kk_max, 1), dtype=np.int64)
+    nb_dist = np.empty(max(kk_max, 1))
+    kk = knn(X, ids, n, wp, xw, kk_max, nb_idx, nb_dist, buf) if n > 0 else 0
+    return _learn_with(
+        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
+        new_id, info,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def query_and_learn(
+    X, Y, eps, ids, n, n_max, wp, q, x, y, k, gamma, adjust, ridge, guard, evict_oldest,
+    new_id, info, buf2, out,
+):  # fmt: skip
+    """Predict at ``q`` then learn ``(x, y)``, with one pass over memory for both searches.
+
+    Exactly :func:`predict_one` followed by :func:`learn_one` (the prediction sees the memory
+    before the learning step changes it), as one control step of Algorithm 3 needs them.
+
+    Parameters
+    ----------
+    q : (d_in,) query; x : (d_in,), y : (d_out,) the new sample
+    info : (5,) out: as in :func:`learn_one`, plus ``info[4]`` = 1.0 when the guard moved q
+    buf2 : (2, >= n) scratch
+    out : (d_out,) out: the prediction at q
+
+    Returns
+    -------
+    int
+        The new number of samples in use, or -1 when q, x or y holds NaN or inf (nothing done).
+    """
+    if not (_all_finite(q) and _all_finite(x) and _all_finite(y)):
+        return -1
+    qw = q.copy()
+    wrap_inputs(qw, wp[1])
+    xw = x.copy()
+    wrap_inputs(xw, wp[1])
+    kk_max = min(k, n)
+    nb_idx = np.empty(kk_max, dtype=np.int64)
+    nb_dist = np.empty(kk_max)
+    distances2(X, n, wp, qw, xw, buf2[0], buf2[1])
+    kk = select(buf2[0], ids, n, kk_max, nb_idx, nb_dist)
+    moved = _fit_and_eval(X, Y, wp, qw, nb_idx, kk, ridge, guard, out)
+    kk = select(buf2[1], ids, n, kk_max, nb_idx, nb_dist)
+    n = _learn_with(
+        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
+        new_id, info,
+    )  # fmt: skip
+    info[4] = 1.0 if moved else 0.0
     return n

@@ -121,6 +121,7 @@ class LLR:
         self.weights = w
         self.periodic = _as_bool_vector(periodic, self.n_inputs, "periodic")
         self.n_max = None if n_max is None else int(n_max)
+        self._n_max_k = 0 if self.n_max is None else self.n_max  # 0: unbounded, for kernels
         self.gamma = float(gamma)
         self.adjust = bool(adjust)
         self.guard = bool(guard)
@@ -128,11 +129,12 @@ class LLR:
         self.input_names = self._names(input_names, self.n_inputs, "input_names", "x")
         self.output_names = self._names(output_names, self.n_outputs, "output_names", "y")
         self._period = np.where(self.periodic, kernels.TWO_PI, 0.0)
+        self._wp = np.stack([self.weights, self._period])
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
         self._n = 0
         self._next_id = 0
-        self._info = np.empty(4)
+        self._info = np.empty(5)
         self._nb_idx = np.empty(self.k, dtype=np.int64)
         self._nb_dist = np.empty(self.k)
 
@@ -151,6 +153,7 @@ class LLR:
         self._Y = np.zeros((cap, self.n_outputs))
         self._eps = np.zeros(cap)
         self._ids = np.zeros(cap, dtype=np.int64)
+        self._buf2 = np.empty((2, cap))  # distance scratch of the kernels
 
     def _grow(self, need: int) -> None:
         cap = self._eps.shape[0]
@@ -252,29 +255,28 @@ class LLR:
         if self._n == 0:
             raise NotFittedError("LLR.predict: the memory is empty (add or learn samples first)")
         arr = np.asarray(x, dtype=float)
-        single = arr.ndim == 1
-        if single:
-            if arr.shape != (self.n_inputs,):
-                raise InputError(
-                    f"x: expected shape ({self.n_inputs},) or (m, {self.n_inputs}), got {arr.shape}"
-                )
-            Q = arr[None, :]
-        elif arr.ndim == 2 and arr.shape[1] == self.n_inputs:
-            Q = np.ascontiguousarray(arr)
-        else:
+        if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
+            out = np.empty(self.n_outputs)
+            status = kernels.predict_one(
+                self._X, self._Y, self._ids, self._n, self._wp, arr, self.k, self.ridge,
+                self.guard, self._buf2[0], out,
+            )  # fmt: skip
+            if status < 0:
+                raise InputError("x: contains NaN or inf")
+            return out, status == 1
+        if arr.ndim != 2 or arr.shape[1] != self.n_inputs:
             raise InputError(
                 f"x: expected shape ({self.n_inputs},) or (m, {self.n_inputs}), got {arr.shape}"
             )
+        Q = np.ascontiguousarray(arr)
         out = np.empty((Q.shape[0], self.n_outputs))
         guarded = np.empty(Q.shape[0], dtype=np.bool_)
         status = kernels.predict_batch(
-            self._X, self._Y, self._ids, self._n, self.weights, self._period, Q,
-            self.k, self.ridge, self.guard, out, guarded,
+            self._X, self._Y, self._ids, self._n, self._wp, Q, self.k, self.ridge,
+            self.guard, self._buf2[0], out, guarded,
         )  # fmt: skip
         if status != kernels.OK:
             raise InputError("x: contains NaN or inf")
-        if single:
-            return out[0], bool(guarded[0])
         return out, guarded
 
     def predict(self, x) -> np.ndarray:
@@ -304,7 +306,53 @@ class LLR:
             ``relevance`` of the new sample, ``evicted_id`` (None if nothing was removed) and
             ``n_neighbours`` used by the local fit.
         """
-        xa = np.array(x, dtype=float)  # a copy: the kernel wraps it in place
+        xa, ya = self._check_sample(x, y)
+        n = kernels.learn_one(
+            self._X, self._Y, self._eps, self._ids, self._n, self._n_max_k, self._wp, xa, ya,
+            self.k, self.gamma, self.adjust, self.ridge, self.replace == "oldest",
+            self._next_id, self._info, self._buf2[0],
+        )  # fmt: skip
+        if n < 0:
+            self._raise_non_finite(x=xa, y=ya)
+        return self._after_learn(n)
+
+    def query_and_learn(self, q, x, y) -> tuple[np.ndarray, bool, dict]:
+        """Predict at ``q``, then learn ``(x, y)``: one control step's work on this memory.
+
+        The same as :meth:`predict_with_info` followed by :meth:`learn` (the prediction sees
+        the memory before the learning step), with one pass over memory for both neighbour
+        searches. Algorithm 3 queries the inverse model at ``[s_t, s_hat_{t+1}]`` and learns
+        the previous transition ``[s_{t-1}, s_t] -> u_{t-1}`` in every step.
+
+        Parameters
+        ----------
+        q : (d_in,); x : (d_in,); y : (d_out,)
+
+        Returns
+        -------
+        prediction : (d_out,)
+        guarded : bool
+        info : dict, as returned by :meth:`learn`
+        """
+        if self._n == 0:
+            raise NotFittedError("LLR.query_and_learn: the memory is empty")
+        qa = np.asarray(q, dtype=float)
+        if qa.shape != (self.n_inputs,):
+            raise InputError(f"q: expected shape ({self.n_inputs},), got {np.shape(q)}")
+        xa, ya = self._check_sample(x, y)
+        out = np.empty(self.n_outputs)
+        n = kernels.query_and_learn(
+            self._X, self._Y, self._eps, self._ids, self._n, self._n_max_k, self._wp, qa, xa,
+            ya, self.k, self.gamma, self.adjust, self.ridge, self.guard,
+            self.replace == "oldest", self._next_id, self._info, self._buf2, out,
+        )  # fmt: skip
+        if n < 0:
+            self._raise_non_finite(q=qa, x=xa, y=ya)
+        guarded = self._info[4] == 1.0
+        return out, guarded, self._after_learn(n)
+
+    def _check_sample(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        xa = np.asarray(x, dtype=float)
         ya = np.asarray(y, dtype=float)
         if xa.shape != (self.n_inputs,):
             raise InputError(f"x: expected shape ({self.n_inputs},), got {np.shape(x)}")
@@ -312,15 +360,16 @@ class LLR:
             raise InputError(f"y: expected shape ({self.n_outputs},), got {np.shape(y)}")
         if self.n_max is None:
             self._grow(self._n + 1)
-        n_max = 0 if self.n_max is None else self.n_max
-        n = kernels.learn_one(
-            self._X, self._Y, self._eps, self._ids, self._n, n_max, self.weights,
-            self._period, xa, ya, self.k, self.gamma, self.adjust, self.ridge,
-            self.replace == "oldest", self._next_id, self._info,
-        )  # fmt: skip
-        if n < 0:
-            bad = "x" if not np.all(np.isfinite(xa)) else "y"
-            raise InputError(f"{bad}: contains NaN or inf")
+        return xa, ya
+
+    @staticmethod
+    def _raise_non_finite(**arrays: np.ndarray) -> None:
+        for name, a in arrays.items():
+            if not np.all(np.isfinite(a)):
+                raise InputError(f"{name}: contains NaN or inf")
+        raise InputError("input contains NaN or inf")  # pragma: no cover - kernel agrees
+
+    def _after_learn(self, n: int) -> dict:
         self._n = n
         self._next_id += 1
         ev = int(self._info[1])
@@ -337,8 +386,8 @@ class LLR:
             raise NotFittedError("LLR.neighbours: the memory is empty")
         kernels.wrap_inputs(xa, self._period)
         kk = kernels.knn(
-            self._X, self._ids, self._n, self.weights, self._period, xa,
-            min(self.k, self._n), self._nb_idx, self._nb_dist,
+            self._X, self._ids, self._n, self._wp, xa, min(self.k, self._n), self._nb_idx,
+            self._nb_dist, self._buf2[0],
         )  # fmt: skip
         return self._ids[self._nb_idx[:kk]].copy()
 

@@ -1,0 +1,74 @@
+# Pendulum swing-up of Section V-A ("Imitation Learning with Non-Parametric Regression").
+# Values the paper states are marked (paper); the others are assumptions of this project,
+# marked (assumed), with the reason. Every key is optional: an omitted key takes the value
+# shown here. Override any key on the command line with --set dotted.key=value.
+
+system:
+  name: pendulum                    # the task: pendulum | edro
+  Ts: 0.03                          # sampling period, s (paper)
+  state_names: [alpha, alpha_dot]   # angle (0 = upright) and angular velocity (paper)
+  units: [rad, rad/s]               # unit of each state dimension
+  periodic: [true, false]           # alpha lives on the circle [-pi, pi): distances wrap there
+  input_names: [u]                  # motor voltage
+  input_units: [V]
+  u_low: [-3.0]                     # input limits, V (paper: u in [-3, 3] V)
+  u_high: [3.0]
+
+plant:
+  type: pendulum                    # simulator: the paper's model integrated with RK4
+  params:                           # the paper's model parameters (paper)
+    J: 1.91e-4                      # moment of inertia, kg m^2
+    m: 0.055                        # mass of the off-centre weight, kg
+    g: 9.81                         # gravitational acceleration, m/s^2
+    l: 0.042                        # axis to centre of mass, m
+    b: 3.0e-6                       # viscous friction, N m s/rad (the paper writes kg/s)
+    K: 0.0536                       # motor torque constant, N m/A
+    R: 9.5                          # motor resistance, ohm
+  substeps: 5                       # RK4 steps per Ts (~1e-6 rad error over 5 s)
+  sensor:
+    noise_std: [0.0, 0.0]           # additive Gaussian noise per state (rad, rad/s); 0 = off (assumed)
+    encoder_counts: null            # counts/rev to quantise alpha (e.g. 4096); null = off (assumed:
+                                    # the paper's model has no sensor model)
+
+teacher:                            # simulated demonstrator standing in for the hand (assumed)
+  n_per_direction: 5                # 5 clockwise + 5 counter-clockwise swing-ups (paper)
+  duration_s: 2.0                   # 2 s each = 66 transitions at Ts; 10 demos = 660 samples,
+                                    # the paper's reference memory size
+  seed: 0                           # seed of the start states (and sensor noise, if on)
+  initial:                          # start near hanging down, alpha = pi + U(-a, a)
+    alpha_spread: 0.2               # a, rad
+    alpha_dot_spread: 0.3           # alpha_dot = U(-v, v), v in rad/s
+
+reference:                          # reference model R: LLR over demonstrated (s_t -> s_t+1)
+  k: 10                             # nearest neighbours (paper)
+  weights: [1.0, 0.1]               # L1 metric weights over [alpha, alpha_dot] (assumed: scale
+                                    # alpha_dot, which spans ~+-25 rad/s, to the range of alpha)
+  guard: true                       # clamp queries to the neighbours' bounding box (assumed)
+  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+
+inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
+  k: 15                             # nearest neighbours (paper)
+  n_max: 1000                       # memory size, samples (paper)
+  gamma: 0.9                        # relevance forgetting factor in memory management (paper)
+  weights: [1.0, 0.1, 1.0, 0.1]     # L1 weights over [alpha, alpha_dot, d_alpha, d_alpha_dot]
+                                    # (assumed: velocities scaled down by 10, as in reference)
+  adjust: true                      # sample adjustment of Section III-B (paper)
+  guard: true                       # extrapolation guard, as in reference (assumed)
+  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+  replace: relevance                # memory management: drop the least relevant (paper) | oldest
+  bootstrap:                        # inputs while the memory is too small for LLR (assumed; the
+                                    # paper starts from an empty memory and does not say)
+    rule: random                    # uniform random inputs within [u_low, u_high]
+    steps: null                     # number of bootstrap steps; null = inverse.k (k_P)
+    seed: 0                         # seed of the random inputs
+
+episode:                            # one imitation episode (assumed)
+  duration_s: 3.0                   # s: a swing-up takes about 1 s, the rest is balancing
+  initial:
+    kind: hanging                   # start at rest hanging down | uniform (the boxes below)
+    alpha: [-3.141592653589793, 3.141592653589793]   # range of alpha for uniform, rad
+    alpha_dot: [-10.0, 10.0]        # range of alpha_dot for uniform, rad/s
+
+run:
+  episodes: 10                      # episodes of Algorithm 3; the inverse memory carries over
+  seed: 0                           # seed of the initial states

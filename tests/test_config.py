@@ -1,0 +1,177 @@
+"""The config schema: loading, round trip, error messages, overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from mbi_cli.config import Config, config_from_yaml_text, load_config, parse_override
+from mbi_cli.errors import ConfigError
+from mbi_cli.plants import Pendulum, PendulumParams, make_plant
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "pendulum.yaml"
+
+
+def _write(tmp_path: Path, text: str, name: str = "cfg.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_pendulum_config_has_the_papers_values():
+    cfg = load_config(CONFIG)
+    assert cfg.source == str(CONFIG)
+    s = cfg.system
+    assert (s.name, s.Ts, s.u_low, s.u_high) == ("pendulum", 0.03, (-3.0,), (3.0,))
+    assert s.state_names == ("alpha", "alpha_dot") and s.periodic == (True, False)
+    assert cfg.plant.type == "pendulum" and cfg.plant.params == PendulumParams()
+    assert cfg.reference.k == 10
+    inv = cfg.inverse
+    assert (inv.k, inv.n_max, inv.gamma) == (15, 1000, 0.9)
+    assert inv.bootstrap.rule == "random" and inv.bootstrap_steps == 15
+    assert cfg.teacher.n_per_direction == 5 and cfg.teacher.duration_s == 2.0
+    assert len(cfg.reference.weights) == 2 and len(inv.weights) == 4
+    # The file states the defaults, so Config() is the same configuration.
+    assert cfg == Config()
+
+
+def test_round_trip_through_yaml(tmp_path):
+    cfg = load_config(CONFIG, ["inverse.gamma=0.95", "plant.sensor.encoder_counts=4096"])
+    text = cfg.to_yaml()
+    again = config_from_yaml_text(text, source="roundtrip")
+    assert again == cfg
+    assert load_config(_write(tmp_path, text)) == cfg
+    assert again.to_yaml() == text
+
+
+def test_config_is_frozen():
+    cfg = load_config(CONFIG)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.inverse.k = 3  # type: ignore[misc]
+
+
+def test_unknown_key_names_file_and_key_path(tmp_path):
+    path = _write(tmp_path, "inverse:\n  k: 15\n  kk: 3\n")
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: unknown key inverse.kk")
+    assert "n_max" in msg  # lists what is allowed
+    with pytest.raises(ConfigError, match=r"unknown key plant\.params\.Q"):
+        config_from_yaml_text("plant:\n  params:\n    Q: 1\n")
+    with pytest.raises(ConfigError, match=r"unknown key rference"):
+        config_from_yaml_text("rference: {k: 3}\n")
+
+
+def test_wrong_type_names_file_key_and_value(tmp_path):
+    path = _write(tmp_path, "inverse:\n  gamma: abc\n", "pendulum.yaml")
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    assert str(exc.value) == f"{path}: inverse.gamma: expected a number in (0, 1], got 'abc'"
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("reference:\n  k: 0\n", "reference.k: expected an integer >= 1, got 0"),
+        ("reference:\n  k: true\n", "reference.k: expected an integer >= 1, got True"),
+        ("inverse:\n  k: 2.5\n", "inverse.k: expected an integer >= 1"),
+        ("inverse:\n  gamma: 0\n", "inverse.gamma: expected a number in (0, 1]"),
+        ("inverse:\n  gamma: 1.01\n", "inverse.gamma"),
+        ("system:\n  Ts: -0.03\n", "system.Ts: expected a number > 0"),
+        (
+            "system:\n  u_low: [3.0]\n  u_high: [-3.0]\n",
+            "system.u_low: item 0: expected u_low < u_high",
+        ),
+        ("reference:\n  weights: [1.0, 0.1, 1.0]\n", "reference.weights: expected 2 values"),
+        ("inverse:\n  weights: [1.0, 0.1]\n", "inverse.weights: expected 4 values"),
+        ("inverse:\n  weights: [1.0, 0.0, 1.0, 0.1]\n", "inverse.weights: item 1"),
+        ("system:\n  periodic: [true]\n", "system.periodic: expected 2 values"),
+        ("plant:\n  sensor:\n    noise_std: [0.1]\n", "plant.sensor.noise_std: expected 2 values"),
+        ("plant:\n  type: edro\n", "plant.type: expected one of pendulum, got 'edro'"),
+        ("plant:\n  params:\n    J: -1\n", "plant.params.J: expected a number > 0"),
+        ("inverse:\n  n_max: 10\n", "inverse.n_max: expected n_max >= k = 15"),
+        (
+            "inverse:\n  bootstrap:\n    rule: zero\n",
+            "inverse.bootstrap.rule: expected one of random",
+        ),
+        (
+            "episode:\n  initial:\n    alpha: [1, -1]\n",
+            "episode.initial.alpha: expected [low, high]",
+        ),
+        (
+            "episode:\n  initial:\n    kind: box\n",
+            "episode.initial.kind: expected one of hanging, uniform",
+        ),
+        ("inverse:\n  adjust: 1\n", "inverse.adjust: expected true or false, got 1"),
+        ("inverse: 3\n", "inverse: expected a mapping of keys, got 3"),
+        ("- 1\n- 2\n", "top level: expected a mapping of sections"),
+    ],
+)
+def test_invalid_values_are_rejected(text, needle):
+    with pytest.raises(ConfigError) as exc:
+        config_from_yaml_text(text, source="configs/bad.yaml")
+    assert str(exc.value).startswith("configs/bad.yaml: ")
+    assert needle in str(exc.value)
+
+
+def test_yaml_problems(tmp_path):
+    with pytest.raises(ConfigError, match=r"cannot read"):
+        load_config(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match=r"^x\.yaml: invalid YAML at line \d+"):
+        config_from_yaml_text("inverse:\n  k: [1,\n", source="x.yaml")
+    with pytest.raises(ConfigError, match=r"duplicate key 'k'"):
+        config_from_yaml_text("inverse:\n  k: 1\n  k: 2\n", source="x.yaml")
+
+
+def test_partial_file_takes_defaults_and_scientific_notation_is_a_number():
+    cfg = config_from_yaml_text("plant:\n  params:\n    J: 2e-4\n")
+    assert cfg.plant.params.J == 2e-4 and cfg.plant.params.m == 0.055
+    assert cfg.inverse == Config().inverse
+    assert config_from_yaml_text("") == Config()
+
+
+def test_parse_override():
+    assert parse_override("inverse.gamma=0.95") == (("inverse", "gamma"), 0.95)
+    assert parse_override("inverse.bootstrap.steps=null") == (
+        ("inverse", "bootstrap", "steps"),
+        None,
+    )
+    assert parse_override("reference.weights=[1, 0.2]") == (("reference", "weights"), [1, 0.2])
+    assert parse_override("system.name = edro") == (("system", "name"), "edro")
+    assert parse_override("plant.params.J=1e-4") == (("plant", "params", "J"), 1e-4)
+    for bad in ("inverse.gamma", "=3", "a..b=1", "inverse.k=", "inverse={k: 3}"):
+        with pytest.raises(ConfigError, match=r"^--set "):
+            parse_override(bad)
+
+
+def test_overrides_are_applied_and_validated_like_the_file():
+    cfg = load_config(CONFIG, ["inverse.k=20", "inverse.bootstrap.steps=5", "run.episodes=3"])
+    assert (cfg.inverse.k, cfg.inverse.bootstrap_steps, cfg.run.episodes) == (20, 5, 3)
+    with pytest.raises(ConfigError) as exc:
+        load_config(CONFIG, ["inverse.kk=3"])
+    assert str(exc.value).startswith("--set inverse.kk=3: unknown key inverse.kk")
+    with pytest.raises(ConfigError) as exc:
+        load_config(CONFIG, ["inverse.gamma=abc"])
+    assert (
+        str(exc.value)
+        == "--set inverse.gamma=abc: inverse.gamma: expected a number in (0, 1], got 'abc'"
+    )
+    with pytest.raises(ConfigError, match=r"^--set inverse\.k\.x=1: inverse\.k is a value"):
+        load_config(CONFIG, ["inverse.k.x=1"])
+    with pytest.raises(ConfigError, match=r"^--set nosuch\.key=1: unknown key nosuch"):
+        load_config(CONFIG, ["nosuch.key=1"])
+    # An error in a key the overrides did not touch still names the file.
+    with pytest.raises(ConfigError, match=r"^configs/bad\.yaml: inverse\.gamma"):
+        config_from_yaml_text("inverse:\n  gamma: 2\n", "configs/bad.yaml", ["inverse.k=3"])
+
+
+def test_make_plant_from_config():
+    cfg = load_config(CONFIG, ["plant.substeps=10", "episode.initial.kind=uniform"])
+    plant = make_plant(cfg)
+    assert isinstance(plant, Pendulum)
+    assert plant.substeps == 10 and plant.Ts == 0.03
+    s, _ = plant.reset(seed=0)
+    assert abs(s[1]) <= 10.0
