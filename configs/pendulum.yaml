@@ -43,7 +43,8 @@ reference:                          # reference model R: LLR over demonstrated (
   k: 10                             # nearest neighbours (paper)
   weights: [1.0, 0.1]               # L1 metric weights over [alpha, alpha_dot] (assumed: scale
                                     # alpha_dot, which spans ~+-25 rad/s, to the range of alpha)
-  guard: true                       # clamp queries to the neighbours' bounding box (assumed)
+  guard: false                      # extrapolation guard off: measured 0.79-0.82 success from
+                                    # random states with it on vs 0.995-1.0 off (assumed)
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
@@ -53,7 +54,7 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   weights: [1.0, 0.1, 1.0, 0.1]     # L1 weights over [alpha, alpha_dot, d_alpha, d_alpha_dot]
                                     # (assumed: velocities scaled down by 10, as in reference)
   adjust: true                      # sample adjustment of Section III-B (paper)
-  guard: true                       # extrapolation guard, as in reference (assumed)
+  guard: false                      # extrapolation guard, off as in reference (assumed)
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
   replace: relevance                # memory management: drop the least relevant (paper) | oldest
   bootstrap:                        # inputs while the memory is too small for LLR (assumed; the
@@ -63,7 +64,8 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
     seed: 0                         # seed of the random inputs
 
 episode:                            # one imitation episode (assumed)
-  duration_s: 3.0                   # s: a swing-up takes about 1 s, the rest is balancing
+  duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the
+                                    # 1 s balance that success requires (assumed)
   initial:
     kind: hanging                   # start at rest hanging down | uniform (the boxes below)
     alpha: [-3.141592653589793, 3.141592653589793]   # range of alpha for uniform, rad

@@ -340,7 +340,7 @@ class ReferenceConfig:
     weights: tuple[float, ...] = _setting(
         (1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
     )
-    guard: bool = _setting(True, _boolean)
+    guard: bool = _setting(False, _boolean)
     ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
 
 
@@ -395,7 +395,7 @@ class InverseConfig:
         (1.0, 0.1, 1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
     )
     adjust: bool = _setting(True, _boolean)
-    guard: bool = _setting(True, _boolean)
+    guard: bool = _setting(False, _boolean)
     ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
     replace: str = _setting("relevance", _choice("relevance", "oldest"))
     bootstrap: BootstrapConfig = _section(BootstrapConfig)
@@ -436,7 +436,7 @@ class EpisodeConfig:
     initial : EpisodeInitialConfig
     """
 
-    duration_s: float = _setting(3.0, _number(0.0, lo_open=True))
+    duration_s: float = _setting(4.0, _number(0.0, lo_open=True))
     initial: EpisodeInitialConfig = _section(EpisodeInitialConfig)
 
 

@@ -188,8 +188,9 @@ def record_pendulum_demos(
 ) -> list[Demo]:
     """Record the teacher's swing-ups: ``n_per_direction`` clockwise, then as many ccw.
 
-    Each demo starts near hanging down, alpha = pi + U(-alpha_spread, alpha_spread)
-    (wrapped) and alpha_dot = U(-alpha_dot_spread, alpha_dot_spread), and lasts
+    Each demo starts near hanging down, leaning and moving the way the hand first pushes:
+    alpha = pi + p U(0, alpha_spread) (wrapped) and alpha_dot = p U(0, alpha_dot_spread)
+    with p = +-1 the sense of the first push, and lasts
     ``floor(duration / Ts)`` transitions (2 s at 0.03 s: 67 states, 66 transitions; ten
     demos give the paper's 660-sample reference memory). For each start the teacher tries
     both senses of first push (one back-swing usually reverses the sense, so the first push
@@ -248,15 +249,17 @@ def record_pendulum_demos(
     for direction, sense in (("cw", -1), ("ccw", 1)):
         for _ in range(n_per_direction):
             for _attempt in range(max_attempts):
-                start = np.array(
-                    [
-                        wrap_angle(math.pi + rng.uniform(-alpha_spread, alpha_spread)),
-                        rng.uniform(-alpha_dot_spread, alpha_dot_spread),
-                    ]
-                )
+                # the hand pushes the way the pendulum already leans and moves, so each
+                # start lies on the side of its first push (this gives the reference
+                # model a consistent field around hanging rest instead of a cancelling mix)
+                lean = rng.uniform(0.0, alpha_spread)
+                speed = rng.uniform(0.0, alpha_dot_spread)
                 noise_seed = int(rng.integers(2**63))
                 best: tuple[float, np.ndarray] | None = None
                 for first_push in (-sense, sense):
+                    start = np.array(
+                        [wrap_angle(math.pi + first_push * lean), first_push * speed]
+                    )
                     true, measured = _rollout(
                         plant, teacher, start, first_push, n_steps, noise_seed
                     )

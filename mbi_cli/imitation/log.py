@@ -1,0 +1,66 @@
+"""What one imitation episode records, step by step (the run log's in-memory form)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Bits of EpisodeLog.flags, one byte per step.
+SATURATED = 1  #: the input was clipped to the plant's limits
+GUARD = 2  #: the extrapolation guard of the reference or inverse model was active
+BOOTSTRAP = 4  #: the input came from the bootstrap rule, not from the inverse model
+DEADLINE_MISS = 8  #: the step's compute time exceeded the sample period
+NOT_LEARNED = 16  #: the transition into this step was not learned from (e.g. a lost frame)
+
+FLAG_NAMES = {
+    SATURATED: "saturated",
+    GUARD: "guard",
+    BOOTSTRAP: "bootstrap",
+    DEADLINE_MISS: "deadline_miss",
+    NOT_LEARNED: "not_learned",
+}
+
+
+@dataclass
+class EpisodeLog:
+    """One episode of Algorithm 3.
+
+    Attributes
+    ----------
+    index : int
+        Episode number within the run (0-based).
+    t : (T,) float
+        Time of each control step, s (``t[i] = i * Ts``).
+    state : (T + 1, d) float
+        Measured states ``s_0 .. s_T`` (``s_T`` is the state reached by the last input).
+    desired : (T, d) float
+        Desired next state ``R(s_t)`` of each step (angles wrapped).
+    u : (T, n_u) float
+        Input applied at each step (after clipping to the limits).
+    step_time : (T,) float
+        Compute time of each step (reference query, inverse query, learning), s.
+    flags : (T,) uint8
+        Bit set of ``SATURATED | GUARD | BOOTSTRAP | DEADLINE_MISS | NOT_LEARNED``.
+    memory_size : (T,) int
+        Inverse-model memory size after each step.
+    interrupted : bool
+        True when the episode was cut short (Ctrl-C, a plant failure); arrays hold the steps
+        that completed.
+    """
+
+    index: int
+    t: np.ndarray
+    state: np.ndarray
+    desired: np.ndarray
+    u: np.ndarray
+    step_time: np.ndarray
+    flags: np.ndarray
+    memory_size: np.ndarray
+    interrupted: bool = False
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps T."""
+        return int(self.t.shape[0])

@@ -1,0 +1,265 @@
+"""Algorithm 3 (imitation learning), plant-agnostic.
+
+Each control step t, as the paper states it:
+
+1. measure ``s_t``;
+2. desired next state ``s_hat_{t+1} = R(s_t)`` (reference model; see ``models``);
+3. input ``u_t = P^-1([s_t, wrap(s_hat_{t+1} - s_t)])`` (inverse model);
+4. apply ``u_t``;
+5. if t >= 1, learn from the *previous* transition: ``P^-1 <- LLR_Learn([s_{t-1},
+   wrap(s_t - s_{t-1})], u_{t-1})`` — before the next measurement, so learning never delays
+   the next input.
+
+Steps 3 and 5 run as one :meth:`LLR.query_and_learn` call (the query sees the memory before
+the learning step, exactly as in the paper's order; one pass over memory serves both). The
+input learned is the one *applied*, after clipping to the plant's limits, since that is what
+produced the transition. While the inverse memory holds fewer than
+``inverse.bootstrap.steps`` samples (default k_P) the input comes from the bootstrap rule
+(uniform random within the limits) instead of step 3. The inverse memory carries over from
+one episode to the next; the last transition of an episode is learned once its final state
+has been measured.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mbi_cli.config import Config
+from mbi_cli.errors import InputError
+from mbi_cli.imitation.log import BOOTSTRAP, GUARD, SATURATED, EpisodeLog
+from mbi_cli.llr import LLR
+from mbi_cli.plants.base import Plant
+
+#: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
+StepCallback = Callable[[int, float, float, int], None]
+
+_TWO_PI = 2.0 * np.pi
+
+
+@dataclass
+class ImitationResult:
+    """What :func:`imitate` returns: the episode logs and the learned inverse model.
+
+    Attributes
+    ----------
+    episodes : list of EpisodeLog
+    inverse : LLR
+        The inverse model after the last completed step (the same object that was passed in).
+    interrupted : bool
+        True when a KeyboardInterrupt stopped the run; everything up to it is kept.
+    message : str
+        A sentence for the user about how the run ended.
+    """
+
+    episodes: list[EpisodeLog] = field(default_factory=list)
+    inverse: LLR | None = None
+    interrupted: bool = False
+    message: str = ""
+
+
+def episode_steps(config: Config) -> int:
+    """Number of control steps of one episode (``episode.duration_s / Ts``, rounded)."""
+    return max(1, int(round(config.episode.duration_s / config.system.Ts)))
+
+
+def initial_states(config: Config, episodes: int, seed: int) -> np.ndarray:
+    """The true initial state of each episode, shape (episodes, n_state).
+
+    ``hanging``: rest hanging down (alpha = -pi, the other states 0). ``uniform``: alpha and
+    alpha_dot uniform in the config's boxes (``episode.initial``), seeded by ``seed``.
+    """
+    init = config.episode.initial
+    n = config.system.n_state
+    out = np.zeros((episodes, n))
+    if init.kind == "hanging":
+        out[:, 0] = -np.pi
+        return out
+    rng = np.random.default_rng(seed)
+    out[:, 0] = rng.uniform(*init.alpha, size=episodes)
+    if n > 1:
+        out[:, 1] = rng.uniform(*init.alpha_dot, size=episodes)
+    return out
+
+
+class _Controller:
+    """The per-step work of Algorithm 3 on the two models (no plant, no logging)."""
+
+    def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
+        sys_ = config.system
+        self.reference, self.inverse = reference, inverse
+        self.periodic = sys_.periodic_mask
+        self.u_low = np.asarray(sys_.u_low, dtype=float)
+        self.u_high = np.asarray(sys_.u_high, dtype=float)
+        self.boot_steps = config.inverse.bootstrap_steps
+        self.rng = rng
+        self.n = sys_.n_state
+
+    def act(self, s, prev_s, prev_u):
+        """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
+        transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
+        ds, g_ref = self.reference.predict_with_info(s)
+        flags = GUARD if g_ref else 0
+        x_learn = None
+        if prev_s is not None:
+            x_learn = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
+        if len(self.inverse) < self.boot_steps:
+            u = self.rng.uniform(self.u_low, self.u_high)
+            flags |= BOOTSTRAP
+            if x_learn is not None:
+                self.inverse.learn(x_learn, prev_u)
+        else:
+            q = np.concatenate([s, ds])
+            if x_learn is not None:
+                u, g_inv, _ = self.inverse.query_and_learn(q, x_learn, prev_u)
+            else:
+                u, g_inv = self.inverse.predict_with_info(q)
+            if g_inv:
+                flags |= GUARD
+        u_applied = np.minimum(np.maximum(u, self.u_low), self.u_high)
+        if np.any(u_applied != u):
+            flags |= SATURATED
+        desired = _wrapped(s + ds, self.periodic)
+        return desired, u_applied, flags
+
+    def learn_last(self, prev_s, s, prev_u) -> None:
+        x = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
+        self.inverse.learn(x, prev_u)
+
+
+def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)
+
+
+def run_episode(
+    plant: Plant,
+    controller: _Controller,
+    *,
+    index: int,
+    n_steps: int,
+    initial_state: np.ndarray | None,
+    on_step: StepCallback | None = None,
+) -> EpisodeLog:
+    """Run one episode; a KeyboardInterrupt returns the completed steps, ``interrupted``."""
+    n, m = plant.n_state, plant.n_input
+    Ts = plant.Ts
+    state = np.empty((n_steps + 1, n))
+    desired = np.empty((n_steps, n))
+    u_log = np.empty((n_steps, m))
+    step_time = np.empty(n_steps)
+    flags = np.zeros(n_steps, dtype=np.uint8)
+    mem = np.zeros(n_steps, dtype=np.int64)
+    s, _ = plant.reset(state=initial_state)
+    state[0] = s
+    prev_s = prev_u = None
+    done = 0
+    interrupted = False
+    pc = time.perf_counter
+    try:
+        for t in range(n_steps):
+            t0 = pc()
+            des, u, fl = controller.act(s, prev_s, prev_u)
+            step_time[t] = pc() - t0
+            s_next, info = plant.step(u)
+            if info.get("saturated", False):
+                fl |= SATURATED
+            desired[t], u_log[t], flags[t] = des, u, fl
+            mem[t] = len(controller.inverse)
+            state[t + 1] = s_next
+            prev_s, prev_u, s = s, u, s_next
+            done = t + 1
+            if on_step is not None:
+                err = _wrapped(s_next - des, controller.periodic)
+                on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
+        controller.learn_last(prev_s, s, prev_u)
+        if n_steps:
+            mem[-1] = len(controller.inverse)
+    except KeyboardInterrupt:
+        interrupted = True
+    return EpisodeLog(
+        index=index,
+        t=np.arange(done) * Ts,
+        state=state[: done + 1].copy(),
+        desired=desired[:done].copy(),
+        u=u_log[:done].copy(),
+        step_time=step_time[:done].copy(),
+        flags=flags[:done].copy(),
+        memory_size=mem[:done].copy(),
+        interrupted=interrupted,
+    )
+
+
+def imitate(
+    plant: Plant,
+    reference: LLR,
+    inverse: LLR,
+    config: Config,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    initial: Sequence[np.ndarray] | np.ndarray | None = None,
+    on_step: StepCallback | None = None,
+    on_episode: Callable[[EpisodeLog], None] | None = None,
+) -> ImitationResult:
+    """Algorithm 3 over several episodes, the inverse memory carried over between them.
+
+    Parameters
+    ----------
+    plant : a Plant (simulator or hardware)
+    reference : the reference model R (state -> wrapped state change)
+    inverse : the inverse model P^-1, empty or previously learned; learned in place
+    config : the run's config (episode length, bootstrap, limits)
+    episodes : number of episodes (default ``run.episodes``)
+    seed : seed of initial states and bootstrap inputs (default ``run.seed``)
+    initial : (episodes, n_state) true initial states; default from ``episode.initial``
+    on_step, on_episode : progress callbacks
+
+    Returns
+    -------
+    ImitationResult
+        On Ctrl-C (KeyboardInterrupt) the run stops after the current step and returns what
+        was learned and logged, with ``interrupted=True``.
+    """
+    episodes = config.run.episodes if episodes is None else int(episodes)
+    seed = config.run.seed if seed is None else int(seed)
+    if episodes < 1:
+        raise InputError(f"episodes: expected at least 1, got {episodes}")
+    if reference.n_inputs != plant.n_state:
+        raise InputError(
+            f"reference: maps {reference.n_inputs} states, the plant has {plant.n_state}"
+        )
+    if initial is None:
+        initial = initial_states(config, episodes, seed)
+    initial = np.asarray(initial, dtype=float)
+    if initial.shape != (episodes, plant.n_state):
+        raise InputError(
+            f"initial: expected shape ({episodes}, {plant.n_state}), got {initial.shape}"
+        )
+    rng = np.random.default_rng([seed, config.inverse.bootstrap.seed])
+    controller = _Controller(reference, inverse, config, rng)
+    n_steps = episode_steps(config)
+    result = ImitationResult(inverse=inverse)
+    plant.reset(seed=seed)
+    for i in range(episodes):
+        log = run_episode(
+            plant, controller, index=i, n_steps=n_steps, initial_state=initial[i],
+            on_step=on_step,
+        )  # fmt: skip
+        result.episodes.append(log)
+        if on_episode is not None:
+            on_episode(log)
+        if log.interrupted:
+            result.interrupted = True
+            break
+    done = len(result.episodes)
+    if result.interrupted:
+        result.message = (
+            f"interrupted during episode {done - 1}: kept {done} episode(s), the last one "
+            f"partial ({result.episodes[-1].n_steps} steps)"
+        )
+    else:
+        result.message = f"completed {done} episode(s) of {n_steps} steps"
+    return result

@@ -1,0 +1,164 @@
+"""Building the two models of model-based imitation from data and a config.
+
+- The reference model R maps a state ``s_t`` to the demonstrated *state change*
+  ``wrap(s_{t+1} - s_t)`` (angles wrapped), so the desired next state is
+  ``s_hat_{t+1} = wrap(s_t + R(s_t))``. Predicting the change rather than the raw next state
+  keeps the outputs continuous across the +/-pi seam of periodic dimensions.
+- The inverse model P^-1 maps ``[s_t, wrap(s_{t+1} - s_t)]`` to the input ``u_t`` that
+  produced the transition.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mbi_cli.config import Config
+from mbi_cli.errors import DataFormatError
+from mbi_cli.llr import LLR
+from mbi_cli.plants.base import wrapped_diff
+from mbi_cli.teachers.demo import Demo
+
+
+def demo_transitions(
+    demos: Sequence[Demo], periodic: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All transitions of the demonstrations as reference samples.
+
+    Returns
+    -------
+    X : (N, d) states ``s_t``
+    dS : (N, d) wrapped state changes ``s_{t+1} - s_t``
+    demo_index : (N,) int, which demonstration each sample comes from
+    """
+    Xs, dSs, idx = [], [], []
+    for i, demo in enumerate(demos):
+        s = np.asarray(demo.state, dtype=float)
+        Xs.append(s[:-1])
+        dSs.append(wrapped_diff(s[1:], s[:-1], periodic))
+        idx.append(np.full(len(s) - 1, i))
+    return np.concatenate(Xs), np.concatenate(dSs), np.concatenate(idx)
+
+
+def new_reference(config: Config) -> LLR:
+    """An empty reference model with the config's settings."""
+    sys_, ref = config.system, config.reference
+    return LLR(
+        n_inputs=sys_.n_state,
+        n_outputs=sys_.n_state,
+        k=ref.k,
+        weights=ref.weights,
+        periodic=sys_.periodic_mask,
+        guard=ref.guard,
+        ridge=ref.ridge,
+        input_names=sys_.state_names,
+        output_names=[f"d_{n}" for n in sys_.state_names],
+    )
+
+
+def fit_reference(demos: Sequence[Demo], config: Config) -> LLR:
+    """The reference model R: every demonstrated transition stored as a sample."""
+    X, dS, _ = demo_transitions(demos, config.system.periodic_mask)
+    return new_reference(config).add(X, dS)
+
+
+def leave_one_demo_out(demos: Sequence[Demo], config: Config) -> dict:
+    """One-step prediction error of R on each demonstration, R built from the others.
+
+    Returns
+    -------
+    dict
+        ``per_demo``: list of per-dimension RMSE lists (None for a lone demo), ``rmse``: the
+        per-dimension RMSE over all held-out transitions, keyed by state name.
+    """
+    names = config.system.state_names
+    periodic = config.system.periodic_mask
+    X, dS, idx = demo_transitions(demos, periodic)
+    per_demo, errs = [], []
+    for i in range(len(demos)):
+        train = idx != i
+        if not np.any(train):
+            per_demo.append(None)
+            continue
+        model = new_reference(config).add(X[train], dS[train])
+        e = model.predict(X[~train]) - dS[~train]
+        errs.append(e)
+        per_demo.append(np.sqrt(np.mean(e**2, axis=0)).tolist())
+    if not errs:
+        return {"per_demo": per_demo, "rmse": None}
+    allerr = np.concatenate(errs)
+    rmse = np.sqrt(np.mean(allerr**2, axis=0))
+    return {"per_demo": per_demo, "rmse": dict(zip(names, rmse.tolist(), strict=True))}
+
+
+def new_inverse(config: Config) -> LLR:
+    """An empty inverse model P^-1 with the config's settings."""
+    sys_, inv = config.system, config.inverse
+    names = list(sys_.state_names) + [f"d_{n}" for n in sys_.state_names]
+    return LLR(
+        n_inputs=2 * sys_.n_state,
+        n_outputs=sys_.n_input,
+        k=inv.k,
+        weights=inv.weights,
+        periodic=np.concatenate([sys_.periodic_mask, np.zeros(sys_.n_state, dtype=bool)]),
+        n_max=inv.n_max,
+        gamma=inv.gamma,
+        adjust=inv.adjust,
+        guard=inv.guard,
+        ridge=inv.ridge,
+        replace=inv.replace,
+        input_names=names,
+        output_names=sys_.input_names,
+    )
+
+
+def check_reference(model: LLR, config: Config, path: str) -> None:
+    """Raise DataFormatError when a loaded reference model does not fit the config."""
+    n = config.system.n_state
+    if model.n_inputs != n or model.n_outputs != n:
+        raise DataFormatError(
+            f"{path}: reference model maps {model.n_inputs} -> {model.n_outputs} dimensions, "
+            f"but the config's state has {n} ({', '.join(config.system.state_names)})"
+        )
+    if not np.array_equal(model.periodic, config.system.periodic_mask):
+        raise DataFormatError(
+            f"{path}: reference model's periodic dimensions {model.periodic.tolist()} differ "
+            f"from the config's system.periodic {list(config.system.periodic)}"
+        )
+
+
+def check_inverse(model: LLR, config: Config, path: str) -> None:
+    """Raise DataFormatError when a loaded inverse model does not fit the config."""
+    n, m = config.system.n_state, config.system.n_input
+    if model.n_inputs != 2 * n or model.n_outputs != m:
+        raise DataFormatError(
+            f"{path}: inverse model maps {model.n_inputs} -> {model.n_outputs} dimensions, "
+            f"expected {2 * n} -> {m} for the config's system"
+        )
+    if model.n_max is None:
+        raise DataFormatError(f"{path}: inverse model has no memory bound (n_max)")
+
+
+def check_demos_fit_config(state_names: Sequence[str], Ts: float, config: Config, path: str):
+    """Raise DataFormatError when demonstrations do not match the config's system."""
+    want = tuple(config.system.state_names)
+    if tuple(state_names) != want:
+        raise DataFormatError(
+            f"{path}: demonstrations have states {list(state_names)}, config expects {list(want)}"
+        )
+    if abs(Ts - config.system.Ts) > 1e-9 * max(1.0, Ts):
+        raise DataFormatError(
+            f"{path}: demonstrations were recorded at Ts={Ts:g} s, config has "
+            f"system.Ts={config.system.Ts:g} s"
+        )
+
+
+def desired_next_state(reference: LLR, s: np.ndarray, periodic: np.ndarray):
+    """``(s_hat_{t+1}, guarded)``: the reference model's desired next state for ``s``."""
+    ds, guarded = reference.predict_with_info(s)
+    nxt = s + ds
+    nxt = np.where(periodic, (nxt + np.pi) % (2 * np.pi) - np.pi, nxt)
+    return nxt, guarded
+
+
