@@ -13,9 +13,10 @@ Each control step t, as the paper states it:
 Steps 3 and 5 run as one :meth:`LLR.query_and_learn` call (the query sees the memory before
 the learning step, exactly as in the paper's order; one pass over memory serves both). The
 input learned is the one *applied*, after clipping to the plant's limits, since that is what
-produced the transition. While the inverse memory holds fewer than
-``inverse.bootstrap.steps`` samples (default k_P) the input comes from the bootstrap rule
-(uniform random within the limits) instead of step 3. The inverse memory carries over from
+produced the transition. While the inverse memory (counting the step's
+learning) holds fewer than ``inverse.bootstrap.steps`` samples (default k_P) the input comes from the bootstrap rule
+(uniform random within the limits) instead of step 3: from an empty memory, exactly the
+first ``bootstrap.steps`` steps. The inverse memory carries over from
 one episode to the next; the last transition of an episode is learned once its final state
 has been measured.
 """
@@ -106,7 +107,8 @@ class _Controller:
         x_learn = None
         if prev_s is not None:
             x_learn = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
-        if len(self.inverse) < self.boot_steps:
+        # bootstrap while the memory, after this step's learning, is smaller than k_P
+        if len(self.inverse) + (x_learn is not None) < self.boot_steps:
             u = self.rng.uniform(self.u_low, self.u_high)
             flags |= BOOTSTRAP
             if x_learn is not None:
