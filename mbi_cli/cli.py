@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -20,6 +21,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
 )
+console = Console()
 err_console = Console(stderr=True)
 _state = {"debug": False}
 
@@ -38,6 +40,219 @@ def _root(
     ),
 ) -> None:
     _state["debug"] = debug
+
+
+ConfigArg = typer.Argument(
+    ..., help="YAML config (e.g. configs/pendulum.yaml).", show_default=False
+)
+SetOpt = typer.Option(
+    [],
+    "--set",
+    help="Override a config key, e.g. --set inverse.k=20 (repeatable; validated like the file).",
+)
+SeedOpt = typer.Option(
+    None, "--seed", help="Seed of initial states and bootstrap (default run.seed)."
+)
+
+
+def _config(path: Path, overrides: list[str]):
+    from mbi_cli.config import load_config
+
+    return load_config(path, overrides)
+
+
+def _fmt_map(d: dict | None, unit: str = "") -> str:
+    if not d:
+        return "-"
+    return ", ".join(f"{k}={v:.4g}{unit}" for k, v in d.items())
+
+
+@app.command()
+def record(
+    config: Path = ConfigArg,
+    out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """Record demonstrations (states only) from the config's simulated teacher."""
+    from mbi_cli import pipeline
+
+    cfg = _config(config, overrides)
+    with console.status(f"recording {2 * cfg.teacher.n_per_direction} demonstrations..."):
+        ds = pipeline.record(cfg, out)
+    n = sum(len(d.state) for d in ds.demos)
+    console.print(
+        f"[green]wrote[/] {out}: {len(ds.demos)} demonstrations, {n} states at Ts={ds.Ts:g} s"
+    )
+
+
+@app.command("fit-reference")
+def fit_reference(
+    demos: Path = typer.Argument(..., help="Demonstrations file from 'mbi record'."),
+    config: Path = typer.Option(..., "--config", "-c", help="YAML config."),
+    out: Path = typer.Option(..., "--out", "-o", help="Reference model file to write (HDF5)."),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """Build the reference model R from demonstrations and report its quality.
+
+    Quality: leave-one-demo-out one-step prediction error of the state change (RMSE per
+    state dimension), i.e. how well the other demonstrations predict each one.
+    """
+    from mbi_cli import pipeline
+
+    cfg = _config(config, overrides)
+    rep = pipeline.fit_reference(demos, cfg, out)
+    console.print(
+        f"[green]wrote[/] {out}: {rep.n_samples} samples from {rep.n_demos} demonstrations"
+    )
+    console.print(f"leave-one-demo-out one-step RMSE: {_fmt_map(rep.loo_rmse)}")
+
+
+def _progress_imitate(cfg, episodes: int | None):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from mbi_cli.imitation.loop import episode_steps
+
+    n_ep = cfg.run.episodes if episodes is None else episodes
+    steps = episode_steps(cfg)
+    progress = Progress(
+        TextColumn("[bold]imitate[/]"),
+        BarColumn(),
+        TextColumn("{task.description}"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+    )
+    task = progress.add_task("", total=n_ep * steps)
+
+    def on_step(ep: int, t: float, err: float, mem: int) -> None:
+        done = ep * steps + round(t / cfg.system.Ts)
+        if done % 5 == 0 or done == n_ep * steps:
+            progress.update(
+                task,
+                completed=done,
+                description=f"episode {ep + 1}/{n_ep}  t={t:5.2f} s  error={err:7.4f}  "
+                f"memory={mem}",
+            )
+
+    return progress, on_step
+
+
+@app.command()
+def imitate(
+    config: Path = typer.Option(..., "--config", "-c", help="YAML config."),
+    reference: Path = typer.Option(..., "--reference", "-r", help="Reference model file."),
+    inverse: Path = typer.Option(
+        None, "--inverse", help="Inverse model to start from (default: an empty memory)."
+    ),
+    inverse_out: Path = typer.Option(
+        ..., "--inverse-out", help="Where to save the learned inverse model."
+    ),
+    run_out: Path = typer.Option(..., "--run-out", help="Where to save the run log (HDF5)."),
+    episodes: int = typer.Option(
+        None, "--episodes", "-n", min=1, help="Episodes (default run.episodes)."
+    ),
+    seed: int = SeedOpt,
+    overrides: list[str] = SetOpt,
+) -> None:
+    """Closed-loop imitation with online inverse learning (Algorithm 3).
+
+    The inverse memory carries over between episodes and is saved at the end, and also on
+    Ctrl-C (the loop stops; what was learned and logged is saved intact; exit code 130).
+    """
+    from mbi_cli import pipeline
+
+    cfg = _config(config, overrides)
+    progress, on_step = _progress_imitate(cfg, episodes)
+    with progress:
+        outcome = pipeline.imitate_files(
+            cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
+            seed=seed, on_step=on_step,
+        )  # fmt: skip
+    res = outcome.result
+    console.print(
+        f"[green]saved[/] inverse model {outcome.inverse_out} ({len(res.inverse)} samples) "
+        f"and run log {outcome.run_out}: {res.message}"
+    )
+    if res.interrupted:
+        err_console.print("[yellow]interrupted[/]: the data above were saved intact")
+        raise typer.Exit(130)
+
+
+@app.command()
+def evaluate(
+    run: Path = typer.Argument(..., help="Run log from 'mbi imitate'."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
+    plots: Path = typer.Option(None, "--plots", help="Folder to write PNG plots into."),
+    demos: Path = typer.Option(
+        None, "--demos", help="Demonstrations file, drawn in the phase plot."
+    ),
+) -> None:
+    """Tracking error, task success and timing of a run, per episode and in summary.
+
+    Tracking error of step t: wrapped difference between the reached state s_t+1 and the
+    desired state R(s_t). An episode succeeds when |alpha| <= 0.1 rad at every step of its
+    last 1.0 s; time to upright is the first step from which that holds to the end.
+    """
+    import json
+
+    from mbi_cli import pipeline
+    from mbi_cli.evaluate.metrics import summary_table
+
+    result, paths = pipeline.evaluate(run, plots, demos)
+    if json_out:
+        typer.echo(json.dumps(result, indent=2))
+    else:
+        console.print(summary_table(result))
+    for p in paths:
+        (err_console if json_out else console).print(f"plot: {p}")
+
+
+@app.command("run")
+def run_cmd(
+    config: Path = ConfigArg,
+    out: Path = typer.Option(Path("runs/latest"), "--out", "-o", help="Output folder."),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """record -> fit-reference -> imitate -> evaluate in a row, into one folder."""
+    from mbi_cli import pipeline
+    from mbi_cli.evaluate.metrics import summary_table
+
+    cfg = _config(config, overrides)
+    progress, on_step = _progress_imitate(cfg, None)
+
+    def on_stage(name: str) -> None:
+        if name == "imitate":
+            progress.start()
+        elif name == "evaluate":
+            progress.stop()
+        console.print(f"[bold cyan]{name}[/]")
+
+    try:
+        outcome = pipeline.run_all(cfg, out, on_stage=on_stage, on_step=on_step)
+    finally:
+        progress.stop()
+    rep = outcome.reference_report
+    console.print(
+        f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_fmt_map(rep.loo_rmse)}"
+    )
+    console.print(summary_table(outcome.evaluation))
+    for name in ("demos", "reference", "inverse", "run"):
+        console.print(f"{name}: {getattr(outcome, name)}")
+    for p in outcome.plots:
+        console.print(f"plot: {p}")
+    if outcome.imitation.result.interrupted:
+        raise typer.Exit(130)
+
+
+@app.command()
+def inspect(
+    file: Path = typer.Argument(..., help="Any mbi file (demos, reference, inverse, run)."),
+    config: bool = typer.Option(False, "--config", help="Also print the config it was made with."),
+) -> None:
+    """What an mbi file holds: kind, version, sizes, and the config that made it."""
+    from mbi_cli.io.inspect import describe, format_description
+
+    typer.echo(format_description(describe(file), show_config=config))
 
 
 def main() -> None:

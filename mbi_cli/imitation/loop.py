@@ -13,12 +13,11 @@ Each control step t, as the paper states it:
 Steps 3 and 5 run as one :meth:`LLR.query_and_learn` call (the query sees the memory before
 the learning step, exactly as in the paper's order; one pass over memory serves both). The
 input learned is the one *applied*, after clipping to the plant's limits, since that is what
-produced the transition. While the inverse memory (counting the step's
-learning) holds fewer than ``inverse.bootstrap.steps`` samples (default k_P) the input comes from the bootstrap rule
-(uniform random within the limits) instead of step 3: from an empty memory, exactly the
-first ``bootstrap.steps`` steps. The inverse memory carries over from
-one episode to the next; the last transition of an episode is learned once its final state
-has been measured.
+produced the transition. While the inverse memory (counting the step's learning) holds fewer
+than ``inverse.bootstrap.steps`` samples (default k_P), the input comes from the bootstrap
+rule (uniform random within the limits) instead of step 3: from an empty memory, exactly
+the first ``bootstrap.steps`` steps. The inverse memory carries over from one episode to the
+next; the last transition of an episode is learned once its final state has been measured.
 """
 
 from __future__ import annotations

@@ -160,5 +160,3 @@ def desired_next_state(reference: LLR, s: np.ndarray, periodic: np.ndarray):
     nxt = s + ds
     nxt = np.where(periodic, (nxt + np.pi) % (2 * np.pi) - np.pi, nxt)
     return nxt, guarded
-
-

@@ -1,0 +1,207 @@
+"""The product's four steps as library functions, each behind one ``mbi`` command.
+
+``record`` -> demonstrations file, ``fit_reference`` -> reference model file, ``imitate`` ->
+inverse model file + run log, ``evaluate`` -> metrics and plots; ``run_all`` does the four
+in a row into one folder. Every file is written atomically: a failure or Ctrl-C never
+leaves a half-written file nor damages one that was there.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mbi_cli.config import Config
+from mbi_cli.errors import DataFormatError
+from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
+from mbi_cli.imitation.models import (
+    check_demos_fit_config,
+    check_inverse,
+    check_reference,
+    leave_one_demo_out,
+    new_inverse,
+)
+from mbi_cli.imitation.models import fit_reference as _fit_reference_model
+from mbi_cli.io.demos import DemoSet, read_demos, write_demos
+from mbi_cli.io.runs import RunLog, read_run, write_run
+from mbi_cli.llr import LLR
+from mbi_cli.plants import make_plant
+from mbi_cli.teachers import record_demos
+
+PathLike = str | os.PathLike
+
+
+def _check_out(path: PathLike, what: str) -> Path:
+    p = Path(path)
+    if p.exists() and p.is_dir():
+        raise DataFormatError(f"{p}: {what} output is a folder, expected a file path")
+    if not p.parent.exists():
+        p.parent.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def record(config: Config, out: PathLike) -> DemoSet:
+    """Record the simulated teacher's demonstrations (states only) into ``out``."""
+    out = _check_out(out, "demonstrations")
+    demos = record_demos(config)
+    demo_set = DemoSet.from_config(demos, config, source=str(out))
+    write_demos(out, demo_set)
+    return demo_set
+
+
+@dataclass
+class ReferenceReport:
+    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error."""
+
+    n_samples: int
+    n_demos: int
+    loo_rmse: dict | None
+    loo_per_demo: list
+    path: Path
+
+
+def fit_reference(demos_path: PathLike, config: Config, out: PathLike) -> ReferenceReport:
+    """Build the reference model from a demonstrations file and save it to ``out``.
+
+    The demonstrations are validated (kind, finite values, consistent Ts, state layout equal
+    to the config's, at least ``reference.k`` samples in all); the model's quality is the
+    leave-one-demo-out one-step prediction error of the wrapped state change.
+    """
+    out = _check_out(out, "reference")
+    ds = read_demos(demos_path)
+    check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
+    n = sum(len(d.state) - 1 for d in ds.demos)
+    if n < config.reference.k:
+        raise DataFormatError(
+            f"{demos_path}: {n} transitions in all, fewer than reference.k = "
+            f"{config.reference.k}; record longer or more demonstrations"
+        )
+    model = _fit_reference_model(ds.demos, config)
+    loo = leave_one_demo_out(ds.demos, config)
+    model.save(out, kind="reference", config_yaml=config.to_yaml())
+    return ReferenceReport(len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out)
+
+
+def load_reference(path: PathLike, config: Config) -> LLR:
+    """Load a reference model file and check it fits the config."""
+    model = LLR.load(path, kinds=("reference",))
+    check_reference(model, config, str(path))
+    return model
+
+
+def load_inverse(path: PathLike, config: Config) -> LLR:
+    """Load an inverse model file and check it fits the config."""
+    model = LLR.load(path, kinds=("inverse",))
+    check_inverse(model, config, str(path))
+    return model
+
+
+@dataclass
+class ImitationOutcome:
+    """What :func:`imitate_files` produced."""
+
+    result: ImitationResult
+    run: RunLog
+    inverse_out: Path
+    run_out: Path
+
+
+def imitate_files(
+    config: Config,
+    reference_path: PathLike,
+    inverse_out: PathLike,
+    run_out: PathLike,
+    *,
+    inverse_path: PathLike | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    on_step: StepCallback | None = None,
+    on_episode: Callable | None = None,
+) -> ImitationOutcome:
+    """Algorithm 3 on the config's plant; save the inverse model and the run log.
+
+    Starts from an empty inverse memory, or from ``inverse_path``. Both outputs are saved
+    also when the run is interrupted (Ctrl-C): the result says so.
+    """
+    inverse_out = _check_out(inverse_out, "inverse model")
+    run_out = _check_out(run_out, "run log")
+    reference = load_reference(reference_path, config)
+    inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
+    plant = make_plant(config)
+    result = imitate(
+        plant, reference, inverse, config, episodes=episodes, seed=seed, on_step=on_step,
+        on_episode=on_episode,
+    )  # fmt: skip
+    meta = {
+        "reference": str(reference_path),
+        "inverse": None if inverse_path is None else str(inverse_path),
+        "inverse_out": str(inverse_out),
+        "seed": config.run.seed if seed is None else int(seed),
+        "interrupted": result.interrupted,
+        "message": result.message,
+    }
+    run = RunLog.from_config(config, result.episodes, meta)
+    yaml_text = config.to_yaml()
+    inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
+    write_run(run_out, run)
+    return ImitationOutcome(result, run, inverse_out, run_out)
+
+
+def evaluate(
+    run_path: PathLike, plots: PathLike | None = None, demos_path: PathLike | None = None
+) -> tuple[dict, list[Path]]:
+    """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs."""
+    from mbi_cli.evaluate.metrics import evaluate_run
+
+    run = read_run(run_path)
+    result = evaluate_run(run)
+    paths: list[Path] = []
+    if plots is not None:
+        from mbi_cli.evaluate.plots import plot_run
+
+        demos = read_demos(demos_path) if demos_path is not None else None
+        Path(plots).mkdir(parents=True, exist_ok=True)
+        paths = plot_run(run, plots, demos=demos)
+    return result, paths
+
+
+@dataclass
+class RunAllOutcome:
+    """Files and results of :func:`run_all`."""
+
+    demos: Path
+    reference: Path
+    inverse: Path
+    run: Path
+    reference_report: ReferenceReport
+    imitation: ImitationOutcome
+    evaluation: dict
+    plots: list[Path]
+
+
+def run_all(
+    config: Config,
+    out_dir: PathLike,
+    *,
+    on_stage: Callable[[str], None] | None = None,
+    on_step: StepCallback | None = None,
+) -> RunAllOutcome:
+    """record -> fit-reference -> imitate -> evaluate, all files in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = on_stage or (lambda s: None)
+    paths = {k: out / f"{k}.h5" for k in ("demos", "reference", "inverse", "run")}
+    stage("record")
+    record(config, paths["demos"])
+    stage("fit-reference")
+    rep = fit_reference(paths["demos"], config, paths["reference"])
+    stage("imitate")
+    imi = imitate_files(config, paths["reference"], paths["inverse"], paths["run"], on_step=on_step)
+    stage("evaluate")
+    evaluation, plots = evaluate(paths["run"], out / "plots", demos_path=paths["demos"])
+    return RunAllOutcome(
+        paths["demos"], paths["reference"], paths["inverse"], paths["run"], rep, imi,
+        evaluation, plots,
+    )  # fmt: skip
