@@ -6,7 +6,9 @@ Run from the repository root::
     python benchmarks/llr_latency.py --quick    # fewer repetitions
 
 A "full step" is what one control step of Algorithm 3 does: the reference query plus the
-inverse query and learning step (``LLR.query_and_learn``, one pass over memory for both).
+inverse query and learning step, as the control loop runs them (``mbi_cli.llr.control_step``:
+one compiled call, one pass over the inverse memory for both of its searches; without a
+reference model, ``LLR.query_and_learn``).
 Prints, per scenario and operation, the median and 99th percentile latency of the numba
 path, the oracle's median (the literal numpy implementation in ``tests/llr_oracle.py``, run in
 the same process on the same data) and the oracle-to-kernel ratio; then the JIT warm-up time
@@ -28,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mbi_cli.llr import LLR  # noqa: E402
+from mbi_cli.llr import LLR, control_step  # noqa: E402
 from tests.llr_oracle import OracleLLR  # noqa: E402
 
 TARGETS = {  # scenario -> (median us, p99 us) for one full step, from the issue
@@ -97,10 +99,13 @@ def _scenario(name, ref_spec, inv_spec, steps, oracle_steps, seed=0):
         t_inv.append(t2 - t1)
         t_learn.append(t3 - t2)
     for t in range(1, steps + 1):  # one control step as the loop runs it
-        t0 = pc()
         if ref is not None:
-            ref.predict(Qr[t])
-        inv.query_and_learn(Xs[t], Xs[t - 1], Ys[t - 1])
+            s, prev = Qr[t], Qr[t - 1]
+            t0 = pc()
+            control_step(ref, inv, s, prev, Ys[t - 1])
+        else:
+            t0 = pc()
+            inv.query_and_learn(Xs[t], Xs[t - 1], Ys[t - 1])
         t_step.append(pc() - t0)
 
     # the oracle, on the same memory contents

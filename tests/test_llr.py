@@ -249,3 +249,47 @@ def test_query_and_learn_equals_predict_then_learn():
     np.testing.assert_array_equal(a.relevance, b.relevance)
     with pytest.raises(InputError, match="q: contains NaN"):
         b.query_and_learn([np.nan, 0.0], [0.0, 0.0], [0.0])
+
+
+def test_control_step_equals_the_separate_calls():
+    rng = np.random.default_rng(21)
+    ref = LLR(2, 2, k=10, weights=[1.0, 0.1], periodic=[True, False])
+    ref.add(np.stack([rng.uniform(-np.pi, np.pi, 300), rng.uniform(-10, 10, 300)], 1),
+            rng.normal(size=(300, 2)))  # fmt: skip
+    kw = {"k": 15, "weights": [1.0, 0.1, 1.0, 0.1], "periodic": [True, False, False, False],
+          "n_max": 100, "gamma": 0.9}  # fmt: skip
+    a, b = LLR(4, 1, **kw), LLR(4, 1, **kw)
+    for _ in range(30):
+        x = rng.normal(size=4)
+        a.learn(x, [x[3]])
+        b.learn(x, [x[3]])
+    from mbi_cli.llr import control_step
+
+    prev_s, prev_u = None, None
+    for _ in range(300):
+        s = np.array([rng.uniform(-4, 4), rng.uniform(-10, 10)])  # alpha possibly unwrapped
+        ds, g_ref = ref.predict_with_info(s)
+        want_des = s + ds
+        want_des[0] = (want_des[0] + np.pi) % (2 * np.pi) - np.pi
+        q = np.concatenate([s, ds])
+        if prev_s is None:
+            want_u, want_g = a.predict_with_info(q)
+            want_info = None
+        else:
+            dprev = s - prev_s
+            dprev[0] = (dprev[0] + np.pi) % (2 * np.pi) - np.pi
+            want_u, want_g, want_info = a.query_and_learn(
+                q, np.concatenate([prev_s, dprev]), prev_u
+            )
+        got = control_step(ref, b, s, prev_s, prev_u)
+        np.testing.assert_allclose(got[0], ds, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[1], want_des, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[2], want_u, rtol=0, atol=1e-9)
+        assert got[3:5] == (g_ref, want_g)
+        assert (got[5] is None) == (want_info is None)
+        if want_info is not None:
+            assert got[5]["evicted_id"] == want_info["evicted_id"]
+        prev_s, prev_u = s, rng.uniform(-3, 3, 1)
+        if rng.uniform() < 0.1:
+            prev_s = None
+    np.testing.assert_allclose(a.outputs, b.outputs, atol=1e-9)

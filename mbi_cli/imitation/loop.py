@@ -10,8 +10,9 @@ Each control step t, as the paper states it:
    wrap(s_t - s_{t-1})], u_{t-1})`` — before the next measurement, so learning never delays
    the next input.
 
-Steps 3 and 5 run as one :meth:`LLR.query_and_learn` call (the query sees the memory before
-the learning step, exactly as in the paper's order; one pass over memory serves both). The
+Steps 2, 3 and 5 run as one :func:`mbi_cli.llr.control_step` call (the inverse query sees the
+memory before the learning step, exactly as in the paper's order; one pass over memory
+serves both neighbour searches). The
 input learned is the one *applied*, after clipping to the plant's limits, since that is what
 produced the transition. While the inverse memory (counting the step's learning) holds fewer
 than ``inverse.bootstrap.steps`` samples (default k_P), the input comes from the bootstrap
@@ -31,7 +32,7 @@ import numpy as np
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError
 from mbi_cli.imitation.log import BOOTSTRAP, GUARD, SATURATED, EpisodeLog
-from mbi_cli.llr import LLR
+from mbi_cli.llr import LLR, control_step
 from mbi_cli.plants.base import Plant
 
 #: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
@@ -101,29 +102,22 @@ class _Controller:
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
         transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
-        ds, g_ref = self.reference.predict_with_info(s)
-        flags = GUARD if g_ref else 0
-        x_learn = None
-        if prev_s is not None:
-            x_learn = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
         # bootstrap while the memory, after this step's learning, is smaller than k_P
-        if len(self.inverse) + (x_learn is not None) < self.boot_steps:
+        if len(self.inverse) + (prev_s is not None) < self.boot_steps:
+            ds, g_ref = self.reference.predict_with_info(s)
+            flags = BOOTSTRAP | (GUARD if g_ref else 0)
+            if prev_s is not None:
+                self.learn_last(prev_s, s, prev_u)
             u = self.rng.uniform(self.u_low, self.u_high)
-            flags |= BOOTSTRAP
-            if x_learn is not None:
-                self.inverse.learn(x_learn, prev_u)
+            desired = _wrapped(s + ds, self.periodic)
         else:
-            q = np.concatenate([s, ds])
-            if x_learn is not None:
-                u, g_inv, _ = self.inverse.query_and_learn(q, x_learn, prev_u)
-            else:
-                u, g_inv = self.inverse.predict_with_info(q)
-            if g_inv:
-                flags |= GUARD
+            _, desired, u, g_ref, g_inv, _ = control_step(
+                self.reference, self.inverse, s, prev_s, prev_u
+            )
+            flags = GUARD if (g_ref or g_inv) else 0
         u_applied = np.minimum(np.maximum(u, self.u_low), self.u_high)
         if np.any(u_applied != u):
             flags |= SATURATED
-        desired = _wrapped(s + ds, self.periodic)
         return desired, u_applied, flags
 
     def learn_last(self, prev_s, s, prev_u) -> None:

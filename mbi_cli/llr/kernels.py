@@ -24,6 +24,20 @@ from numba import njit
 TWO_PI = 2.0 * np.pi
 _BLOCK = 2048  # samples per distance block: the block's distances stay in L1/L2 across dims
 
+# Layout of the hyperparameter vector ``hp`` the public kernels take (fewer arguments make
+# each call from Python cheaper: the dispatcher types every argument).
+HP_K, HP_GAMMA, HP_ADJUST, HP_RIDGE, HP_GUARD, HP_EVICT_OLDEST, HP_NMAX = range(7)
+
+
+def pack_hyperparameters(
+    k: int, gamma: float, adjust: bool, ridge: float, guard: bool, evict_oldest: bool, n_max: int
+) -> np.ndarray:
+    """The ``hp`` vector (7,) float64 of the public kernels; ``n_max`` 0 means unbounded."""
+    return np.array(
+        [k, gamma, float(adjust), ridge, float(guard), float(evict_oldest), n_max], dtype=float
+    )
+
+
 # Status codes returned by kernels that validate their input.
 OK = 0
 NON_FINITE = 1
@@ -43,15 +57,20 @@ def _wrapdiff(a: float, b: float, period: float) -> float:
 
 
 @njit(cache=True)
+def _wrap_value(v: float, period: float) -> float:
+    """v wrapped into [-period/2, period/2) when period > 0."""
+    if period > 0.0:
+        v = v - period * np.floor(v / period + 0.5)
+        if v >= 0.5 * period:
+            v -= period
+    return v
+
+
+@njit(cache=True)
 def wrap_inputs(x: np.ndarray, period: np.ndarray) -> None:
     """Wrap the periodic entries of ``x`` ``(d_in,)`` into [-pi, pi), in place."""
     for j in range(x.shape[0]):
-        p = period[j]
-        if p > 0.0:
-            v = x[j] - p * np.floor(x[j] / p + 0.5)
-            if v >= 0.5 * p:  # rounding at the boundary
-                v -= p
-            x[j] = v
+        x[j] = _wrap_value(x[j], period[j])
 
 
 @njit(cache=True)
@@ -322,10 +341,11 @@ def _all_finite(a) -> bool:
 
 
 @njit(cache=True)
-def predict_one(X, Y, ids, n, wp, x, k, ridge, guard, buf, out) -> int:
+def predict_one(X, Y, ids, n, wp, hp, x, buf, out) -> int:
     """Algorithm 1 for one query ``x`` ``(d_in,)`` into ``out`` ``(d_out,)``.
 
-    ``guard``: evaluate the local model at the query clamped, per dimension, to the bounding
+    ``hp``: see :func:`pack_hyperparameters`. With the guard on, the local model is evaluated
+    at the query clamped, per dimension, to the bounding
     box of its neighbours (query-centred coordinates). Returns ``NON_FINITE`` (-1) when x holds
     NaN or inf, else 1 when the guard moved the query and 0 when not.
     """
@@ -333,11 +353,12 @@ def predict_one(X, Y, ids, n, wp, x, k, ridge, guard, buf, out) -> int:
         return -NON_FINITE
     q = x.copy()
     wrap_inputs(q, wp[1])
+    k, ridge, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_GUARD] != 0.0
     return 1 if _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out) else 0
 
 
 @njit(cache=True)
-def predict_batch(X, Y, ids, n, wp, Q, k, ridge, guard, buf, out, guarded) -> int:
+def predict_batch(X, Y, ids, n, wp, hp, Q, buf, out, guarded) -> int:
     """Algorithm 1 for each row of ``Q`` ``(n_q, d_in)``.
 
     Writes ``out`` ``(n_q, d_out)`` and ``guarded`` ``(n_q,)`` (see :func:`predict_one`).
@@ -345,6 +366,7 @@ def predict_batch(X, Y, ids, n, wp, Q, k, ridge, guard, buf, out, guarded) -> in
     """
     if not _all_finite(Q):
         return NON_FINITE
+    k, ridge, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_GUARD] != 0.0
     q = np.empty(X.shape[0])
     for r in range(Q.shape[0]):
         q[:] = Q[r]
@@ -424,10 +446,7 @@ def _learn_with(
 
 
 @njit(cache=True)
-def learn_one(
-    X, Y, eps, ids, n, n_max, wp, x, y, k, gamma, adjust, ridge, evict_oldest, new_id, info,
-    buf,
-):  # fmt: skip
+def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
     """Algorithm 2 (LLR_Learn) for one new sample ``(x, y)``.
 
     1. find the k nearest neighbours of x and fit the local model;
@@ -456,6 +475,8 @@ def learn_one(
     """
     if not (_all_finite(x) and _all_finite(y)):
         return -1
+    k, gamma, adjust, ridge = int(hp[HP_K]), hp[HP_GAMMA], hp[HP_ADJUST] != 0.0, hp[HP_RIDGE]
+    evict_oldest, n_max = hp[HP_EVICT_OLDEST] != 0.0, int(hp[HP_NMAX])
     xw = x.copy()
     wrap_inputs(xw, wp[1])
     kk_max = min(k, n)
@@ -469,10 +490,7 @@ def learn_one(
 
 
 @njit(cache=True)
-def query_and_learn(
-    X, Y, eps, ids, n, n_max, wp, q, x, y, k, gamma, adjust, ridge, guard, evict_oldest,
-    new_id, info, buf2, out,
-):  # fmt: skip
+def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out):
     """Predict at ``q`` then learn ``(x, y)``, with one pass over memory for both searches.
 
     Exactly :func:`predict_one` followed by :func:`learn_one` (the prediction sees the memory
@@ -492,6 +510,8 @@ def query_and_learn(
     """
     if not (_all_finite(q) and _all_finite(x) and _all_finite(y)):
         return -1
+    k, gamma, adjust, ridge = int(hp[HP_K]), hp[HP_GAMMA], hp[HP_ADJUST] != 0.0, hp[HP_RIDGE]
+    guard, evict_oldest, n_max = hp[HP_GUARD] != 0.0, hp[HP_EVICT_OLDEST] != 0.0, int(hp[HP_NMAX])
     qw = q.copy()
     wrap_inputs(qw, wp[1])
     xw = x.copy()
@@ -509,3 +529,47 @@ def query_and_learn(
     )  # fmt: skip
     info[4] = 1.0 if moved else 0.0
     return n
+
+
+@njit(cache=True)
+def control_step(
+    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, prev_s,
+    prev_u, learn, new_id, info, ds_out, des_out, u_out,
+):  # fmt: skip
+    """One control step's model work (Algorithm 3, steps 3, 5 and 8) in one call.
+
+    ``ds_out = R(s)`` (the reference model's state change), ``des_out = wrap(s + ds)`` (the
+    desired next state), then ``u_out = P^-1([s, ds])``,
+    and, if ``learn``, the inverse model learns ``([prev_s, wrap(s - prev_s)], prev_u)`` —
+    exactly :func:`predict_one` on the reference followed by :func:`query_and_learn` (or
+    :func:`predict_one` when not learning) on the inverse model. The state change of periodic
+    dimensions is wrapped with the inverse model's periods of its first ``d`` inputs.
+
+    Returns the inverse model's new sample count, or -1 when an input holds NaN or inf.
+    ``info`` (6,): as in :func:`query_and_learn`, plus ``info[5]`` = 1.0 when the reference
+    model's guard was active (``info[4]``: the inverse model's).
+    """
+    d = s.shape[0]
+    if not (_all_finite(s) and _all_finite(prev_s) and _all_finite(prev_u)):
+        return -1
+    sw = s.copy()
+    wrap_inputs(sw, wpr[1])
+    kr, ridger, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_GUARD] != 0.0
+    g_ref = _predict_wrapped(Xr, Yr, idsr, nr, wpr, sw, kr, ridger, guardr, bufr, ds_out)
+    info[5] = 1.0 if g_ref else 0.0
+    di = Xi.shape[0]
+    q = np.empty(di)
+    x = np.empty(di)
+    for j in range(d):
+        p = wpi[1, j]
+        q[j] = s[j]
+        q[d + j] = ds_out[j]
+        x[j] = prev_s[j]
+        x[d + j] = _wrap_value(s[j] - prev_s[j], p)
+        des_out[j] = _wrap_value(s[j] + ds_out[j], p)
+    if learn:
+        return query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id, info,
+                               buf2, u_out)  # fmt: skip
+    st = predict_one(Xi, Yi, idsi, ni, wpi, hpi, q, buf2[0], u_out)
+    info[4] = 1.0 if st == 1 else 0.0
+    return ni

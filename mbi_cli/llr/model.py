@@ -121,7 +121,6 @@ class LLR:
         self.weights = w
         self.periodic = _as_bool_vector(periodic, self.n_inputs, "periodic")
         self.n_max = None if n_max is None else int(n_max)
-        self._n_max_k = 0 if self.n_max is None else self.n_max  # 0: unbounded, for kernels
         self.gamma = float(gamma)
         self.adjust = bool(adjust)
         self.guard = bool(guard)
@@ -130,11 +129,15 @@ class LLR:
         self.output_names = self._names(output_names, self.n_outputs, "output_names", "y")
         self._period = np.where(self.periodic, kernels.TWO_PI, 0.0)
         self._wp = np.stack([self.weights, self._period])
+        self._hp = kernels.pack_hyperparameters(
+            self.k, self.gamma, self.adjust, self.ridge, self.guard, replace == "oldest",
+            0 if self.n_max is None else self.n_max,
+        )  # fmt: skip
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
         self._n = 0
         self._next_id = 0
-        self._info = np.empty(5)
+        self._info = np.zeros(6)
         self._nb_idx = np.empty(self.k, dtype=np.int64)
         self._nb_dist = np.empty(self.k)
 
@@ -258,8 +261,8 @@ class LLR:
         if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
             out = np.empty(self.n_outputs)
             status = kernels.predict_one(
-                self._X, self._Y, self._ids, self._n, self._wp, arr, self.k, self.ridge,
-                self.guard, self._buf2[0], out,
+                self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf2[0],
+                out,
             )  # fmt: skip
             if status < 0:
                 raise InputError("x: contains NaN or inf")
@@ -272,8 +275,8 @@ class LLR:
         out = np.empty((Q.shape[0], self.n_outputs))
         guarded = np.empty(Q.shape[0], dtype=np.bool_)
         status = kernels.predict_batch(
-            self._X, self._Y, self._ids, self._n, self._wp, Q, self.k, self.ridge,
-            self.guard, self._buf2[0], out, guarded,
+            self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf2[0], out,
+            guarded,
         )  # fmt: skip
         if status != kernels.OK:
             raise InputError("x: contains NaN or inf")
@@ -308,8 +311,7 @@ class LLR:
         """
         xa, ya = self._check_sample(x, y)
         n = kernels.learn_one(
-            self._X, self._Y, self._eps, self._ids, self._n, self._n_max_k, self._wp, xa, ya,
-            self.k, self.gamma, self.adjust, self.ridge, self.replace == "oldest",
+            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
             self._next_id, self._info, self._buf2[0],
         )  # fmt: skip
         if n < 0:
@@ -342,9 +344,8 @@ class LLR:
         xa, ya = self._check_sample(x, y)
         out = np.empty(self.n_outputs)
         n = kernels.query_and_learn(
-            self._X, self._Y, self._eps, self._ids, self._n, self._n_max_k, self._wp, qa, xa,
-            ya, self.k, self.gamma, self.adjust, self.ridge, self.guard,
-            self.replace == "oldest", self._next_id, self._info, self._buf2, out,
+            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa, ya,
+            self._next_id, self._info, self._buf2, out,
         )  # fmt: skip
         if n < 0:
             self._raise_non_finite(q=qa, x=xa, y=ya)
@@ -504,3 +505,67 @@ class LLR:
             f"n={self._n}, n_max={self.n_max}, gamma={self.gamma}, adjust={self.adjust}, "
             f"guard={self.guard})"
         )
+
+
+def control_step(
+    reference: LLR, inverse: LLR, s: np.ndarray, prev_s: np.ndarray | None, prev_u
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool, dict | None]:
+    """The model work of one control step of Algorithm 3, in one compiled call.
+
+    ``ds = R(s)``; ``desired = wrap(s + ds)``; ``u = P^-1([s, ds])``; then, when ``prev_s``
+    is given, the inverse model learns ``([prev_s, wrap(s - prev_s)], prev_u)``. Identical to
+    ``reference.predict_with_info(s)`` followed by ``inverse.query_and_learn(...)`` (or
+    ``inverse.predict_with_info`` without a previous transition), only faster.
+
+    Parameters
+    ----------
+    reference : LLR, d -> d (state -> wrapped state change)
+    inverse : LLR, 2 d -> n_u, not empty
+    s : (d,) measured state
+    prev_s : (d,) previous state, or None (first step of an episode: nothing to learn)
+    prev_u : (n_u,) input applied in the previous step (ignored when ``prev_s`` is None)
+
+    Returns
+    -------
+    ds : (d,); desired : (d,); u : (n_u,) unclipped
+    reference_guarded, inverse_guarded : bool
+    learned : dict as returned by :meth:`LLR.learn`, or None
+    """
+    d = reference.n_inputs
+    if len(reference) == 0 or len(inverse) == 0:
+        raise NotFittedError("control_step: the reference and inverse memories must not be empty")
+    if inverse.n_inputs != 2 * d or reference.n_outputs != d:
+        raise InputError(
+            f"control_step: reference maps {d} -> {reference.n_outputs}, inverse takes "
+            f"{inverse.n_inputs} inputs; expected d -> d and 2 d"
+        )
+    sa = np.asarray(s, dtype=float)
+    if sa.shape != (d,):
+        raise InputError(f"s: expected shape ({d},), got {np.shape(s)}")
+    learn = prev_s is not None
+    if learn:
+        pa = np.asarray(prev_s, dtype=float)
+        ua = np.asarray(prev_u, dtype=float)
+        if pa.shape != (d,):
+            raise InputError(f"prev_s: expected shape ({d},), got {np.shape(prev_s)}")
+        if ua.shape != (inverse.n_outputs,):
+            raise InputError(
+                f"prev_u: expected shape ({inverse.n_outputs},), got {np.shape(prev_u)}"
+            )
+    else:
+        pa, ua = sa, np.zeros(inverse.n_outputs)
+    ds = np.empty(d)
+    desired = np.empty(d)
+    u = np.empty(inverse.n_outputs)
+    info = inverse._info
+    n = kernels.control_step(
+        reference._X, reference._Y, reference._ids, reference._n, reference._wp, reference._hp,
+        reference._buf2[0], inverse._X, inverse._Y, inverse._eps, inverse._ids, inverse._n,
+        inverse._wp, inverse._hp, inverse._buf2, sa, pa, ua, learn, inverse._next_id, info,
+        ds, desired, u,
+    )  # fmt: skip
+    if n < 0:
+        LLR._raise_non_finite(s=sa, prev_s=pa, prev_u=ua)
+    ref_guard, inv_guard = info[5] == 1.0, info[4] == 1.0
+    learned = inverse._after_learn(n) if learn else None
+    return ds, desired, u, bool(ref_guard), bool(inv_guard), learned
