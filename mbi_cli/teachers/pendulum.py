@@ -257,9 +257,7 @@ def record_pendulum_demos(
                 noise_seed = int(rng.integers(2**63))
                 best: tuple[float, np.ndarray] | None = None
                 for first_push in (-sense, sense):
-                    start = np.array(
-                        [wrap_angle(math.pi + first_push * lean), first_push * speed]
-                    )
+                    start = np.array([wrap_angle(math.pi + first_push * lean), first_push * speed])
                     true, measured = _rollout(
                         plant, teacher, start, first_push, n_steps, noise_seed
                     )

@@ -1,0 +1,447 @@
+"""Metrics of an imitation run (``mbi evaluate``), with the definitions of the product brief.
+
+For an episode of T steps with measured states ``s_0 .. s_T`` (``state``, shape (T+1, d)),
+desired next states ``R(s_t)`` (``desired``, shape (T, d)) and inputs ``u`` (T, n_u):
+
+- **tracking error** of step t: ``wrap(s_{t+1} - R(s_t))``, the difference wrapped into
+  [-pi, pi) in periodic dimensions; ``tracking_rmse`` is its root mean square over the
+  steps, per state dimension (a mapping state name -> value);
+- **alpha** is the first periodic state dimension (or ``angle_dim``); the state ``s_j`` is
+  measured at time ``tau_j = t_j`` for j < T and ``tau_T = t_{T-1} + Ts``;
+- an episode **succeeds** when ``|alpha| <= success_angle`` at every measured state
+  ``s_1 .. s_T`` whose time lies in its last ``hold_s`` seconds
+  (``tau_j >= tau_T - hold_s``, 1e-6 Ts tolerance), and the episode lasted at least
+  ``hold_s``;
+- ``time_to_upright_s`` is ``tau_j - tau_0`` for the first j from which
+  ``|alpha| <= success_angle`` holds to the end (j may be 0 when the episode starts
+  upright and stays so); None when the episode fails;
+- ``rms_input``: root mean square of all input entries; ``saturated_fraction``,
+  ``guard_fraction``, ``bootstrap_fraction``, ``not_learned_fraction``: fraction of steps
+  with that flag; ``deadline_misses``: steps flagged DEADLINE_MISS or whose compute time
+  exceeded Ts; ``step_time_median_ms``/``step_time_p99_ms``: median and 99th percentile
+  (linear interpolation) of the compute time per step, ms.
+
+The summary pools all steps of all episodes for the step-wise quantities and takes the
+median of ``time_to_upright_s`` over successful episodes. Everything is plain Python
+(float, int, bool, str, None; never NaN), ready for ``json.dumps``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mbi_cli.errors import InputError
+from mbi_cli.imitation.log import (
+    BOOTSTRAP,
+    DEADLINE_MISS,
+    GUARD,
+    NOT_LEARNED,
+    SATURATED,
+    EpisodeLog,
+)
+from mbi_cli.io.runs import RunLog, to_jsonable
+from mbi_cli.plants.base import wrap_angle, wrapped_diff
+
+if TYPE_CHECKING:
+    from rich.table import Table
+
+__all__ = [
+    "angle_dimension",
+    "episode_metrics",
+    "evaluate_run",
+    "summary_table",
+    "tracking_errors",
+    "upright_analysis",
+]
+
+
+def _f(x: float | np.floating | None) -> float | None:
+    """A plain float, or None for None/NaN/inf."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def angle_dimension(
+    state_names: Sequence[str], periodic: np.ndarray, angle_dim: int | str | None = None
+) -> int | None:
+    """Index of the angle whose uprightness decides success.
+
+    Parameters
+    ----------
+    state_names : names of the d state dimensions
+    periodic : (d,) bool
+    angle_dim : index or name to use; None: the first periodic dimension
+
+    Returns
+    -------
+    int or None
+        None when ``angle_dim`` is None and no dimension is periodic.
+    """
+    names = list(state_names)
+    if angle_dim is None:
+        idx = np.flatnonzero(np.asarray(periodic, dtype=bool))
+        return int(idx[0]) if idx.size else None
+    if isinstance(angle_dim, str):
+        if angle_dim not in names:
+            raise InputError(f"angle_dim: {angle_dim!r} is not a state name (have {names})")
+        return names.index(angle_dim)
+    if not 0 <= int(angle_dim) < len(names):
+        raise InputError(f"angle_dim: expected an index in [0, {len(names)}), got {angle_dim}")
+    return int(angle_dim)
+
+
+def tracking_errors(ep: EpisodeLog, periodic: np.ndarray) -> np.ndarray:
+    """Tracking error of each step, ``wrap(s_{t+1} - R(s_t))``.
+
+    Parameters
+    ----------
+    ep : the episode; ``state`` (T+1, d), ``desired`` (T, d)
+    periodic : (d,) bool
+
+    Returns
+    -------
+    ndarray, shape (T, d)
+    """
+    state = np.asarray(ep.state, dtype=float)
+    desired = np.asarray(ep.desired, dtype=float)
+    if state.ndim != 2 or desired.shape != (state.shape[0] - 1, state.shape[1]):
+        raise InputError(
+            f"episode {ep.index}: 'desired' has shape {desired.shape}, expected "
+            f"({state.shape[0] - 1}, {state.shape[1] if state.ndim == 2 else 'd'}) to match "
+            f"'state' {state.shape}"
+        )
+    if desired.shape[0] == 0:
+        return np.zeros((0, state.shape[1]))
+    return wrapped_diff(state[1:], desired, periodic)
+
+
+def _state_times(ep: EpisodeLog, Ts: float) -> np.ndarray:
+    """Times tau_0 .. tau_T of the measured states, shape (T+1,)."""
+    t = np.asarray(ep.t, dtype=float)
+    if t.size == 0:
+        return np.zeros(1)
+    return np.append(t, t[-1] + Ts)
+
+
+def upright_analysis(
+    ep: EpisodeLog,
+    Ts: float,
+    angle: int,
+    success_angle: float = 0.1,
+    hold_s: float = 1.0,
+) -> tuple[bool, float | None]:
+    """Success and time to upright of one episode (definitions in the module docstring).
+
+    Parameters
+    ----------
+    ep : the episode; ``state`` (T+1, d), ``t`` (T,)
+    Ts : sampling period, s
+    angle : index of alpha in the state
+    success_angle : rad
+    hold_s : s
+
+    Returns
+    -------
+    (success, time_to_upright_s)
+        ``time_to_upright_s`` is None when the episode fails.
+    """
+    T = ep.n_steps
+    if T == 0:
+        return False, None
+    tau = _state_times(ep, Ts)
+    tol = 1e-6 * Ts
+    if tau[T] - tau[0] < hold_s - tol:
+        return False, None
+    alpha = np.asarray(wrap_angle(np.asarray(ep.state, dtype=float)[:, angle]))
+    up = np.abs(alpha) <= success_angle
+    window = np.flatnonzero(tau >= tau[T] - hold_s - tol)
+    window = window[window >= 1]
+    if not up[window].all():
+        return False, None
+    down = np.flatnonzero(~up)
+    first = int(down[-1]) + 1 if down.size else 0
+    return True, float(tau[first] - tau[0])
+
+
+def _frac(mask: np.ndarray) -> float | None:
+    return float(np.mean(mask)) if mask.size else None
+
+
+def _step_stats(
+    errors: np.ndarray, u: np.ndarray, step_time: np.ndarray, flags: np.ndarray, Ts: float
+) -> dict[str, Any]:
+    """Step-wise quantities over a set of steps (one episode or all pooled)."""
+    n = int(flags.shape[0])
+    flags = flags.astype(np.uint8, copy=False)
+    out: dict[str, Any] = {
+        "rmse": np.sqrt(np.mean(errors**2, axis=0)) if n else None,
+        "rms_u": np.sqrt(np.mean(u**2, axis=0)) if n else None,
+        "rms_input": _f(np.sqrt(np.mean(u**2))) if u.size else None,
+        "saturated_fraction": _frac((flags & SATURATED) != 0),
+        "guard_fraction": _frac((flags & GUARD) != 0),
+        "bootstrap_fraction": _frac((flags & BOOTSTRAP) != 0),
+        "not_learned_fraction": _frac((flags & NOT_LEARNED) != 0),
+        "deadline_misses": int(np.count_nonzero(((flags & DEADLINE_MISS) != 0) | (step_time > Ts))),
+        "step_time_median_ms": _f(np.median(step_time) * 1e3) if n else None,
+        "step_time_p99_ms": _f(np.percentile(step_time, 99) * 1e3) if n else None,
+        "n_steps": n,
+    }
+    return out
+
+
+def _named(values: np.ndarray | None, names: Sequence[str]) -> dict[str, float | None]:
+    if values is None:
+        return {name: None for name in names}
+    return {name: _f(v) for name, v in zip(names, values, strict=True)}
+
+
+def episode_metrics(
+    ep: EpisodeLog,
+    run: RunLog,
+    success_angle: float = 0.1,
+    hold_s: float = 1.0,
+    angle_dim: int | str | None = None,
+) -> dict[str, Any]:
+    """The metrics of one episode as a JSON-ready dict (one row of ``evaluate_run``)."""
+    angle = angle_dimension(run.state_names, run.periodic, angle_dim)
+    errors = tracking_errors(ep, run.periodic)
+    stats = _step_stats(
+        errors,
+        np.asarray(ep.u, dtype=float).reshape(ep.n_steps, run.n_input),
+        np.asarray(ep.step_time, dtype=float),
+        np.asarray(ep.flags),
+        run.Ts,
+    )
+    if angle is None:
+        success, t_up = None, None
+    else:
+        success, t_up = upright_analysis(ep, run.Ts, angle, success_angle, hold_s)
+    memory = np.asarray(ep.memory_size)
+    return {
+        "index": int(ep.index),
+        "success": success,
+        "time_to_upright_s": _f(t_up),
+        "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
+        "rms_input": stats.pop("rms_input"),
+        "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
+        **stats,
+        "duration_s": _f(ep.n_steps * run.Ts),
+        "final_memory_size": int(memory[-1]) if memory.size else None,
+        "interrupted": bool(ep.interrupted),
+    }
+
+
+def evaluate_run(
+    run: RunLog,
+    success_angle: float = 0.1,
+    hold_s: float = 1.0,
+    angle_dim: int | str | None = None,
+) -> dict[str, Any]:
+    """Evaluate a run log: one row per episode and a summary.
+
+    Parameters
+    ----------
+    run : RunLog
+    success_angle : float
+        |alpha| bound of "upright", rad (> 0).
+    hold_s : float
+        How long alpha must stay upright at the end of an episode, s (> 0).
+    angle_dim : int or str, optional
+        The angle that decides success; default: the first periodic state dimension. With
+        no periodic dimension, ``success``/``time_to_upright_s``/``success_rate`` are None.
+
+    Returns
+    -------
+    dict
+        ``{"summary": {...}, "episodes": [{...}, ...]}``, JSON-serialisable. Summary keys:
+        ``episodes``, ``n_success``, ``success_rate``, ``median_time_to_upright_s``,
+        ``tracking_rmse`` (name -> value, pooled over all steps), ``rms_input``,
+        ``rms_input_by_name``, ``saturated_fraction``, ``guard_fraction``,
+        ``bootstrap_fraction``, ``not_learned_fraction``, ``step_time_median_ms``,
+        ``step_time_p99_ms``, ``deadline_misses``, ``n_steps``, ``interrupted``,
+        ``final_memory_size``, ``success_angle``, ``hold_s``, ``angle``, ``state_units``,
+        ``input_units``, ``Ts``, ``source``, ``meta``. Episode keys: ``index``, ``success``,
+        ``time_to_upright_s``, ``tracking_rmse``, ``rms_input``, ``rms_input_by_name``,
+        ``saturated_fraction``, ``guard_fraction``, ``bootstrap_fraction``,
+        ``not_learned_fraction``, ``deadline_misses``, ``step_time_median_ms``,
+        ``step_time_p99_ms``, ``n_steps``, ``duration_s``, ``final_memory_size``,
+        ``interrupted``. Quantities over zero steps are None.
+    """
+    if not isinstance(run, RunLog):
+        raise InputError(f"run: expected a RunLog, got {type(run).__name__}")
+    for name, value in (("success_angle", success_angle), ("hold_s", hold_s)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise InputError(f"{name}: expected a number > 0, got {value!r}")
+    angle = angle_dimension(run.state_names, run.periodic, angle_dim)
+    rows = [episode_metrics(ep, run, success_angle, hold_s, angle_dim) for ep in run.episodes]
+
+    def cat(parts: list[np.ndarray], width: int) -> np.ndarray:
+        return np.concatenate(parts) if parts else np.zeros((0, width))
+
+    d, n_u = run.n_state, run.n_input
+    errors = cat([tracking_errors(ep, run.periodic) for ep in run.episodes], d)
+    u = cat([np.asarray(ep.u, dtype=float).reshape(ep.n_steps, n_u) for ep in run.episodes], n_u)
+    step_time = np.concatenate(
+        [np.asarray(ep.step_time, dtype=float) for ep in run.episodes] or [np.zeros(0)]
+    )
+    flags = np.concatenate(
+        [np.asarray(ep.flags, dtype=np.uint8) for ep in run.episodes]
+        or [np.zeros(0, dtype=np.uint8)]
+    )
+    stats = _step_stats(errors, u, step_time, flags, run.Ts)
+
+    n_success = sum(1 for r in rows if r["success"])
+    times = [r["time_to_upright_s"] for r in rows if r["success"]]
+    final_memory = next(
+        (r["final_memory_size"] for r in reversed(rows) if r["final_memory_size"] is not None),
+        None,
+    )
+    summary = {
+        "episodes": len(rows),
+        "n_success": n_success if angle is not None else None,
+        "success_rate": _f(n_success / len(rows)) if rows and angle is not None else None,
+        "median_time_to_upright_s": _f(np.median(times)) if times else None,
+        "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
+        "rms_input": stats.pop("rms_input"),
+        "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
+        **stats,
+        "interrupted": bool(run.interrupted),
+        "final_memory_size": final_memory,
+        "success_angle": float(success_angle),
+        "hold_s": float(hold_s),
+        "angle": run.state_names[angle] if angle is not None else None,
+        "state_units": dict(zip(run.state_names, run.units, strict=True)),
+        "input_units": dict(zip(run.input_names, run.input_units, strict=True)),
+        "Ts": float(run.Ts),
+        "source": run.source,
+        "meta": to_jsonable(run.meta),
+    }
+    return {"summary": summary, "episodes": rows}
+
+
+# -- table ---------------------------------------------------------------------------------
+
+
+def _num(x: float | None, fmt: str = ".3g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.0f}%"
+
+
+def _ok(success: bool | None) -> str:
+    return "-" if success is None else ("[green]yes[/]" if success else "[red]no[/]")
+
+
+def summary_table(result: dict, max_rows: int = 20) -> Table:
+    """A ``rich`` table of :func:`evaluate_run`'s result: one row per episode, then "all".
+
+    Parameters
+    ----------
+    result : the dict returned by :func:`evaluate_run`
+    max_rows : int
+        With more episodes, only the first and last ``max_rows // 2`` are shown, with a
+        row saying how many were left out.
+
+    Returns
+    -------
+    rich.table.Table
+        Columns: episode (``*`` = interrupted), upright (yes/no), time to upright, tracking
+        RMSE per state, RMS input, saturated and bootstrap share, compute time per step
+        (median/p99), steps, inverse memory size at the end ("mem"); the "all" row holds the
+        summary (success rate, median time to upright over successes, pooled values).
+    """
+    from rich import box
+    from rich.markup import escape
+    from rich.table import Table
+
+    s, rows = result["summary"], result["episodes"]
+    names = list(s["tracking_rmse"])
+    units = s.get("state_units", {})
+    input_units = [u for u in s.get("input_units", {}).values() if u]
+    source = s.get("source", "<memory>")
+    title = "Imitation run" + (f": {escape(str(source))}" if source != "<memory>" else "")
+    table = Table(
+        title=title,
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        collapse_padding=True,
+        caption_justify="left",
+    )
+
+    def unit(u: str) -> str:
+        return f"\\[{escape(u)}]" if u else ""
+
+    table.add_column("ep", justify="right")
+    table.add_column("up", justify="center")
+    table.add_column(f"t up\n{unit('s')}", justify="right")
+    for name in names:
+        table.add_column(f"RMSE\n{escape(name)}\n{unit(units.get(name, ''))}", justify="right")
+    table.add_column(
+        "RMS u\n" + (unit(input_units[0]) if len(input_units) == 1 else ""), justify="right"
+    )
+    table.add_column("sat", justify="right")
+    table.add_column("boot", justify="right")
+    table.add_column(f"step {unit('ms')}\nmed/p99", justify="right")
+    table.add_column("steps", justify="right")
+    table.add_column("mem", justify="right")
+
+    def cells(r: dict) -> list[str]:
+        return [
+            _num(r["time_to_upright_s"], ".2f"),
+            *(_num(r["tracking_rmse"][n]) for n in names),
+            _num(r["rms_input"], ".2f"),
+            _pct(r["saturated_fraction"]),
+            _pct(r["bootstrap_fraction"]),
+            f"{_num(r['step_time_median_ms'], '.2f')}/{_num(r['step_time_p99_ms'], '.2f')}",
+            str(r["n_steps"]),
+            _num(r["final_memory_size"], "d"),
+        ]
+
+    if len(rows) > max_rows:
+        head = max(max_rows // 2, 1)
+        tail = max(max_rows - head, 1)
+        shown = [*rows[:head], None, *rows[-tail:]]
+        hidden = len(rows) - head - tail
+    else:
+        shown, hidden = rows, 0
+    for i, r in enumerate(shown):
+        last = i == len(shown) - 1
+        if r is None:
+            table.add_row("...", *[""] * (len(table.columns) - 1))
+            continue
+        label = f"{r['index']}" + ("*" if r["interrupted"] else "")
+        table.add_row(label, _ok(r["success"]), *cells(r), end_section=last)
+
+    upright = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f}%"
+    all_row = dict(s, time_to_upright_s=s["median_time_to_upright_s"])
+    table.add_row("all", upright, *cells(all_row), style="bold")
+
+    if s["success_rate"] is None:
+        verdict = "no success criterion (no periodic state dimension)"
+    else:
+        verdict = (
+            f"{s['n_success']}/{s['episodes']} episodes upright: "
+            f"|{escape(str(s.get('angle')))}| <= {s['success_angle']:g} rad over the last "
+            f"{s['hold_s']:g} s"
+        )
+    notes = [verdict]
+    if hidden:
+        notes.append(f"... {hidden} episodes not shown (--json lists all)")
+    notes += [
+        "t up: time to upright; in the 'all' row the median over successful episodes",
+        f"sat/boot: share of saturated/bootstrap steps; mem: inverse memory size at the end; "
+        f"deadline misses: {s['deadline_misses']}",
+    ]
+    if s["interrupted"]:
+        notes.append("the run was interrupted; * marks an episode cut short")
+    table.caption = "\n".join(notes)
+    return table

@@ -1,0 +1,438 @@
+"""Plots of an imitation run (``mbi evaluate --plots DIR``), written as PNG files.
+
+- ``phase_plane.png``: alpha against alpha_dot, the demonstrations in grey and the imitated
+  trajectories coloured by episode (the paper's Figs. 4-5). Lines break where alpha wraps
+  at +/-pi instead of crossing the plot.
+- ``episode_XXX.png``: desired ``R(s_t)`` and reached ``s_{t+1}`` per state dimension and
+  the input over time for one episode (the paper's Fig. 6).
+- ``learning_curve.png``: tracking RMSE per state dimension and time to upright against
+  the episode number.
+
+Figures are drawn on matplotlib's Agg canvas without pyplot: no display is needed and
+no global matplotlib state is changed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from mbi_cli.errors import DataFormatError, InputError
+from mbi_cli.evaluate.metrics import angle_dimension, episode_metrics, evaluate_run
+from mbi_cli.imitation.log import BOOTSTRAP, SATURATED, EpisodeLog
+from mbi_cli.io.demos import DemoSet
+from mbi_cli.io.runs import RunLog
+from mbi_cli.plants.base import wrap_angle
+
+__all__ = ["plot_episode", "plot_learning_curve", "plot_phase_plane", "plot_run"]
+
+_DPI = 120
+_PI_TICKS = ([-math.pi, -math.pi / 2, 0.0, math.pi / 2, math.pi], ["-π", "-π/2", "0", "π/2", "π"])
+
+
+def _label(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit else name
+
+
+def _break_wraps(x: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Insert NaN where the angle ``x`` jumps by more than pi (a wrap at +/-pi).
+
+    Parameters
+    ----------
+    x : (n,) angles, rad
+    others : (n,) arrays plotted against or with ``x``
+
+    Returns
+    -------
+    tuple of (n + k,) arrays
+        ``x`` and ``others`` with NaN at the k jumps, so lines stop instead of crossing.
+    """
+    x = np.asarray(x, dtype=float)
+    jumps = np.flatnonzero(np.abs(np.diff(x)) > math.pi) + 1
+    return tuple(np.insert(np.asarray(a, dtype=float), jumps, np.nan) for a in (x, *others))
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=_DPI)
+    return path
+
+
+def _phase_dims(run: RunLog) -> tuple[int, int]:
+    angle = angle_dimension(run.state_names, run.periodic)
+    if run.n_state < 2:
+        raise InputError("phase plane: needs at least 2 state dimensions")
+    x = 0 if angle is None else angle
+    y = next(j for j in range(run.n_state) if j != x)
+    return x, y
+
+
+def _prepare(run: RunLog, dim: int, values: np.ndarray) -> np.ndarray:
+    return np.asarray(wrap_angle(values), dtype=float) if run.periodic[dim] else values
+
+
+def plot_phase_plane(run: RunLog, path: str | os.PathLike, demos: DemoSet | None = None) -> Path:
+    """Write the phase plane (alpha vs alpha_dot) of all episodes and the demos.
+
+    Parameters
+    ----------
+    run : RunLog with d >= 2 (x: the first periodic dimension, y: the next other one)
+    path : PNG file to write
+    demos : DemoSet, optional, drawn in grey underneath
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    xd, yd = _phase_dims(run)
+    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
+    ax = fig.add_subplot()
+    handles: list = []
+    if demos is not None:
+        if demos.state_names != run.state_names:
+            raise InputError(
+                f"demos {demos.source}: state {list(demos.state_names)} does not match the "
+                f"run's {list(run.state_names)}"
+            )
+        for demo in demos.demos:
+            x, y = _break_wraps(_prepare(run, xd, demo.state[:, xd]), demo.state[:, yd])
+            ax.plot(x, y, color="0.6", lw=1.0, alpha=0.8, zorder=1)
+        handles.append(Line2D([], [], color="0.6", lw=1.5, label="demonstrations"))
+    n = len(run.episodes)
+    few = n <= 10
+    cmap = colormaps["tab10" if few else "viridis"]
+    norm = Normalize(vmin=0, vmax=max(n - 1, 1))
+    for i, ep in enumerate(run.episodes):
+        state = np.asarray(ep.state, dtype=float)
+        color = cmap(i % 10) if few else cmap(norm(i))
+        x, y = _break_wraps(_prepare(run, xd, state[:, xd]), state[:, yd])
+        ax.plot(x, y, color=color, lw=1.4 if few else 0.8, alpha=1.0 if few else 0.7, zorder=2)
+        ax.plot(state[0, xd], state[0, yd], "o", color=color, ms=4, zorder=3)
+        if few:
+            handles.append(Line2D([], [], color=color, lw=1.5, label=f"episode {ep.index}"))
+    if not few:
+        sm = ScalarMappable(
+            norm=Normalize(run.episodes[0].index, run.episodes[-1].index), cmap=cmap
+        )
+        fig.colorbar(sm, ax=ax, label="imitated trajectory: episode")
+        handles.append(Line2D([], [], color=cmap(0.7), lw=1.5, label="imitated (colour = episode)"))
+    if n:
+        handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="start of episode"))
+    ax.plot(0.0, 0.0, marker="*", color="crimson", ms=14, ls="", zorder=4)
+    handles.append(
+        Line2D([], [], color="crimson", marker="*", ms=12, ls="", label="goal (upright)")
+    )
+    if run.periodic[xd]:
+        ax.set_xlim(-math.pi, math.pi)
+        ax.set_xticks(*_PI_TICKS)
+    ax.set_xlabel(_label(run.state_names[xd], run.units[xd]))
+    ax.set_ylabel(_label(run.state_names[yd], run.units[yd]))
+    ax.set_title(
+        f"Phase plane: {n} imitated episode{'s' if n != 1 else ''}"
+        + ("" if demos is None else f" and {len(demos.demos)} demonstrations")
+    )
+    ax.grid(True, alpha=0.3)
+    ax.legend(handles=handles, loc="best", fontsize="small", framealpha=0.9)
+    return _save(fig, path)
+
+
+def _input_limits(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
+    """Input limits from the run's config YAML, when it has one that parses."""
+    if not run.config_yaml.strip():
+        return None
+    try:
+        from mbi_cli.config import config_from_yaml_text
+
+        cfg = config_from_yaml_text(run.config_yaml, source=run.source)
+    except Exception:  # a config this mbi cannot read only costs the limit lines
+        return None
+    lo, hi = np.asarray(cfg.system.u_low), np.asarray(cfg.system.u_high)
+    return (lo, hi) if lo.shape == (run.n_input,) else None
+
+
+def _shade(ax, t: np.ndarray, mask: np.ndarray, Ts: float, color: str) -> None:
+    """Shade the steps where ``mask`` is set (runs of consecutive steps as one span)."""
+    if not mask.any():
+        return
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        ax.axvspan(t[a], t[b - 1] + Ts, color=color, alpha=0.15, lw=0)
+
+
+def plot_episode(
+    run: RunLog,
+    ep: EpisodeLog,
+    path: str | os.PathLike,
+    success_angle: float = 0.1,
+    hold_s: float = 1.0,
+) -> Path:
+    """Write desired vs reached state per dimension and the input over time for one episode.
+
+    Parameters
+    ----------
+    run : the RunLog holding ``ep`` (names, units, Ts)
+    ep : the episode; ``state`` (T+1, d), ``desired`` (T, d), ``u`` (T, n_u)
+    path : PNG file to write
+    success_angle, hold_s : success criterion (see ``evaluate_run``); the band drawn
+        around the angle's upright value is +/- ``success_angle``
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    d, n_u = run.n_state, run.n_input
+    T = ep.n_steps
+    t = np.asarray(ep.t, dtype=float)
+    t_next = t + run.Ts
+    state = np.asarray(ep.state, dtype=float)
+    desired = np.asarray(ep.desired, dtype=float)
+    u = np.asarray(ep.u, dtype=float).reshape(T, n_u)
+    flags = np.asarray(ep.flags, dtype=np.uint8)
+    m = episode_metrics(ep, run, success_angle, hold_s)
+    angle = angle_dimension(run.state_names, run.periodic)
+
+    fig = Figure(figsize=(8.5, 2.3 * (d + n_u) + 0.6), layout="constrained")
+    axes = fig.subplots(d + n_u, 1, sharex=True, squeeze=False)[:, 0]
+    boot = (flags & BOOTSTRAP) != 0
+    for j in range(d):
+        ax = axes[j]
+        reached, want = state[1:, j], desired[:, j]
+        if run.periodic[j]:
+            reached = np.asarray(wrap_angle(reached))
+            want = np.asarray(wrap_angle(want))
+            r, tr = _break_wraps(reached, t_next)
+            w, tw = _break_wraps(want, t_next)
+            ax.set_ylim(-math.pi * 1.05, math.pi * 1.05)
+            ax.set_yticks(*_PI_TICKS)
+        else:
+            tr, r, tw, w = t_next, reached, t_next, want
+        ax.plot(tw, w, color="tab:orange", lw=1.6, ls="--", label="desired R(s_t)")
+        ax.plot(tr, r, color="tab:blue", lw=1.2, label="reached s_{t+1}")
+        if j == angle:
+            band = m["success"] is not None
+            if band:
+                ax.axhspan(
+                    -success_angle,
+                    success_angle,
+                    color="tab:green",
+                    alpha=0.12,
+                    lw=0,
+                    label="upright band",
+                )
+            if m["time_to_upright_s"] is not None:
+                ax.axvline(
+                    t[0] + m["time_to_upright_s"] if T else 0.0,
+                    color="tab:green",
+                    lw=1,
+                    ls=":",
+                    label="upright from here",
+                )
+        _shade(ax, t, boot, run.Ts, "tab:purple")
+        ax.set_ylabel(_label(run.state_names[j], run.units[j]))
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
+    limits = _input_limits(run)
+    sat = (flags & SATURATED) != 0
+    for k in range(n_u):
+        ax = axes[d + k]
+        if T:
+            ax.step(
+                np.append(t, t[-1] + run.Ts),
+                np.append(u[:, k], u[-1, k]),
+                where="post",
+                color="tab:red",
+                lw=1.2,
+                label=f"applied {run.input_names[k]}",
+            )
+        if sat.any():
+            ax.plot(t[sat], u[sat, k], "x", color="k", ms=3, label="saturated")
+        if limits is not None:
+            for v in (limits[0][k], limits[1][k]):
+                ax.axhline(v, color="0.4", lw=0.8, ls="--")
+        _shade(ax, t, boot, run.Ts, "tab:purple")
+        ax.set_ylabel(_label(run.input_names[k], run.input_units[k]))
+        ax.grid(True, alpha=0.3)
+        handles, _ = ax.get_legend_handles_labels()
+        if limits is not None:
+            handles.append(Line2D([], [], color="0.4", lw=0.8, ls="--", label="input limits"))
+        if boot.any():
+            from matplotlib.patches import Patch
+
+            handles.append(Patch(color="tab:purple", alpha=0.15, label="bootstrap steps"))
+        if handles:
+            ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.9)
+    if T == 0:
+        axes[0].text(
+            0.5, 0.5, "no steps recorded", transform=axes[0].transAxes, ha="center", va="center"
+        )
+    axes[-1].set_xlabel("time [s]")
+    if m["success"] is None:
+        verdict = ""
+    elif m["success"]:
+        verdict = f": upright after {m['time_to_upright_s']:.2f} s"
+    else:
+        verdict = f": not upright for the last {hold_s:g} s" if T else ": no steps recorded"
+    rmse = ", ".join(
+        f"{n} {v:.3g} {run.units[i]}"
+        for i, (n, v) in enumerate(m["tracking_rmse"].items())
+        if v is not None
+    )
+    fig.suptitle(
+        f"Episode {ep.index}{verdict}"
+        + (" (interrupted)" if ep.interrupted else "")
+        + (f"\ntracking RMSE: {rmse}" if rmse else ""),
+        fontsize="medium",
+    )
+    return _save(fig, path)
+
+
+def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | None = None) -> Path:
+    """Write tracking RMSE (per state dimension) and time to upright against the episode.
+
+    Parameters
+    ----------
+    run : RunLog
+    path : PNG file to write
+    result : :func:`evaluate_run`'s result for ``run`` (computed when None)
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    result = evaluate_run(run) if result is None else result
+    rows = result["episodes"]
+    idx = np.array([r["index"] for r in rows], dtype=float)
+    d = run.n_state
+    marker = "o" if len(rows) <= 60 else None
+    fig = Figure(figsize=(8.0, 2.2 * (d + 1) + 0.6), layout="constrained")
+    axes = fig.subplots(d + 1, 1, sharex=True, squeeze=False)[:, 0]
+    for j, name in enumerate(run.state_names):
+        ax = axes[j]
+        v = np.array(
+            [np.nan if r["tracking_rmse"][name] is None else r["tracking_rmse"][name] for r in rows]
+        )
+        ax.plot(idx, v, marker=marker, ms=3, lw=1.2, color="tab:blue")
+        if np.any(v > 0):
+            ax.set_yscale("log")
+        ax.set_ylabel(_label(f"RMSE {name}", run.units[j]))
+        ax.grid(True, which="both", alpha=0.3)
+    ax = axes[d]
+    y_top = None
+    ok = np.array([bool(r["success"]) for r in rows], dtype=bool)
+    t_up = np.array(
+        [np.nan if r["time_to_upright_s"] is None else r["time_to_upright_s"] for r in rows]
+    )
+    ax.plot(idx[ok], t_up[ok], "o", ms=4, color="tab:green", label="succeeded: time to upright")
+    if (~ok).any():
+        top = np.nanmax(t_up) if ok.any() else 1.0
+        fail_y = top * 1.1 + 0.05
+        ax.plot(
+            idx[~ok],
+            np.full((~ok).sum(), fail_y),
+            "x",
+            ms=6,
+            color="tab:red",
+            label=f"failed (not upright for the last {result['summary']['hold_s']:g} s)",
+        )
+        y_top = fail_y * 1.1
+    if result["summary"]["median_time_to_upright_s"] is not None:
+        ax.axhline(
+            result["summary"]["median_time_to_upright_s"],
+            color="tab:green",
+            lw=0.8,
+            ls="--",
+            label="median over successes",
+        )
+    ax.set_ylabel("time to upright [s]")
+    ax.set_xlabel("episode")
+    ax.grid(True, alpha=0.3)
+    if rows:
+        ax.legend(loc="best", fontsize="small", framealpha=0.9)
+        ax.set_ylim(0, y_top)
+    s = result["summary"]
+    rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
+    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}", fontsize="medium")
+    if len(rows) and idx.max() - idx.min() < 20:
+        axes[-1].set_xticks(idx)
+    return _save(fig, path)
+
+
+def _pick_episode(run: RunLog, episode: int | None) -> EpisodeLog:
+    if not run.episodes:
+        raise InputError(f"{run.source}: the run holds no episodes to plot")
+    if episode is None:
+        return run.episodes[0]
+    for ep in run.episodes:
+        if ep.index == episode:
+            return ep
+    have = [ep.index for ep in run.episodes]
+    shown = f"{have[0]}..{have[-1]}" if len(have) > 8 else ", ".join(map(str, have))
+    raise InputError(f"episode: no episode {episode} in {run.source} (episodes: {shown})")
+
+
+def plot_run(
+    run: RunLog,
+    out_dir: str | os.PathLike,
+    demos: DemoSet | None = None,
+    episode: int | None = None,
+    result: dict | None = None,
+    success_angle: float = 0.1,
+    hold_s: float = 1.0,
+) -> list[Path]:
+    """Write the run's plots as PNG files into ``out_dir`` (created when missing).
+
+    Parameters
+    ----------
+    run : RunLog
+    out_dir : folder for the PNGs
+    demos : DemoSet, optional
+        Demonstrations drawn in grey on the phase plane.
+    episode : int, optional
+        ``EpisodeLog.index`` of the episode for ``episode_XXX.png``; default the first.
+    result : :func:`evaluate_run`'s result, to avoid computing it twice
+    success_angle, hold_s : success criterion, as given to :func:`evaluate_run`
+
+    Returns
+    -------
+    list of Path
+        ``phase_plane.png``, ``episode_XXX.png`` and ``learning_curve.png`` (the phase plane
+        only with >= 2 state dimensions; the episode and learning curve only with episodes).
+
+    Raises
+    ------
+    InputError
+        ``episode`` is not in the run, or ``demos`` has another state layout.
+    DataFormatError
+        ``out_dir`` cannot be created.
+    """
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DataFormatError(f"{out}: cannot create the plot folder: {exc}") from None
+    paths: list[Path] = []
+    chosen = _pick_episode(run, episode) if (run.episodes or episode is not None) else None
+    if run.n_state >= 2:
+        paths.append(plot_phase_plane(run, out / "phase_plane.png", demos))
+    if chosen is not None:
+        paths.append(
+            plot_episode(
+                run, chosen, out / f"episode_{chosen.index:03d}.png", success_angle, hold_s
+            )
+        )
+        if result is None:
+            result = evaluate_run(run, success_angle, hold_s)
+        paths.append(plot_learning_curve(run, out / "learning_curve.png", result))
+    return paths

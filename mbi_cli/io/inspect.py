@@ -1,0 +1,238 @@
+"""What an mbi file holds, for ``mbi inspect``: kind, version, sizes and the config.
+
+:func:`describe` reads only attributes and dataset shapes (no sample data), so it is fast
+on large files and works on any kind in :data:`mbi_cli.io.hdf5.FORMAT_VERSIONS`.
+:func:`format_description` turns its result into plain text lines.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from mbi_cli.errors import DataFormatError
+from mbi_cli.io.hdf5 import FORMAT_VERSIONS, open_mbi
+
+__all__ = ["describe", "format_description"]
+
+_MEMORY_KINDS = ("llr", "reference", "inverse")
+#: Root attributes shown under their own keys (not repeated in ``attrs``).
+_COMMON = {"mbi_format", "mbi_version", "created", "config"}
+
+
+def _plain(value: Any) -> Any:
+    """An attribute value as a JSON type (str lists, numbers, bools)."""
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        v = float(value)
+        return v if np.isfinite(v) else None
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    return value
+
+
+def _attr(obj: h5py.Group, name: str, default: Any = None) -> Any:
+    return _plain(obj.attrs[name]) if name in obj.attrs else default
+
+
+def _shape(obj: h5py.Group, name: str) -> tuple[int, ...] | None:
+    item = obj.get(name)
+    return tuple(int(s) for s in item.shape) if isinstance(item, h5py.Dataset) else None
+
+
+def _sorted_children(group: h5py.Group, prefix: str) -> list[str]:
+    def key(name: str) -> tuple[int, str]:
+        tail = name[len(prefix) :]
+        return (int(tail), name) if name.startswith(prefix) and tail.isdigit() else (1 << 62, name)
+
+    return sorted((n for n in group if isinstance(group[n], h5py.Group)), key=key)
+
+
+def _describe_demos(f: h5py.File) -> dict:
+    out: dict[str, Any] = {
+        "Ts": _attr(f, "Ts"),
+        "state_names": _attr(f, "state_names", []),
+        "units": _attr(f, "units", []),
+        "periodic": _attr(f, "periodic", []),
+    }
+    root = f.get("demos")
+    samples, directions, sources = [], {}, {}
+    if isinstance(root, h5py.Group):
+        for name in _sorted_children(root, "demo_"):
+            g = root[name]
+            shape = _shape(g, "state")
+            samples.append(shape[0] if shape else 0)
+            direction = str(_attr(g, "direction", "?"))
+            source = str(_attr(g, "source", "?"))
+            directions[direction] = directions.get(direction, 0) + 1
+            sources[source] = sources.get(source, 0) + 1
+    out.update(
+        n_demos=len(samples),
+        samples_per_demo=samples,
+        n_samples=int(sum(samples)),
+        n_transitions=int(sum(max(n - 1, 0) for n in samples)),
+        directions=directions,
+        sources=sources,
+    )
+    return out
+
+
+def _describe_memory(f: h5py.File) -> dict:
+    g = f.get("memory")
+    if not isinstance(g, h5py.Group):
+        return {"memory": None}
+    inputs = _shape(g, "inputs") or (0, 0)
+    outputs = _shape(g, "outputs") or (0, 0)
+    n_max = _attr(g, "n_max")
+    return {
+        "n_samples": inputs[0],
+        "n_inputs": inputs[1] if len(inputs) > 1 else 0,
+        "n_outputs": outputs[1] if len(outputs) > 1 else 0,
+        "k": _attr(g, "k"),
+        "n_max": None if n_max is None or n_max < 0 else n_max,
+        "gamma": _attr(g, "gamma"),
+        "weights": _attr(g, "weights"),
+        "periodic": _attr(g, "periodic"),
+        "adjust": _attr(g, "adjust"),
+        "guard": _attr(g, "guard"),
+        "replace": _attr(g, "replace"),
+        "input_names": _attr(g, "input_names", []),
+        "output_names": _attr(g, "output_names", []),
+    }
+
+
+def _describe_run(f: h5py.File) -> dict:
+    meta_text = _attr(f, "meta", "{}")
+    try:
+        meta = json.loads(meta_text)
+    except (TypeError, json.JSONDecodeError):
+        meta = {"unreadable": str(meta_text)}
+    root = f.get("episodes")
+    steps, interrupted, memory = [], [], None
+    if isinstance(root, h5py.Group):
+        for name in _sorted_children(root, "ep_"):
+            g = root[name]
+            shape = _shape(g, "t")
+            steps.append(shape[0] if shape else 0)
+            interrupted.append(bool(_attr(g, "interrupted", False)))
+            ms = g.get("memory_size")
+            if isinstance(ms, h5py.Dataset) and ms.shape and ms.shape[0] > 0:
+                memory = int(ms[-1])
+    return {
+        "Ts": _attr(f, "Ts"),
+        "state_names": _attr(f, "state_names", []),
+        "units": _attr(f, "units", []),
+        "periodic": _attr(f, "periodic", []),
+        "input_names": _attr(f, "input_names", []),
+        "input_units": _attr(f, "input_units", []),
+        "n_episodes": len(steps),
+        "steps_per_episode": steps,
+        "n_steps": int(sum(steps)),
+        "interrupted": bool(meta.get("interrupted", False)) or any(interrupted),
+        "interrupted_episodes": [i for i, x in enumerate(interrupted) if x],
+        "final_memory_size": memory,
+        "meta": meta,
+    }
+
+
+def describe(path: str | os.PathLike) -> dict:
+    """Describe any mbi file without loading its sample data.
+
+    Parameters
+    ----------
+    path : an mbi HDF5 file of any kind
+
+    Returns
+    -------
+    dict (JSON-serialisable)
+        Always: ``path``, ``kind``, ``version``, ``mbi_version``, ``created``, ``config``
+        (YAML text, "" when none), ``groups`` (top-level names), ``attrs`` (other root
+        attributes). Then by kind:
+
+        - demos: ``n_demos``, ``samples_per_demo``, ``n_samples``, ``n_transitions``,
+          ``Ts``, ``state_names``, ``units``, ``periodic``, ``directions`` (label -> count),
+          ``sources``;
+        - llr / reference / inverse: ``n_samples``, ``n_inputs``, ``n_outputs``, ``k``,
+          ``n_max`` (None = unbounded), ``gamma``, ``weights``, ``periodic``, ``adjust``,
+          ``guard``, ``replace``, ``input_names``, ``output_names``;
+        - run: ``n_episodes``, ``steps_per_episode``, ``n_steps``, ``interrupted``,
+          ``interrupted_episodes``, ``final_memory_size``, ``Ts``, ``state_names``,
+          ``units``, ``periodic``, ``input_names``, ``input_units``, ``meta``.
+
+    Raises
+    ------
+    DataFormatError
+        Missing file, not HDF5 or truncated, not an mbi file, an unknown kind or a newer
+        version than this mbi reads.
+    """
+    path = Path(path)
+    with open_mbi(path, tuple(FORMAT_VERSIONS)) as f:
+        fmt = _attr(f, "mbi_format")
+        kind, _, version = str(fmt).partition("/")
+        out: dict[str, Any] = {
+            "path": str(path),
+            "kind": kind,
+            "version": int(version),
+            "mbi_version": _attr(f, "mbi_version"),
+            "created": _attr(f, "created"),
+            "groups": sorted(f.keys()),
+        }
+        try:
+            if kind == "demos":
+                out.update(_describe_demos(f))
+            elif kind in _MEMORY_KINDS:
+                out.update(_describe_memory(f))
+            elif kind == "run":
+                out.update(_describe_run(f))
+        except (OSError, KeyError, TypeError, ValueError) as exc:
+            raise DataFormatError(f"{path}: cannot describe this '{kind}' file: {exc}") from None
+        shown = set(out) | _COMMON
+        out["attrs"] = {k: _plain(v) for k, v in f.attrs.items() if k not in shown}
+        out["config"] = str(_attr(f, "config", "") or "")
+    return out
+
+
+def _fmt_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list) and len(value) > 12:
+        head = ", ".join(_fmt_value(v) for v in value[:6])
+        return f"[{head}, ... ({len(value)} values)]"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
+    return str(value)
+
+
+def format_description(info: dict, show_config: bool = True) -> str:
+    """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config."""
+    lines = [f"{info['path']}: {info['kind']} file, format version {info['version']}"]
+    skip = {"path", "kind", "version", "config"}
+    width = max((len(k) for k in info if k not in skip), default=0)
+    for key, value in info.items():
+        if key in skip or (key == "attrs" and not value):
+            continue
+        lines.append(f"  {key:<{width}}  {_fmt_value(value)}")
+    if show_config:
+        config = info.get("config") or ""
+        if config.strip():
+            lines.append("  config:")
+            lines.extend("    " + line for line in config.rstrip().splitlines())
+        else:
+            lines.append("  config: (none stored)")
+    return "\n".join(lines)

@@ -1,0 +1,414 @@
+"""Run logs (kind ``run``): what ``mbi imitate`` did, episode by episode and step by step.
+
+Layout (HDF5)::
+
+    /                          root attributes of every mbi file (see mbi_cli.io.hdf5):
+                                 mbi_format = "run/1", mbi_version, created, config (YAML)
+                               and of a run file:
+                                 state_names, units (str, d), periodic (bool, d), Ts (s),
+                                 input_names, input_units (str, n_u), n_episodes (int),
+                                 meta (JSON text: reference/inverse file, seed, interrupted,
+                                 message, ...)
+    /episodes/ep_000/t           (T,) float64   time of each control step, s
+    /episodes/ep_000/state       (T+1, d) float64  measured states s_0 .. s_T
+    /episodes/ep_000/desired     (T, d) float64  desired next state R(s_t)
+    /episodes/ep_000/u           (T, n_u) float64  applied input (after clipping)
+    /episodes/ep_000/step_time   (T,) float64   compute time of each step, s
+    /episodes/ep_000/flags       (T,) uint8     bit set, see mbi_cli.imitation.log
+                                                (1 saturated, 2 guard, 4 bootstrap,
+                                                8 deadline miss, 16 not learned)
+    /episodes/ep_000/memory_size (T,) int64     inverse memory size after each step
+                               attributes: index (int), interrupted (bool), info (JSON text)
+    /episodes/ep_001/...
+
+Episodes of 1024 steps or more are stored chunked and gzip-compressed. Groups are named
+``ep_%03d`` by position and ordered by their number (``ep_1000`` follows ``ep_999``).
+
+Reading one episode into pandas (no mbi needed)::
+
+    import h5py
+    import numpy as np
+    import pandas as pd
+
+    with h5py.File("run.h5") as f:
+        names = list(f.attrs["state_names"])      # e.g. ["alpha", "alpha_dot"]
+        inputs = list(f.attrs["input_names"])     # e.g. ["u"]
+        ep = f["episodes/ep_000"]
+        cols = {"t": ep["t"][()]}
+        state = ep["state"][()]                   # (T+1, d): drop s_0 to align with t
+        desired = ep["desired"][()]
+        u = ep["u"][()]
+        for j, n in enumerate(names):
+            cols[n] = state[:-1, j]               # s_t, measured at step t
+            cols[n + "_next"] = state[1:, j]      # s_{t+1}, reached by the step's input
+            cols[n + "_desired"] = desired[:, j]  # R(s_t)
+        for j, n in enumerate(inputs):
+            cols[n] = u[:, j]
+        cols["step_time"] = ep["step_time"][()]
+        flags = ep["flags"][()]
+        cols["saturated"] = (flags & 1).astype(bool)
+        cols["bootstrap"] = (flags & 4).astype(bool)
+        cols["memory_size"] = ep["memory_size"][()]
+    df = pd.DataFrame(cols)
+
+In mbi: ``read_run(path).episodes[0]`` is an :class:`~mbi_cli.imitation.log.EpisodeLog`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import h5py
+import numpy as np
+
+from mbi_cli.errors import DataFormatError, InputError, MbiError
+from mbi_cli.imitation.log import EpisodeLog
+from mbi_cli.io.hdf5 import atomic_h5, open_mbi, read_attr, read_str_list, str_list
+
+if TYPE_CHECKING:
+    from mbi_cli.config import Config
+
+__all__ = ["RunLog", "episode_group_name", "read_run", "to_jsonable", "write_run"]
+
+#: Episodes with at least this many steps are written chunked and gzip-compressed.
+COMPRESS_FROM = 1024
+
+_GROUP_RE = re.compile(r"^ep_(\d+)$")
+
+#: (field, dtype) of the per-episode datasets, in file order.
+_FIELDS: tuple[tuple[str, type], ...] = (
+    ("t", np.float64),
+    ("state", np.float64),
+    ("desired", np.float64),
+    ("u", np.float64),
+    ("step_time", np.float64),
+    ("flags", np.uint8),
+    ("memory_size", np.int64),
+)
+
+
+def episode_group_name(i: int) -> str:
+    """Name of the group of the ``i``-th episode (``ep_000``, ..., ``ep_1000``)."""
+    return f"ep_{i:03d}"
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars/arrays, tuples and Paths turned into JSON types."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        value = float(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise InputError(f"cannot store a value of type {type(value).__name__} as JSON: {value!r}")
+
+
+def _json_text(value: dict, what: str) -> str:
+    try:
+        return json.dumps(to_jsonable(value), sort_keys=True)
+    except InputError as exc:
+        raise InputError(f"{what}: {exc}") from None
+
+
+def _check_episode(
+    where: str, arrays: dict[str, np.ndarray], d: int, n_u: int, err: type[MbiError]
+) -> None:
+    """Check the shapes and finiteness of one episode's arrays (``err`` on failure)."""
+    t = arrays["t"]
+    if t.ndim != 1:
+        raise err(f"{where}: 't' has shape {t.shape}, expected (T,)")
+    T = t.shape[0]
+    want = {
+        "state": (T + 1, d),
+        "desired": (T, d),
+        "u": (T, n_u),
+        "step_time": (T,),
+        "flags": (T,),
+        "memory_size": (T,),
+    }
+    for name, shape in want.items():
+        got = arrays[name].shape
+        if got != shape:
+            raise err(f"{where}: '{name}' has shape {got}, expected {shape} (T = {T} steps)")
+    for name in ("t", "state", "desired", "u", "step_time"):
+        bad = ~np.isfinite(arrays[name])
+        if bad.any():
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise err(f"{where}: '{name}' contains NaN or inf (first at {first}); expected finite")
+
+
+def _episode_arrays(ep: EpisodeLog) -> dict[str, np.ndarray]:
+    return {name: np.asarray(getattr(ep, name)) for name, _ in _FIELDS}
+
+
+@dataclass(frozen=True, eq=False)
+class RunLog:
+    """The log of one ``mbi imitate`` run.
+
+    Attributes
+    ----------
+    episodes : list of EpisodeLog
+        In the order they ran (the list may grow while a run is recorded).
+    Ts : float
+        Sampling period, s.
+    state_names, units : tuple of str, length d
+    periodic : ndarray of bool, shape (d,)
+    input_names : tuple of str, length n_u
+    config_yaml : str
+        YAML of the config the run used.
+    meta : dict
+        JSON-serialisable facts about the run, e.g. ``reference`` (file), ``inverse`` (file
+        it started from or None), ``inverse_out``, ``seed``, ``interrupted`` (bool),
+        ``message``.
+    input_units : tuple of str, length n_u (default: empty strings)
+    source : str
+        File the log was read from ("<memory>" when built in memory).
+    """
+
+    episodes: list[EpisodeLog]
+    Ts: float
+    state_names: tuple[str, ...]
+    units: tuple[str, ...]
+    periodic: np.ndarray
+    input_names: tuple[str, ...]
+    config_yaml: str = ""
+    meta: dict = field(default_factory=dict)
+    input_units: tuple[str, ...] = ()
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        Ts = float(self.Ts)
+        if not (math.isfinite(Ts) and Ts > 0):
+            raise InputError(f"RunLog.Ts: expected a number > 0 (s), got {self.Ts!r}")
+        names = tuple(str(s) for s in self.state_names)
+        units = tuple(str(s) for s in self.units)
+        periodic = np.array(self.periodic, dtype=bool).reshape(-1)
+        inputs = tuple(str(s) for s in self.input_names)
+        input_units = tuple(str(s) for s in self.input_units) or ("",) * len(inputs)
+        d = len(names)
+        if d == 0 or len(units) != d or periodic.shape != (d,):
+            raise InputError(
+                f"RunLog: state_names ({d}), units ({len(units)}) and periodic "
+                f"({periodic.size}) must have the same, non-zero length"
+            )
+        if not inputs or len(input_units) != len(inputs):
+            raise InputError(
+                f"RunLog: input_names ({len(inputs)}) and input_units ({len(input_units)}) "
+                "must have the same, non-zero length"
+            )
+        if not isinstance(self.meta, dict):
+            raise InputError(f"RunLog.meta: expected a dict, got {type(self.meta).__name__}")
+        periodic.setflags(write=False)
+        object.__setattr__(self, "Ts", Ts)
+        object.__setattr__(self, "state_names", names)
+        object.__setattr__(self, "units", units)
+        object.__setattr__(self, "periodic", periodic)
+        object.__setattr__(self, "input_names", inputs)
+        object.__setattr__(self, "input_units", input_units)
+        object.__setattr__(self, "episodes", list(self.episodes))
+
+    @classmethod
+    def from_config(
+        cls,
+        config: Config,
+        episodes: Sequence[EpisodeLog] = (),
+        meta: dict | None = None,
+    ) -> RunLog:
+        """A log with the state/input layout and ``Ts`` of ``config.system`` and its YAML."""
+        s = config.system
+        return cls(
+            episodes=list(episodes),
+            Ts=s.Ts,
+            state_names=s.state_names,
+            units=s.units,
+            periodic=s.periodic_mask,
+            input_names=s.input_names,
+            input_units=s.input_units,
+            config_yaml=config.to_yaml(),
+            meta=dict(meta or {}),
+        )
+
+    @property
+    def n_state(self) -> int:
+        """State dimension d."""
+        return len(self.state_names)
+
+    @property
+    def n_input(self) -> int:
+        """Input dimension n_u."""
+        return len(self.input_names)
+
+    @property
+    def n_steps(self) -> int:
+        """Total number of control steps over all episodes."""
+        return sum(ep.n_steps for ep in self.episodes)
+
+    @property
+    def interrupted(self) -> bool:
+        """True when the run or any of its episodes was cut short."""
+        return bool(self.meta.get("interrupted", False)) or any(
+            ep.interrupted for ep in self.episodes
+        )
+
+
+def write_run(path: str | os.PathLike, run: RunLog) -> None:
+    """Write a run log to ``path`` atomically (the old file survives any failure).
+
+    Parameters
+    ----------
+    path : target file; replaced only once the new file is complete
+    run : RunLog (zero episodes allowed: a run interrupted before its first episode)
+
+    Raises
+    ------
+    InputError
+        An episode's arrays do not agree in shape, hold NaN/inf, or ``meta``/``info`` is
+        not JSON-serialisable; the message names the episode and field; nothing is written.
+    DataFormatError
+        The target folder does not exist.
+    """
+    if not isinstance(run, RunLog):
+        raise InputError(f"run: expected a RunLog, got {type(run).__name__}")
+    meta_text = _json_text(run.meta, f"{path}: RunLog.meta")
+    d, n_u = run.n_state, run.n_input
+    with atomic_h5(path, "run", run.config_yaml) as f:
+        f.attrs["state_names"] = str_list(run.state_names)
+        f.attrs["units"] = str_list(run.units)
+        f.attrs["periodic"] = np.asarray(run.periodic, dtype=bool)
+        f.attrs["Ts"] = float(run.Ts)
+        f.attrs["input_names"] = str_list(run.input_names)
+        f.attrs["input_units"] = str_list(run.input_units)
+        f.attrs["n_episodes"] = len(run.episodes)
+        f.attrs["meta"] = meta_text
+        root = f.create_group("episodes")
+        for i, ep in enumerate(run.episodes):
+            name = episode_group_name(i)
+            if not isinstance(ep, EpisodeLog):
+                raise InputError(f"{path}: {name}: expected an EpisodeLog, got {type(ep).__name__}")
+            arrays = _episode_arrays(ep)
+            _check_episode(f"{path}: {name}", arrays, d, n_u, InputError)
+            info_text = _json_text(ep.info, f"{path}: {name}: EpisodeLog.info")
+            g = root.create_group(name)
+            comp = (
+                {"chunks": True, "compression": "gzip", "compression_opts": 4}
+                if ep.n_steps >= COMPRESS_FROM
+                else {}
+            )
+            for fname, dtype in _FIELDS:
+                g.create_dataset(fname, data=arrays[fname].astype(dtype, copy=False), **comp)
+            g.attrs["index"] = int(ep.index)
+            g.attrs["interrupted"] = bool(ep.interrupted)
+            g.attrs["info"] = info_text
+
+
+def _load_json(text: Any, where: str, attr: str) -> dict:
+    try:
+        value = json.loads(str(text))
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(f"{where}: attribute '{attr}' is not valid JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise DataFormatError(f"{where}: attribute '{attr}' is not a JSON object")
+    return value
+
+
+def read_run(path: str | os.PathLike) -> RunLog:
+    """Read and validate a run log written by :func:`write_run`.
+
+    Parameters
+    ----------
+    path : the file
+
+    Returns
+    -------
+    RunLog
+        Episodes in file order; ``source`` is ``str(path)``.
+
+    Raises
+    ------
+    DataFormatError
+        Missing or truncated file, another kind (the message names both), a newer version,
+        or inconsistent content (the message names the file, the episode and the field).
+    """
+    path = Path(path)
+    with open_mbi(path, ("run",)) as f:
+        config_yaml = str(read_attr(f, "config", path))
+        state_names = read_str_list(f, "state_names", path)
+        units = read_str_list(f, "units", path)
+        periodic = np.atleast_1d(np.asarray(read_attr(f, "periodic", path))).astype(bool)
+        input_names = read_str_list(f, "input_names", path)
+        input_units = read_str_list(f, "input_units", path) if "input_units" in f.attrs else []
+        try:
+            Ts = float(read_attr(f, "Ts", path))
+        except (TypeError, ValueError):
+            raise DataFormatError(f"{path}: root attribute 'Ts' is not a number") from None
+        meta = _load_json(read_attr(f, "meta", path), str(path), "meta")
+        d, n_u = len(state_names), len(input_names)
+        if "episodes" not in f or not isinstance(f["episodes"], h5py.Group):
+            raise DataFormatError(f"{path}: missing group '/episodes'")
+        root = f["episodes"]
+        names = []
+        for name in root:
+            m = _GROUP_RE.match(name)
+            if m is None or not isinstance(root[name], h5py.Group):
+                raise DataFormatError(
+                    f"{path}: unexpected entry '/episodes/{name}', expected groups ep_000, ..."
+                )
+            names.append((int(m.group(1)), name))
+        episodes = []
+        for _, name in sorted(names):
+            g = root[name]
+            where = f"{path}: episode {name}"
+            arrays = {}
+            for fname, dtype in _FIELDS:
+                if fname not in g or not isinstance(g[fname], h5py.Dataset):
+                    raise DataFormatError(f"{where}: missing dataset '{fname}'")
+                raw = np.asarray(g[fname][()])
+                if raw.dtype.kind not in "biuf":
+                    raise DataFormatError(
+                        f"{where}: dataset '{fname}' has type {raw.dtype}, expected numbers"
+                    )
+                arrays[fname] = raw.astype(dtype, copy=False)
+            _check_episode(where, arrays, d, n_u, DataFormatError)
+            info = _load_json(g.attrs.get("info", "{}"), where, "info")
+            episodes.append(
+                EpisodeLog(
+                    index=int(read_attr(g, "index", path)),
+                    interrupted=bool(read_attr(g, "interrupted", path)),
+                    info=info,
+                    **arrays,
+                )
+            )
+    try:
+        return RunLog(
+            episodes=episodes,
+            Ts=Ts,
+            state_names=tuple(state_names),
+            units=tuple(units),
+            periodic=periodic,
+            input_names=tuple(input_names),
+            input_units=tuple(input_units),
+            config_yaml=config_yaml,
+            meta=meta,
+            source=str(path),
+        )
+    except InputError as exc:
+        raise DataFormatError(f"{path}: {exc}") from None
