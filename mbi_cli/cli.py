@@ -255,10 +255,10 @@ def inspect(
     typer.echo(format_description(describe(file), show_config=config))
 
 
-def main() -> None:
-    """Entry point of the ``mbi`` console script."""
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``mbi`` console script (``argv``: arguments, default sys.argv)."""
     try:
-        app(standalone_mode=False)
+        app(args=argv, standalone_mode=False)
     except MbiError as exc:
         if _state["debug"]:
             raise
