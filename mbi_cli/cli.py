@@ -258,7 +258,9 @@ def inspect(
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``mbi`` console script (``argv``: arguments, default sys.argv)."""
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)  # click returns typer.Exit's code here
+        if isinstance(rc, int) and rc:
+            sys.exit(rc)
     except MbiError as exc:
         if _state["debug"]:
             raise

@@ -8,8 +8,11 @@ leaves a half-written file nor damages one that was there.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +34,44 @@ from mbi_cli.plants import make_plant
 from mbi_cli.teachers import record_demos
 
 PathLike = str | os.PathLike
+
+
+@contextlib.contextmanager
+def interrupts_as_keyboard_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (like SIGINT) raises KeyboardInterrupt, so that the control
+    loop stops cleanly and saves what it has (only in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[list[int]]:
+    """Hold SIGINT and SIGTERM while files are saved; the yielded list collects the signals
+    that arrived (only in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield []
+        return
+    pending: list[int] = []
+
+    def handler(signum, frame):
+        pending.append(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield pending
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _check_out(path: PathLike, what: str) -> Path:
@@ -130,10 +171,11 @@ def imitate_files(
     reference = load_reference(reference_path, config)
     inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
     plant = make_plant(config)
-    result = imitate(
-        plant, reference, inverse, config, episodes=episodes, seed=seed, on_step=on_step,
-        on_episode=on_episode,
-    )  # fmt: skip
+    with interrupts_as_keyboard_interrupt():
+        result = imitate(
+            plant, reference, inverse, config, episodes=episodes, seed=seed,
+            on_step=on_step, on_episode=on_episode,
+        )  # fmt: skip
     meta = {
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
@@ -144,8 +186,11 @@ def imitate_files(
     }
     run = RunLog.from_config(config, result.episodes, meta)
     yaml_text = config.to_yaml()
-    inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
-    write_run(run_out, run)
+    with deferred_interrupts() as pending:  # a second Ctrl-C must not cut the saving short
+        inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
+        write_run(run_out, run)
+        if pending:
+            result.interrupted = True
     return ImitationOutcome(result, run, inverse_out, run_out)
 
 

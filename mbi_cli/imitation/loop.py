@@ -32,7 +32,7 @@ import numpy as np
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError
 from mbi_cli.imitation.log import BOOTSTRAP, GUARD, SATURATED, EpisodeLog
-from mbi_cli.llr import LLR, control_step
+from mbi_cli.llr import LLR, control_step, warm_up
 from mbi_cli.plants.base import Plant
 
 #: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
@@ -234,26 +234,30 @@ def imitate(
             f"initial: expected shape ({episodes}, {plant.n_state}), got {initial.shape}"
         )
     rng = np.random.default_rng([seed, config.inverse.bootstrap.seed])
+    warm_up()  # no step should pay for JIT loading
     controller = _Controller(reference, inverse, config, rng)
     n_steps = episode_steps(config)
     result = ImitationResult(inverse=inverse)
     plant.reset(seed=seed)
-    for i in range(episodes):
-        log = run_episode(
-            plant, controller, index=i, n_steps=n_steps, initial_state=initial[i],
-            on_step=on_step,
-        )  # fmt: skip
-        result.episodes.append(log)
-        if on_episode is not None:
-            on_episode(log)
-        if log.interrupted:
-            result.interrupted = True
-            break
+    try:
+        for i in range(episodes):
+            log = run_episode(
+                plant, controller, index=i, n_steps=n_steps, initial_state=initial[i],
+                on_step=on_step,
+            )  # fmt: skip
+            result.episodes.append(log)
+            if on_episode is not None:
+                on_episode(log)
+            if log.interrupted:
+                result.interrupted = True
+                break
+    except KeyboardInterrupt:  # between two episodes
+        result.interrupted = True
     done = len(result.episodes)
     if result.interrupted:
-        result.message = (
-            f"interrupted during episode {done - 1}: kept {done} episode(s), the last one "
-            f"partial ({result.episodes[-1].n_steps} steps)"
+        last = result.episodes[-1] if done else None
+        result.message = f"interrupted: kept {done} episode(s)" + (
+            f", the last one partial ({last.n_steps} steps)" if last and last.interrupted else ""
         )
     else:
         result.message = f"completed {done} episode(s) of {n_steps} steps"

@@ -569,3 +569,19 @@ def control_step(
     ref_guard, inv_guard = info[5] == 1.0, info[4] == 1.0
     learned = inverse._after_learn(n) if learn else None
     return ds, desired, u, bool(ref_guard), bool(inv_guard), learned
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) every kernel, on a tiny throwaway model.
+
+    The first call of a numba kernel in a process costs milliseconds; a control loop calls
+    this before its first step so that no step pays it.
+    """
+    ref = LLR(2, 2, k=2, periodic=[True, False]).add(np.eye(2), np.eye(2))
+    inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False])
+    for i in range(4):
+        inv.learn(np.full(4, float(i)), [float(i)])
+    ref.predict(np.zeros((2, 2)))
+    inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
+    control_step(ref, inv, np.zeros(2), np.ones(2), np.zeros(1))
+    control_step(ref, inv, np.zeros(2), None, None)
