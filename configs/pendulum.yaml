@@ -46,6 +46,8 @@ reference:                          # reference model R: LLR over demonstrated (
   guard: false                      # extrapolation guard off: measured 0.79-0.82 success from
                                     # random states with it on vs 0.995-1.0 off (assumed)
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+  rcond: 1.0e-6                     # input directions dependent within this tolerance among the
+                                    # neighbours get slope 0 (numerics only)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 15                             # nearest neighbours (paper)
@@ -56,6 +58,8 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   adjust: true                      # sample adjustment of Section III-B (paper)
   guard: false                      # extrapolation guard, off as in reference (assumed)
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+  rcond: 1.0e-6                     # input directions dependent within this tolerance among the
+                                    # neighbours get slope 0 (numerics only)
   replace: relevance                # memory management: drop the least relevant (paper) | oldest
   bootstrap:                        # inputs while the memory is too small for LLR (assumed; the
                                     # paper starts from an empty memory and does not say)

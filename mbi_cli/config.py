@@ -334,6 +334,9 @@ class ReferenceConfig:
         neighbours' bounding box.
     ridge : float
         Relative ridge on the local slopes, in [0, 1).
+    rcond : float
+        Dependence tolerance of the local fit, in [0, 1): an input direction that is, within
+        it, a combination of the others among the neighbours gets slope 0.
     """
 
     k: int = _setting(10, _integer(1))
@@ -342,6 +345,7 @@ class ReferenceConfig:
     )
     guard: bool = _setting(False, _boolean)
     ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
+    rcond: float = _setting(1e-6, _number(0.0, 1.0, hi_open=True))
 
 
 @dataclass(frozen=True)
@@ -383,6 +387,9 @@ class InverseConfig:
         Extrapolation guard (see ``reference.guard``).
     ridge : float
         Relative ridge on the local slopes, in [0, 1).
+    rcond : float
+        Dependence tolerance of the local fit, in [0, 1): an input direction that is, within
+        it, a combination of the others among the neighbours gets slope 0.
     replace : {"relevance", "oldest"}
         Which sample leaves a full memory: the least relevant (the paper) or the oldest.
     bootstrap : BootstrapConfig
@@ -397,6 +404,7 @@ class InverseConfig:
     adjust: bool = _setting(True, _boolean)
     guard: bool = _setting(False, _boolean)
     ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
+    rcond: float = _setting(1e-6, _number(0.0, 1.0, hi_open=True))
     replace: str = _setting("relevance", _choice("relevance", "oldest"))
     bootstrap: BootstrapConfig = _section(BootstrapConfig)
 

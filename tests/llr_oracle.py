@@ -21,9 +21,10 @@ def wrap(v, periodic):
 
 class OracleLLR:
     def __init__(self, d_in, d_out, k, weights, periodic, n_max, gamma, adjust, guard,
-                 ridge=1e-12, replace="relevance"):  # fmt: skip
+                 ridge=1e-12, replace="relevance", rcond=1e-6):  # fmt: skip
         self.k, self.n_max, self.gamma = k, n_max, gamma
         self.adjust, self.guard, self.ridge, self.replace = adjust, guard, ridge, replace
+        self.rcond = rcond
         self.w = np.asarray(weights, dtype=float)
         self.periodic = np.asarray(periodic, dtype=bool)
         self.d_in, self.d_out = d_in, d_out
@@ -50,9 +51,24 @@ class OracleLLR:
         Y = np.array([s["y"] for s in nbrs])
         zbar, ybar = Z.mean(axis=0), Y.mean(axis=0)
         Zc, Yc = Z - zbar, Y - ybar
-        lam = self.ridge * np.trace(Zc.T @ Zc) / self.d_in
-        A = np.vstack([Zc, np.sqrt(lam) * np.eye(self.d_in)])
-        B, *_ = np.linalg.lstsq(A, np.vstack([Yc, np.zeros((self.d_in, self.d_out))]), rcond=None)
+        G = Zc.T @ Zc
+        lam = self.ridge * np.trace(G) / self.d_in
+        # input directions in order; one whose residual variance, given the kept earlier
+        # ones (the Schur complement: the squared Cholesky pivot), is below rcond times its
+        # own is dependent and gets slope 0
+        kept = []
+        for a in range(self.d_in):
+            g = G[kept, a]
+            Gk = G[np.ix_(kept, kept)] + lam * np.eye(len(kept))
+            pivot = G[a, a] + lam - (g @ np.linalg.solve(Gk, g) if kept else 0.0)
+            if pivot > 0 and pivot > self.rcond * (G[a, a] + lam):
+                kept.append(a)
+        B = np.zeros((self.d_in, self.d_out))
+        if kept and np.trace(G) > 0:
+            Zk = Zc[:, kept]
+            A = np.vstack([Zk, np.sqrt(lam) * np.eye(len(kept))])
+            rhs = np.vstack([Yc, np.zeros((len(kept), self.d_out))])
+            B[kept], *_ = np.linalg.lstsq(A, rhs, rcond=None)
         beta = np.vstack([ybar - zbar @ B, B])  # [intercept at the query; slopes]
         return beta, Z
 

@@ -149,6 +149,14 @@ def test_memory_smaller_than_k_and_duplicates():
     line = LLR(2, 1, k=6).add(np.stack([t, 2 * t], 1), (3 * t)[:, None])
     assert np.isfinite(line.predict([0.5, 1.0])).all()
     np.testing.assert_allclose(line.predict([0.5, 1.0]), [1.5], atol=1e-6)
+    # nearly collinear inputs (the pendulum's d_alpha ~ Ts * alpha_dot near rest): the
+    # direction off the line is dropped instead of fitted to rounding-level differences
+    wobble = 1e-9 * np.sin(37 * t)
+    near = np.stack([t, 2 * t + wobble], 1)
+    y = (3 * t + 1e-6 * np.cos(11 * t))[:, None]
+    off = [0.5, 1.3]  # 0.3 off the line
+    assert abs(LLR(2, 1, k=10).add(near, y).predict(off)[0] - 1.5) < 1e-3
+    assert abs(LLR(2, 1, k=10, rcond=0.0).add(near, y).predict(off)[0] - 1.5) > 0.1
     # fewer samples than unknowns: still finite
     few = LLR(4, 2, k=15).add(np.eye(4)[:3], np.ones((3, 2)))
     assert np.isfinite(few.predict(np.zeros(4))).all()
@@ -191,6 +199,7 @@ def test_extrapolation_guard_clamps_to_the_neighbours_box():
         ({"weights": [1.0]}, "weights"),
         ({"periodic": [True]}, "periodic"),
         ({"replace": "random"}, "replace"),
+        ({"rcond": 1.0}, "rcond"),
     ],
 )
 def test_bad_hyperparameters(kwargs, match):

@@ -120,3 +120,14 @@ def test_truncated_and_tampered_memory_files(tmp_path):
         f["memory"].attrs["gamma"] = 7.0
     with pytest.raises(DataFormatError, match="gamma"):
         LLR.load(path)
+
+
+def test_saved_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        _learned().save(tmp_path / "m.h5")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "m.h5").stat().st_mode & 0o777 == 0o644

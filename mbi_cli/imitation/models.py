@@ -52,6 +52,7 @@ def new_reference(config: Config) -> LLR:
         periodic=sys_.periodic_mask,
         guard=ref.guard,
         ridge=ref.ridge,
+        rcond=ref.rcond,
         input_names=sys_.state_names,
         output_names=[f"d_{n}" for n in sys_.state_names],
     )
@@ -107,6 +108,7 @@ def new_inverse(config: Config) -> LLR:
         adjust=inv.adjust,
         guard=inv.guard,
         ridge=inv.ridge,
+        rcond=inv.rcond,
         replace=inv.replace,
         input_names=names,
         output_names=sys_.input_names,

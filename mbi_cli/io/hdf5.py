@@ -58,6 +58,9 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
         raise DataFormatError(f"{path}: cannot write, folder {folder} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
     try:
         with h5py.File(tmp, "w") as f:
             f.attrs["mbi_format"] = f"{kind}/{FORMAT_VERSIONS[kind]}"

@@ -26,15 +26,23 @@ _BLOCK = 2048  # samples per distance block: the block's distances stay in L1/L2
 
 # Layout of the hyperparameter vector ``hp`` the public kernels take (fewer arguments make
 # each call from Python cheaper: the dispatcher types every argument).
-HP_K, HP_GAMMA, HP_ADJUST, HP_RIDGE, HP_GUARD, HP_EVICT_OLDEST, HP_NMAX = range(7)
+HP_K, HP_GAMMA, HP_ADJUST, HP_RIDGE, HP_GUARD, HP_EVICT_OLDEST, HP_NMAX, HP_RCOND = range(8)
 
 
 def pack_hyperparameters(
-    k: int, gamma: float, adjust: bool, ridge: float, guard: bool, evict_oldest: bool, n_max: int
+    k: int,
+    gamma: float,
+    adjust: bool,
+    ridge: float,
+    guard: bool,
+    evict_oldest: bool,
+    n_max: int,
+    rcond: float,
 ) -> np.ndarray:
-    """The ``hp`` vector (7,) float64 of the public kernels; ``n_max`` 0 means unbounded."""
+    """The ``hp`` vector (8,) float64 of the public kernels; ``n_max`` 0 means unbounded."""
     return np.array(
-        [k, gamma, float(adjust), ridge, float(guard), float(evict_oldest), n_max], dtype=float
+        [k, gamma, float(adjust), ridge, float(guard), float(evict_oldest), n_max, rcond],
+        dtype=float,
     )
 
 
@@ -173,15 +181,17 @@ def knn(X, ids, n, wp, q, k, nb_idx, nb_dist, buf) -> int:
 
 
 @njit(cache=True)
-def local_fit(X, Y, wp, q, nb_idx, kk, ridge, Zt, ybar, zbar, B) -> None:
+def local_fit(X, Y, wp, q, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B) -> None:
     """Fit the local affine model through the ``kk`` neighbours, centred on the query.
 
     Coordinates: ``z_i = w * wrapped(x_i - q)``, so the query sits at z = 0 and the
     prediction there is the intercept. The fit is done about the neighbours' mean
     (``zbar``, ``ybar``), which decouples the intercept and keeps the normal equations
     well conditioned; the slopes ``B`` solve ``(Zc^T Zc + lam I) B = Zc^T Yc`` by Cholesky
-    with ``lam = ridge * trace(Zc^T Zc) / d_in``. If the neighbours do not spread at all
-    (trace 0) or the factorisation still fails, the slopes are zero: the neighbours' mean.
+    with ``lam = ridge * trace(Zc^T Zc) / d_in``. An input direction whose Cholesky pivot is
+    below ``rcond`` times its diagonal (it is, within that tolerance, a linear combination of
+    the earlier inputs) is dropped from the fit: its slope is 0. If the neighbours do not
+    spread at all (trace 0), all slopes are zero: the prediction is the neighbours' mean.
 
     Parameters
     ----------
@@ -243,41 +253,43 @@ def local_fit(X, Y, wp, q, nb_idx, kk, ridge, Zt, ybar, zbar, B) -> None:
     if not trace > 0.0:
         return
     lam = ridge * trace / d
-    for _attempt in range(2):
-        ok = True
-        L = np.zeros((d, d))
-        for a in range(d):
-            for b in range(a + 1):
-                s_ = G[a, b] + (lam if a == b else 0.0)
+    # Cholesky of G + lam I; an input direction whose pivot falls below rcond times its
+    # diagonal is (nearly) a combination of the earlier ones: it gets slope 0 instead of a
+    # huge, noise-driven one (near-duplicate and collinear neighbours are normal here)
+    L = np.zeros((d, d))
+    keep = np.ones(d, dtype=np.bool_)
+    for a in range(d):
+        for b in range(a):
+            if keep[b]:
+                s_ = G[a, b]
                 for c in range(b):
                     s_ -= L[a, c] * L[b, c]
-                if a == b:
-                    if not s_ > 0.0:
-                        ok = False
-                        break
-                    L[a, a] = np.sqrt(s_)
-                else:
-                    L[a, b] = s_ / L[b, b]
-            if not ok:
-                break
-        if ok:
-            # forward then backward substitution, column by column of R
-            for o in range(m):
-                for a in range(d):
-                    s_ = R[a, o]
-                    for c in range(a):
-                        s_ -= L[a, c] * B[c, o]
-                    B[a, o] = s_ / L[a, a]
-                for a in range(d - 1, -1, -1):
-                    s_ = B[a, o]
-                    for c in range(a + 1, d):
-                        s_ -= L[c, a] * B[c, o]
-                    B[a, o] = s_ / L[a, a]
-            return
-        lam = lam * 1e6 + 1e-300  # a much stronger ridge before giving up on the slopes
-    for a in range(d):
-        for o in range(m):
-            B[a, o] = 0.0
+                L[a, b] = s_ / L[b, b]
+        diag = G[a, a] + lam
+        s_ = diag
+        for c in range(a):
+            s_ -= L[a, c] * L[a, c]
+        if s_ > 0.0 and s_ > rcond * diag:
+            L[a, a] = np.sqrt(s_)
+        else:
+            keep[a] = False
+            for c in range(a):
+                L[a, c] = 0.0
+    for o in range(m):  # forward then backward substitution
+        for a in range(d):
+            if keep[a]:
+                s_ = R[a, o]
+                for c in range(a):
+                    s_ -= L[a, c] * B[c, o]
+                B[a, o] = s_ / L[a, a]
+            else:
+                B[a, o] = 0.0
+        for a in range(d - 1, -1, -1):
+            if keep[a]:
+                s_ = B[a, o]
+                for c in range(a + 1, d):
+                    s_ -= L[c, a] * B[c, o]
+                B[a, o] = s_ / L[a, a]
 
 
 @njit(cache=True)
@@ -293,17 +305,17 @@ def _eval_at(zpoint, zbar, ybar, B, out) -> None:
 
 
 @njit(cache=True)
-def _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out) -> bool:
+def _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out) -> bool:
     """Algorithm 1 at one wrapped query; returns whether the guard moved the query."""
     kk_max = min(k, n)
     nb_idx = np.empty(kk_max, dtype=np.int64)
     nb_dist = np.empty(kk_max)
     kk = knn(X, ids, n, wp, q, kk_max, nb_idx, nb_dist, buf)
-    return _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, guard, out)
+    return _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, rcond, guard, out)
 
 
 @njit(cache=True)
-def _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, guard, out) -> bool:
+def _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, rcond, guard, out) -> bool:
     """Local fit through the given neighbours, evaluated at q (clamped if ``guard``)."""
     d = X.shape[0]
     m = Y.shape[1]
@@ -311,7 +323,7 @@ def _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, guard, out) -> bool:
     ybar = np.empty(m)
     zbar = np.empty(d)
     B = np.empty((d, m))
-    local_fit(X, Y, wp, q, nb_idx, kk, ridge, Zt, ybar, zbar, B)
+    local_fit(X, Y, wp, q, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B)
     zp = np.zeros(d)
     moved = False
     if guard:
@@ -353,8 +365,8 @@ def predict_one(X, Y, ids, n, wp, hp, x, buf, out) -> int:
         return -NON_FINITE
     q = x.copy()
     wrap_inputs(q, wp[1])
-    k, ridge, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_GUARD] != 0.0
-    return 1 if _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out) else 0
+    k, ridge, rcond, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_RCOND], hp[HP_GUARD] != 0.0
+    return 1 if _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out) else 0
 
 
 @njit(cache=True)
@@ -366,19 +378,19 @@ def predict_batch(X, Y, ids, n, wp, hp, Q, buf, out, guarded) -> int:
     """
     if not _all_finite(Q):
         return NON_FINITE
-    k, ridge, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_GUARD] != 0.0
+    k, ridge, rcond, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_RCOND], hp[HP_GUARD] != 0.0
     q = np.empty(X.shape[0])
     for r in range(Q.shape[0]):
         q[:] = Q[r]
         wrap_inputs(q, wp[1])
-        guarded[r] = _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, guard, buf, out[r])
+        guarded[r] = _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out[r])
     return OK
 
 
 @njit(cache=True)
 def _learn_with(
-    X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
-    new_id, info,
+    X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond,
+    evict_oldest, new_id, info,
 ):  # fmt: skip
     """Steps 1-8 of Algorithm 2 given the neighbours of the (wrapped) new input x."""
     d = X.shape[0]
@@ -389,7 +401,7 @@ def _learn_with(
         ybar = np.empty(m)
         zbar = np.empty(d)
         B = np.empty((d, m))
-        local_fit(X, Y, wp, x, nb_idx, kk, ridge, Zt, ybar, zbar, B)
+        local_fit(X, Y, wp, x, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B)
         for o in range(m):
             f = ybar[o]
             for j in range(d):
@@ -476,6 +488,7 @@ def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
     if not (_all_finite(x) and _all_finite(y)):
         return -1
     k, gamma, adjust, ridge = int(hp[HP_K]), hp[HP_GAMMA], hp[HP_ADJUST] != 0.0, hp[HP_RIDGE]
+    rcond = hp[HP_RCOND]
     evict_oldest, n_max = hp[HP_EVICT_OLDEST] != 0.0, int(hp[HP_NMAX])
     xw = x.copy()
     wrap_inputs(xw, wp[1])
@@ -484,8 +497,8 @@ def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
     nb_dist = np.empty(max(kk_max, 1))
     kk = knn(X, ids, n, wp, xw, kk_max, nb_idx, nb_dist, buf) if n > 0 else 0
     return _learn_with(
-        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
-        new_id, info,
+        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, rcond,
+        evict_oldest, new_id, info,
     )  # fmt: skip
 
 
@@ -511,6 +524,7 @@ def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out)
     if not (_all_finite(q) and _all_finite(x) and _all_finite(y)):
         return -1
     k, gamma, adjust, ridge = int(hp[HP_K]), hp[HP_GAMMA], hp[HP_ADJUST] != 0.0, hp[HP_RIDGE]
+    rcond = hp[HP_RCOND]
     guard, evict_oldest, n_max = hp[HP_GUARD] != 0.0, hp[HP_EVICT_OLDEST] != 0.0, int(hp[HP_NMAX])
     qw = q.copy()
     wrap_inputs(qw, wp[1])
@@ -521,11 +535,11 @@ def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out)
     nb_dist = np.empty(kk_max)
     distances2(X, n, wp, qw, xw, buf2[0], buf2[1])
     kk = select(buf2[0], ids, n, kk_max, nb_idx, nb_dist)
-    moved = _fit_and_eval(X, Y, wp, qw, nb_idx, kk, ridge, guard, out)
+    moved = _fit_and_eval(X, Y, wp, qw, nb_idx, kk, ridge, rcond, guard, out)
     kk = select(buf2[1], ids, n, kk_max, nb_idx, nb_dist)
     n = _learn_with(
-        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, evict_oldest,
-        new_id, info,
+        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, rcond,
+        evict_oldest, new_id, info,
     )  # fmt: skip
     info[4] = 1.0 if moved else 0.0
     return n
@@ -554,8 +568,8 @@ def control_step(
         return -1
     sw = s.copy()
     wrap_inputs(sw, wpr[1])
-    kr, ridger, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_GUARD] != 0.0
-    g_ref = _predict_wrapped(Xr, Yr, idsr, nr, wpr, sw, kr, ridger, guardr, bufr, ds_out)
+    kr, ridger, rcondr, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
+    g_ref = _predict_wrapped(Xr, Yr, idsr, nr, wpr, sw, kr, ridger, rcondr, guardr, bufr, ds_out)
     info[5] = 1.0 if g_ref else 0.0
     di = Xi.shape[0]
     q = np.empty(di)

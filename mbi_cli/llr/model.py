@@ -48,6 +48,8 @@ class LLR:
         Extrapolation guard for :meth:`predict` (see below).
     ridge : float
         Relative ridge on the local slopes (see below).
+    rcond : float in [0, 1)
+        Dependence tolerance of the local fit (see below).
     replace : {"relevance", "oldest"}
         Which sample :meth:`learn` removes beyond ``n_max``: the least relevant (the paper's
         memory management) or the oldest (first-in-first-out, a baseline for comparison).
@@ -66,9 +68,12 @@ class LLR:
     * **Small memories.** With fewer than k samples, the fit uses all there are; with one
       sample the prediction is its output. An empty memory raises NotFittedError.
     * **Singular local systems.** The slopes solve the centred normal equations with a ridge
-      ``ridge * trace(Zc^T Zc) / d_in`` (Cholesky); if the neighbours do not spread at all, or
-      the factorisation fails even with a 1e6 times stronger ridge, the slopes are zero and the
-      prediction is the neighbours' mean. Never NaN.
+      ``ridge * trace(Zc^T Zc) / d_in`` (Cholesky). An input direction whose Cholesky pivot
+      falls below ``rcond`` times its diagonal -- within that tolerance a linear combination of
+      the earlier inputs among the neighbours (near-duplicates, collinear inputs) -- is dropped
+      from the fit (slope 0) rather than given a huge slope fitted to rounding noise. If the
+      neighbours do not spread at all the slopes are zero and the prediction is the
+      neighbours' mean. Never NaN. Well-spread neighbours are fitted exactly.
     * **Extrapolation guard.** When on, the local model is evaluated at the query clamped,
       dimension by dimension, to the bounding box of its k neighbours (in query-centred,
       wrapped coordinates), so a prediction never extends the local plane beyond the inputs
@@ -92,6 +97,7 @@ class LLR:
         adjust: bool = True,
         guard: bool = False,
         ridge: float = 1e-12,
+        rcond: float = 1e-6,
         replace: str = "relevance",
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
@@ -107,6 +113,9 @@ class LLR:
             raise InputError(f"gamma: expected a number in (0, 1], got {gamma!r}")
         if not isinstance(ridge, int | float) or not (0.0 <= float(ridge) < 1.0):
             raise InputError(f"ridge: expected a number in [0, 1), got {ridge!r}")
+        if not isinstance(rcond, int | float) or not (0.0 <= float(rcond) < 1.0):
+            raise InputError(f"rcond: expected a number in [0, 1), got {rcond!r}")
+        self.rcond = float(rcond)
         if replace not in ("relevance", "oldest"):
             raise InputError(f"replace: expected 'relevance' or 'oldest', got {replace!r}")
         self.replace = replace
@@ -131,7 +140,7 @@ class LLR:
         self._wp = np.stack([self.weights, self._period])
         self._hp = kernels.pack_hyperparameters(
             self.k, self.gamma, self.adjust, self.ridge, self.guard, replace == "oldest",
-            0 if self.n_max is None else self.n_max,
+            0 if self.n_max is None else self.n_max, self.rcond,
         )  # fmt: skip
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
@@ -157,6 +166,7 @@ class LLR:
         self._eps = np.zeros(cap)
         self._ids = np.zeros(cap, dtype=np.int64)
         self._buf2 = np.empty((2, cap))  # distance scratch of the kernels
+        self._buf1 = self._buf2[0]  # kept as a view: making one per call costs time
 
     def _grow(self, need: int) -> None:
         cap = self._eps.shape[0]
@@ -261,7 +271,7 @@ class LLR:
         if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
             out = np.empty(self.n_outputs)
             status = kernels.predict_one(
-                self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf2[0],
+                self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf1,
                 out,
             )  # fmt: skip
             if status < 0:
@@ -275,7 +285,7 @@ class LLR:
         out = np.empty((Q.shape[0], self.n_outputs))
         guarded = np.empty(Q.shape[0], dtype=np.bool_)
         status = kernels.predict_batch(
-            self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf2[0], out,
+            self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf1, out,
             guarded,
         )  # fmt: skip
         if status != kernels.OK:
@@ -312,7 +322,7 @@ class LLR:
         xa, ya = self._check_sample(x, y)
         n = kernels.learn_one(
             self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
-            self._next_id, self._info, self._buf2[0],
+            self._next_id, self._info, self._buf1,
         )  # fmt: skip
         if n < 0:
             self._raise_non_finite(x=xa, y=ya)
@@ -349,8 +359,8 @@ class LLR:
         )  # fmt: skip
         if n < 0:
             self._raise_non_finite(q=qa, x=xa, y=ya)
-        guarded = self._info[4] == 1.0
-        return out, guarded, self._after_learn(n)
+        vals = self._info.tolist()
+        return out, vals[4] == 1.0, self._after_learn(n, vals)
 
     def _check_sample(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         xa = np.asarray(x, dtype=float)
@@ -370,14 +380,15 @@ class LLR:
                 raise InputError(f"{name}: contains NaN or inf")
         raise InputError("input contains NaN or inf")  # pragma: no cover - kernel agrees
 
-    def _after_learn(self, n: int) -> dict:
+    def _after_learn(self, n: int, info: list[float] | None = None) -> dict:
         self._n = n
         self._next_id += 1
-        ev = int(self._info[1])
+        info = self._info.tolist() if info is None else info  # one conversion, not four
+        ev = int(info[1])
         return {
-            "relevance": float(self._info[0]),
+            "relevance": info[0],
             "evicted_id": None if ev < 0 else ev,
-            "n_neighbours": int(self._info[3]),
+            "n_neighbours": int(info[3]),
         }
 
     def neighbours(self, x) -> np.ndarray:
@@ -388,7 +399,7 @@ class LLR:
         kernels.wrap_inputs(xa, self._period)
         kk = kernels.knn(
             self._X, self._ids, self._n, self._wp, xa, min(self.k, self._n), self._nb_idx,
-            self._nb_dist, self._buf2[0],
+            self._nb_dist, self._buf1,
         )  # fmt: skip
         return self._ids[self._nb_idx[:kk]].copy()
 
@@ -406,6 +417,7 @@ class LLR:
             "adjust": self.adjust,
             "guard": self.guard,
             "ridge": self.ridge,
+            "rcond": self.rcond,
             "replace": self.replace,
             "input_names": list(self.input_names),
             "output_names": list(self.output_names),
@@ -427,6 +439,7 @@ class LLR:
         g.attrs["adjust"] = self.adjust
         g.attrs["guard"] = self.guard
         g.attrs["ridge"] = self.ridge
+        g.attrs["rcond"] = self.rcond
         g.attrs["replace"] = self.replace
         g.attrs["next_id"] = self._next_id
         g.attrs["input_names"] = str_list(self.input_names)
@@ -453,6 +466,7 @@ class LLR:
                 adjust=bool(read_attr(g, "adjust", path)),
                 guard=bool(read_attr(g, "guard", path)),
                 ridge=float(read_attr(g, "ridge", path)),
+                rcond=float(read_attr(g, "rcond", path)),
                 replace=str(read_attr(g, "replace", path)),
                 input_names=read_str_list(g, "input_names", path),
                 output_names=read_str_list(g, "output_names", path),
@@ -560,15 +574,15 @@ def control_step(
     info = inverse._info
     n = kernels.control_step(
         reference._X, reference._Y, reference._ids, reference._n, reference._wp, reference._hp,
-        reference._buf2[0], inverse._X, inverse._Y, inverse._eps, inverse._ids, inverse._n,
+        reference._buf1, inverse._X, inverse._Y, inverse._eps, inverse._ids, inverse._n,
         inverse._wp, inverse._hp, inverse._buf2, sa, pa, ua, learn, inverse._next_id, info,
         ds, desired, u,
     )  # fmt: skip
     if n < 0:
         LLR._raise_non_finite(s=sa, prev_s=pa, prev_u=ua)
-    ref_guard, inv_guard = info[5] == 1.0, info[4] == 1.0
-    learned = inverse._after_learn(n) if learn else None
-    return ds, desired, u, bool(ref_guard), bool(inv_guard), learned
+    vals = info.tolist()
+    learned = inverse._after_learn(n, vals) if learn else None
+    return ds, desired, u, vals[5] == 1.0, vals[4] == 1.0, learned
 
 
 def warm_up() -> None:
