@@ -19,6 +19,7 @@ app = typer.Typer(
         "'Imitation Learning with Non-Parametric Regression')."
     ),
     no_args_is_help=True,
+    rich_markup_mode="markdown",
     add_completion=False,
 )
 console = Console()
