@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
-from mbi_cli.imitation.log import BOOTSTRAP
+from mbi_cli.imitation.log import BOOTSTRAP, NOT_LEARNED
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import LLR
 from mbi_cli.plants import make_plant
+from mbi_cli.plants.pendulum import Pendulum
 from mbi_cli.teachers import record_demos
 
 CONFIG = "configs/pendulum.yaml"
@@ -78,3 +79,35 @@ def test_keyboard_interrupt_keeps_what_was_done(setup):
     assert last.interrupted and 0 < last.n_steps < 40
     assert last.state.shape == (last.n_steps + 1, 2)
     assert len(inv) > 0 and "interrupted" in res.message
+
+
+class _FlakyLink(Pendulum):
+    """The simulated pendulum behind a link that loses every 7th state frame (as a serial
+    plant reports it) and reports a per-step number, as the arm's contact force."""
+
+    def step(self, u):
+        s, info = super().step(u)
+        self._k = getattr(self, "_k", 0) + 1
+        info["not_learned"] = self._k % 7 == 0
+        info["state_age_s"] = 0.001 * (self._k % 3)
+        return s, info
+
+
+def test_lost_frames_are_not_learned_from_and_extras_are_logged(setup, tmp_path):
+    cfg, ref = setup
+    plant = _FlakyLink(cfg.plant.params, Ts=cfg.system.Ts)
+    inv = new_inverse(cfg)
+    res = imitate(plant, ref, inv, cfg, episodes=2, seed=0)
+    eps = res.episodes
+    lost = sum(int(np.count_nonzero(e.flags & NOT_LEARNED)) for e in eps)
+    assert lost == sum(e.n_steps for e in eps) // 7
+    assert inv.n_inserted == sum(e.n_steps for e in eps) - lost  # one sample per transition
+    assert set(eps[0].extras) == {"state_age_s"}
+    np.testing.assert_allclose(eps[0].extras["state_age_s"][:3], [0.001, 0.002, 0.0])
+    from mbi_cli.io.runs import RunLog, read_run, write_run
+
+    write_run(tmp_path / "run.h5", RunLog.from_config(cfg, eps))
+    back = read_run(tmp_path / "run.h5")
+    np.testing.assert_array_equal(
+        back.episodes[1].extras["state_age_s"], eps[1].extras["state_age_s"]
+    )

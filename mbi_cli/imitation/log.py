@@ -11,7 +11,7 @@ SATURATED = 1  #: the input was clipped to the plant's limits
 GUARD = 2  #: the extrapolation guard of the reference or inverse model was active
 BOOTSTRAP = 4  #: the input came from the bootstrap rule, not from the inverse model
 DEADLINE_MISS = 8  #: the step's compute time exceeded the sample period
-NOT_LEARNED = 16  #: the transition into this step was not learned from (e.g. a lost frame)
+NOT_LEARNED = 16  #: this step's transition s_t -> s_t+1 was not learned from (e.g. a lost frame)
 
 FLAG_NAMES = {
     SATURATED: "saturated",
@@ -47,6 +47,11 @@ class EpisodeLog:
     interrupted : bool
         True when the episode was cut short (Ctrl-C, a plant failure); arrays hold the steps
         that completed.
+    info : dict
+        JSON-serialisable facts about the episode.
+    extras : dict of str -> (T,) float
+        Per-step numbers the plant reported, e.g. ``contact_force`` (N, arm simulator),
+        ``state_age_s`` (s, serial plants).
     """
 
     index: int
@@ -59,6 +64,7 @@ class EpisodeLog:
     memory_size: np.ndarray
     interrupted: bool = False
     info: dict = field(default_factory=dict)
+    extras: dict = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:

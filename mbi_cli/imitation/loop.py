@@ -31,9 +31,19 @@ import numpy as np
 
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError
-from mbi_cli.imitation.log import BOOTSTRAP, GUARD, SATURATED, EpisodeLog
+from mbi_cli.imitation.log import (
+    BOOTSTRAP,
+    DEADLINE_MISS,
+    GUARD,
+    NOT_LEARNED,
+    SATURATED,
+    EpisodeLog,
+)
 from mbi_cli.llr import LLR, control_step, warm_up
 from mbi_cli.plants.base import Plant
+
+#: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
+EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s")
 
 #: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
 StepCallback = Callable[[int, float, float, int], None]
@@ -147,6 +157,7 @@ def run_episode(
     step_time = np.empty(n_steps)
     flags = np.zeros(n_steps, dtype=np.uint8)
     mem = np.zeros(n_steps, dtype=np.int64)
+    extras: dict[str, np.ndarray] = {}
     s, _ = plant.reset(state=initial_state)
     state[0] = s
     prev_s = prev_u = None
@@ -157,19 +168,33 @@ def run_episode(
         for t in range(n_steps):
             t0 = pc()
             des, u, fl = controller.act(s, prev_s, prev_u)
-            step_time[t] = pc() - t0
+            step_time[t] = elapsed = pc() - t0
+            if elapsed > Ts:
+                fl |= DEADLINE_MISS
             s_next, info = plant.step(u)
             if info.get("saturated", False):
                 fl |= SATURATED
-            desired[t], u_log[t], flags[t] = des, u, fl
-            mem[t] = len(controller.inverse)
+            for key in EXTRA_KEYS:
+                if key in info:
+                    if key not in extras:
+                        extras[key] = np.full(n_steps, np.nan)
+                    extras[key][t] = float(info[key])
+            desired[t], u_log[t], mem[t] = des, u, len(controller.inverse)
             state[t + 1] = s_next
-            prev_s, prev_u, s = s, u, s_next
+            if info.get("not_learned", False):
+                # a lost or corrupt frame: the transition into s_next is not learned from
+                flags[t] = fl | NOT_LEARNED
+                prev_s, prev_u = None, None
+            else:
+                flags[t] = fl
+                prev_s, prev_u = s, u
+            s = s_next
             done = t + 1
             if on_step is not None:
                 err = _wrapped(s_next - des, controller.periodic)
                 on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
-        controller.learn_last(prev_s, s, prev_u)
+        if prev_s is not None:
+            controller.learn_last(prev_s, s, prev_u)
         if n_steps:
             mem[-1] = len(controller.inverse)
     except KeyboardInterrupt:
@@ -184,6 +209,7 @@ def run_episode(
         flags=flags[:done].copy(),
         memory_size=mem[:done].copy(),
         interrupted=interrupted,
+        extras={k: np.nan_to_num(v[:done], nan=0.0) for k, v in extras.items()},
     )
 
 

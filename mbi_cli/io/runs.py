@@ -19,6 +19,8 @@ Layout (HDF5)::
                                                 8 deadline miss, 16 not learned)
     /episodes/ep_000/memory_size (T,) int64     inverse memory size after each step
                                attributes: index (int), interrupted (bool), info (JSON text)
+    /episodes/ep_000/extras/<name> (T,) float64  optional per-step numbers the plant reported,
+                                                e.g. contact_force (N), state_age_s (s)
     /episodes/ep_001/...
 
 Episodes of 1024 steps or more are stored chunked and gzip-compressed. Groups are named
@@ -318,6 +320,16 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
             g.attrs["index"] = int(ep.index)
             g.attrs["interrupted"] = bool(ep.interrupted)
             g.attrs["info"] = info_text
+            if ep.extras:
+                xg = g.create_group("extras")
+                for xname, values in ep.extras.items():
+                    values = np.asarray(values, dtype=np.float64)
+                    if values.shape != (ep.n_steps,):
+                        raise InputError(
+                            f"{path}: {name}: extras '{xname}' has shape {values.shape}, "
+                            f"expected ({ep.n_steps},)"
+                        )
+                    xg.create_dataset(str(xname), data=values, **comp)
 
 
 def _load_json(text: Any, where: str, attr: str) -> dict:
@@ -389,11 +401,22 @@ def read_run(path: str | os.PathLike) -> RunLog:
                 arrays[fname] = raw.astype(dtype, copy=False)
             _check_episode(where, arrays, d, n_u, DataFormatError)
             info = _load_json(g.attrs.get("info", "{}"), where, "info")
+            extras = {}
+            if "extras" in g:
+                for xname, ds in g["extras"].items():
+                    values = np.asarray(ds[()], dtype=np.float64)
+                    if values.shape != arrays["t"].shape:
+                        raise DataFormatError(
+                            f"{where}: extras '{xname}' has shape {values.shape}, "
+                            f"expected {arrays['t'].shape}"
+                        )
+                    extras[xname] = values
             episodes.append(
                 EpisodeLog(
                     index=int(read_attr(g, "index", path)),
                     interrupted=bool(read_attr(g, "interrupted", path)),
                     info=info,
+                    extras=extras,
                     **arrays,
                 )
             )
