@@ -39,6 +39,7 @@ from mbi_cli.imitation.log import (
     SATURATED,
     EpisodeLog,
 )
+from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, control_step, warm_up
 from mbi_cli.plants.base import Plant
 
@@ -134,6 +135,25 @@ class _Controller:
         x = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
         self.inverse.learn(x, prev_u)
 
+    def start_episode(self) -> None:
+        """Nothing to reset: the models carry over between episodes."""
+
+
+class _TrackerAdapter:
+    """Runs a :class:`TrackingController` in the imitation loop's place (learns nothing)."""
+
+    def __init__(self, tracker: TrackingController, inverse: LLR, periodic: np.ndarray):
+        self.tracker, self.inverse, self.periodic = tracker, inverse, periodic
+
+    def act(self, s, prev_s, prev_u):
+        return self.tracker.act(s)
+
+    def learn_last(self, prev_s, s, prev_u) -> None:
+        pass
+
+    def start_episode(self) -> None:
+        self.tracker.reset()
+
 
 def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
     return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)
@@ -141,7 +161,7 @@ def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
 
 def run_episode(
     plant: Plant,
-    controller: _Controller,
+    controller: _Controller | _TrackerAdapter,
     *,
     index: int,
     n_steps: int,
@@ -158,6 +178,7 @@ def run_episode(
     flags = np.zeros(n_steps, dtype=np.uint8)
     mem = np.zeros(n_steps, dtype=np.int64)
     extras: dict[str, np.ndarray] = {}
+    controller.start_episode()
     s, _ = plant.reset(state=initial_state)
     state[0] = s
     prev_s = prev_u = None
@@ -224,6 +245,7 @@ def imitate(
     initial: Sequence[np.ndarray] | np.ndarray | None = None,
     on_step: StepCallback | None = None,
     on_episode: Callable[[EpisodeLog], None] | None = None,
+    tracker: TrackingController | None = None,
 ) -> ImitationResult:
     """Algorithm 3 over several episodes, the inverse memory carried over between them.
 
@@ -237,6 +259,8 @@ def imitate(
     seed : seed of initial states and bootstrap inputs (default ``run.seed``)
     initial : (episodes, n_state) true initial states; default from ``episode.initial``
     on_step, on_episode : progress callbacks
+    tracker : a time-indexed trajectory tracker to run instead of imitation (a baseline; the
+        inverse model is then neither used nor changed)
 
     Returns
     -------
@@ -261,7 +285,10 @@ def imitate(
         )
     rng = np.random.default_rng([seed, config.inverse.bootstrap.seed])
     warm_up()  # no step should pay for JIT loading
-    controller = _Controller(reference, inverse, config, rng)
+    if tracker is None:
+        controller = _Controller(reference, inverse, config, rng)
+    else:
+        controller = _TrackerAdapter(tracker, inverse, config.system.periodic_mask)
     n_steps = episode_steps(config)
     result = ImitationResult(inverse=inverse)
     plant.reset(seed=seed)
