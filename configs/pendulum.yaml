@@ -66,6 +66,7 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
     rule: random                    # uniform random inputs within [u_low, u_high]
     steps: null                     # number of bootstrap steps; null = inverse.k (k_P)
     seed: 0                         # seed of the random inputs
+    amplitude: 1.0                  # random inputs over the whole range [u_low, u_high]
 
 episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the

@@ -153,6 +153,18 @@ def imitate(
         None, "--episodes", "-n", min=1, help="Episodes (default run.episodes)."
     ),
     seed: int = SeedOpt,
+    controller: str = typer.Option(
+        "mbi",
+        "--controller",
+        help="mbi: imitation (Algorithm 3). tracking: the time-indexed PD tracker of the "
+        "config's 'tracking' gains along the demonstration (a baseline; needs --demos).",
+    ),
+    demos: Path = typer.Option(
+        None,
+        "--demos",
+        help="Demonstrations file (needed by --controller tracking; kept in "
+        "the run log for evaluation).",
+    ),
     overrides: list[str] = SetOpt,
 ) -> None:
     """Closed-loop imitation with online inverse learning (Algorithm 3).
@@ -167,7 +179,7 @@ def imitate(
     with progress:
         outcome = pipeline.imitate_files(
             cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
-            seed=seed, on_step=on_step,
+            seed=seed, on_step=on_step, controller=controller, demos_path=demos,
         )  # fmt: skip
     res = outcome.result
     console.print(
@@ -197,13 +209,15 @@ def evaluate(
     import json
 
     from mbi_cli import pipeline
-    from mbi_cli.evaluate.metrics import summary_table
+    from mbi_cli.evaluate.metrics import arm_table, summary_table
 
     result, paths = pipeline.evaluate(run, plots, demos)
     if json_out:
         typer.echo(json.dumps(result, indent=2))
     else:
         console.print(summary_table(result))
+        if "arm" in result:
+            console.print(arm_table(result["arm"]))
     for p in paths:
         (err_console if json_out else console).print(f"plot: {p}")
 
@@ -237,6 +251,10 @@ def run_cmd(
         f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_fmt_map(rep.loo_rmse)}"
     )
     console.print(summary_table(outcome.evaluation))
+    if "arm" in outcome.evaluation:
+        from mbi_cli.evaluate.metrics import arm_table
+
+        console.print(arm_table(outcome.evaluation["arm"]))
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")
     for p in outcome.plots:

@@ -8,7 +8,9 @@ the file (or the ``--set`` override) and the key path, e.g.::
     --set inverse.kk=3: unknown key inverse.kk (expected one of: k, n_max, ...)
 
 Sections: ``system`` (what is controlled: state and input layout, sampling period),
-``plant`` (the simulator, chosen by ``plant.type``), ``teacher`` (simulated demos),
+``plant`` (the simulator, chosen by ``plant.type``: ``pendulum`` or ``edro``, each with its
+own keys), ``teacher`` (simulated demos; ``teacher.path`` is the EdRo hand's path and is
+validated only for ``plant.type: edro``),
 ``reference`` (the reference model R), ``inverse`` (the online inverse model P^-1 and its
 bootstrap), ``episode`` (length and initial states of imitation episodes), ``run``
 (episode count and seed).
@@ -27,12 +29,18 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mbi_cli.errors import ConfigError
+from mbi_cli.errors import ConfigError, InputError
+from mbi_cli.plants.edro import EdroParams, JointLimits, Obstacle, check_obstacle
 from mbi_cli.plants.pendulum import PendulumParams
 
 __all__ = [
+    "PLANT_TYPES",
     "BootstrapConfig",
+    "CirclePathConfig",
     "Config",
+    "EdroPathConfig",
+    "EdroPlantConfig",
+    "EdroSensorConfig",
     "EpisodeConfig",
     "EpisodeInitialConfig",
     "InverseConfig",
@@ -43,6 +51,8 @@ __all__ = [
     "SystemConfig",
     "TeacherConfig",
     "TeacherInitialConfig",
+    "TrackingConfig",
+    "TiltedLoopConfig",
     "config_from_yaml_text",
     "load_config",
     "parse_override",
@@ -165,6 +175,66 @@ def _interval(value: Any) -> tuple[float, float]:
     return (float(value[0]), float(value[1]))
 
 
+def _vector(n: int, check: Checker, what: str) -> Checker:
+    """Exactly ``n`` items, each passed through ``check``."""
+
+    def check_vector(value: Any) -> tuple:
+        if not isinstance(value, list) or len(value) != n:
+            raise _Invalid(f"expected a list of {n} {what}, {_got(value)}")
+        out = []
+        for i, item in enumerate(value):
+            try:
+                out.append(check(item))
+            except _Invalid as exc:
+                raise _Invalid(f"item {i}: {exc}") from None
+        return tuple(out)
+
+    return check_vector
+
+
+_OBSTACLE_KEYS = ("center", "half_size", "appear_at_s")
+
+
+def _obstacles(value: Any) -> tuple[Obstacle, ...]:
+    """A list of boxes ``{center: [x, y, z], half_size: [hx, hy, hz], appear_at_s: t}``."""
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise _Invalid(
+            "expected a list of boxes {center: [x, y, z], half_size: [hx, hy, hz], "
+            f"appear_at_s: t}}, {_got(value)}"
+        )
+    center = _vector(3, _number(), "numbers (m)")
+    half = _vector(3, _number(0.0, lo_open=True), "numbers > 0 (m)")
+    when = _number(0.0)
+    out = []
+    for i, item in enumerate(value):
+        if not isinstance(item, dict):
+            raise _Invalid(f"item {i}: expected a mapping with keys {', '.join(_OBSTACLE_KEYS)}")
+        for key in item:
+            if key not in _OBSTACLE_KEYS:
+                raise _Invalid(
+                    f"item {i}: unknown key {key!r} (expected one of: {', '.join(_OBSTACLE_KEYS)})"
+                )
+        for key in ("center", "half_size"):
+            if key not in item:
+                raise _Invalid(f"item {i}: missing key {key!r}")
+        try:
+            c = center(item["center"])
+        except _Invalid as exc:
+            raise _Invalid(f"item {i}: center: {exc}") from None
+        try:
+            h = half(item["half_size"])
+        except _Invalid as exc:
+            raise _Invalid(f"item {i}: half_size: {exc}") from None
+        try:
+            t = when(item.get("appear_at_s", 0.0))
+        except _Invalid as exc:
+            raise _Invalid(f"item {i}: appear_at_s: {exc}") from None
+        out.append(Obstacle(center=c, half_size=h, appear_at_s=t))
+    return tuple(out)
+
+
 def _setting(default: Any, check: Checker) -> Any:
     """A leaf setting with its default and checker."""
     if isinstance(default, list | dict):
@@ -277,9 +347,89 @@ class PendulumPlantConfig:
     sensor: SensorConfig = _section(SensorConfig)
 
 
-# Plant sections by ``plant.type``; an ``edro`` entry joins here.
-PLANT_TYPES: dict[str, type] = {"pendulum": PendulumPlantConfig}
-PlantConfig = PendulumPlantConfig
+@dataclass(frozen=True)
+class EdroParamsConfig:
+    """Schema of ``plant.params`` for the EdRo arm (converted to :class:`EdroParams`).
+
+    All are assumptions (the paper gives none); see :class:`EdroParams` for the meaning.
+    """
+
+    shoulder_height: float = _setting(0.12, _number(0.0))
+    upper_arm_length: float = _setting(0.30, _number(0.0, lo_open=True))
+    upper_arm_mass: float = _setting(0.40, _number(0.0, lo_open=True))
+    upper_arm_radius: float = _setting(0.02, _number(0.0, lo_open=True))
+    forearm_length: float = _setting(0.25, _number(0.0, lo_open=True))
+    forearm_mass: float = _setting(0.25, _number(0.0, lo_open=True))
+    forearm_radius: float = _setting(0.015, _number(0.0, lo_open=True))
+    base_inertia: float = _setting(5e-3, _number(0.0, lo_open=True))
+    gear_ratio: float = _setting(100.0, _number(0.0, lo_open=True))
+    R: float = _setting(2.2, _number(0.0, lo_open=True))
+    K: float = _setting(0.0115, _number(0.0, lo_open=True))
+    rotor_inertia: float = _setting(1e-6, _number(0.0, lo_open=True))
+    friction: float = _setting(1e-3, _number(0.0))
+    g: float = _setting(9.81, _number(0.0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class EdroSensorConfig:
+    """The EdRo arm's encoders (velocities are always differenced measured angles).
+
+    Attributes
+    ----------
+    encoder_counts : int or None
+        Counts per joint revolution; None = no quantisation.
+    noise_std : tuple of 3 floats
+        Standard deviation of additive Gaussian noise on alpha, delta, phi, rad (0 = none).
+    """
+
+    encoder_counts: int | None = _setting(None, _optional(_integer(1), "no quantisation"))
+    noise_std: tuple[float, ...] = _setting((0.0, 0.0, 0.0), _list_of(_number(0.0), "numbers >= 0"))
+
+
+@dataclass(frozen=True)
+class JointLimitsConfig:
+    """Schema of ``plant.joint_limits`` (converted to :class:`JointLimits`), rad."""
+
+    alpha: tuple[float, float] = _setting((-2.5, 2.5), _interval)
+    delta: tuple[float, float] = _setting((-1.5, 1.5), _interval)
+    phi: tuple[float, float] = _setting((-2.5, 1.3), _interval)
+
+
+@dataclass(frozen=True)
+class EdroPlantConfig:
+    """The simulated EdRo arm (``plant.type: edro``; MuJoCo, see :mod:`mbi_cli.plants.edro`).
+
+    Attributes
+    ----------
+    type : "edro"
+    params : EdroParams
+        Geometry, masses, motors (assumptions).
+    substeps : int
+        RK4 steps per sampling period (10 at Ts = 0.05 s: 5 ms).
+    sensor : EdroSensorConfig
+    joint_limits : JointLimits
+        Joint ranges, rad; demonstrations must stay within them.
+    joint_stops : bool
+        Whether the simulated joints have mechanical stops at the limits.
+    obstacles : tuple of Obstacle
+        Boxes (center, half_size m; appear_at_s s into each episode); each must lie within
+        the arm's reach.
+    """
+
+    type: str = _setting("edro", _choice("edro"))
+    params: EdroParams = field(default_factory=EdroParams, metadata={"section": EdroParamsConfig})
+    substeps: int = _setting(10, _integer(1))
+    sensor: EdroSensorConfig = _section(EdroSensorConfig)
+    joint_limits: JointLimits = field(
+        default_factory=JointLimits, metadata={"section": JointLimitsConfig}
+    )
+    joint_stops: bool = _setting(True, _boolean)
+    obstacles: tuple[Obstacle, ...] = _setting((), _obstacles)
+
+
+# Plant sections by ``plant.type``.
+PLANT_TYPES: dict[str, type] = {"pendulum": PendulumPlantConfig, "edro": EdroPlantConfig}
+PlantConfig = PendulumPlantConfig | EdroPlantConfig
 
 
 @dataclass(frozen=True)
@@ -299,24 +449,96 @@ class TeacherInitialConfig:
 
 
 @dataclass(frozen=True)
+class TiltedLoopConfig:
+    """An ellipse in a tilted plane (``teacher.path.tilted_loop``).
+
+    Attributes
+    ----------
+    center : (float, float, float)
+        Centre, m (world frame: z up, the arm faces +x at alpha = 0).
+    radii : (float, float)
+        Semi-axes, m: sideways (along y) and forward (along x tilted up by tilt_deg).
+    tilt_deg : float
+        Tilt of the forward axis above the horizontal, degrees.
+    """
+
+    center: tuple[float, float, float] = _setting(
+        (0.28, 0.0, 0.30), _vector(3, _number(), "numbers (m)")
+    )
+    radii: tuple[float, float] = _setting(
+        (0.12, 0.10), _vector(2, _number(0.0, lo_open=True), "numbers > 0 (m)")
+    )
+    tilt_deg: float = _setting(30.0, _number(-90.0, 90.0))
+
+
+@dataclass(frozen=True)
+class CirclePathConfig:
+    """A horizontal circle (``teacher.path.circle``).
+
+    Attributes
+    ----------
+    center : (float, float, float)
+        Centre, m.
+    radius : float
+        Radius, m.
+    """
+
+    center: tuple[float, float, float] = _setting(
+        (0.30, 0.0, 0.25), _vector(3, _number(), "numbers (m)")
+    )
+    radius: float = _setting(0.08, _number(0.0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class EdroPathConfig:
+    """The EdRo teacher's hand path (``teacher.path``; used only for ``plant.type: edro``).
+
+    Attributes
+    ----------
+    kind : {"tilted_loop", "circle"}
+        Which of the two geometries below the hand follows.
+    loops : float
+        Times around the path in ``teacher.duration_s`` (a whole number closes the demo).
+    ramp_s : float
+        The hand's smooth speed-up from rest, s.
+    elbow : {"up", "down"}
+        Inverse-kinematics branch.
+    tilted_loop : TiltedLoopConfig
+    circle : CirclePathConfig
+    """
+
+    kind: str = _setting("tilted_loop", _choice("tilted_loop", "circle"))
+    loops: float = _setting(3.0, _number(0.0, lo_open=True))
+    ramp_s: float = _setting(0.5, _number(0.0))
+    elbow: str = _setting("up", _choice("up", "down"))
+    tilted_loop: TiltedLoopConfig = _section(TiltedLoopConfig)
+    circle: CirclePathConfig = _section(CirclePathConfig)
+
+
+@dataclass(frozen=True)
 class TeacherConfig:
     """The simulated demonstrator (stands in for the hand; records states only).
 
     Attributes
     ----------
     n_per_direction : int
-        Demos per direction (clockwise and counter-clockwise).
+        Pendulum: demos per direction (clockwise and counter-clockwise).
     duration_s : float
-        Length of each demo, s (floor(duration_s / Ts) transitions).
+        Length of each demo, s (floor(duration_s / Ts) transitions); for the EdRo arm the
+        length of its one demonstration (10 s in the paper).
     seed : int
         Seed of the start states and sensor noise.
     initial : TeacherInitialConfig
+        Pendulum: start states.
+    path : EdroPathConfig
+        EdRo arm: the hand's path.
     """
 
     n_per_direction: int = _setting(5, _integer(1))
     duration_s: float = _setting(2.0, _number(0.0, lo_open=True))
     seed: int = _setting(0, _integer(0))
     initial: TeacherInitialConfig = _section(TeacherInitialConfig)
+    path: EdroPathConfig = _section(EdroPathConfig)
 
 
 @dataclass(frozen=True)
@@ -360,11 +582,15 @@ class BootstrapConfig:
         Number of bootstrap steps; None = ``inverse.k``.
     seed : int
         Seed of the random inputs.
+    amplitude : float
+        Fraction of the input range the random inputs span, in (0, 1], centred on the middle
+        of [u_low, u_high] (1 = the whole range).
     """
 
     rule: str = _setting("random", _choice("random"))
     steps: int | None = _setting(None, _optional(_integer(1), "inverse.k"))
     seed: int = _setting(0, _integer(0))
+    amplitude: float = _setting(1.0, _number(0.0, 1.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -420,17 +646,29 @@ class EpisodeInitialConfig:
 
     Attributes
     ----------
-    kind : {"hanging", "uniform"}
-        Hanging-down rest, or uniform over the boxes below.
+    kind : {"hanging", "uniform", "demo_start", "state"}
+        Pendulum: hanging-down rest, or uniform over the boxes below. EdRo arm:
+        ``demo_start`` (at rest at the first demonstrated joint angles, i.e. the teacher
+        path's start) or ``state`` (the state below); both plus a uniform ``spread``.
     alpha : (float, float)
-        Range of alpha for ``uniform``, rad.
+        Pendulum: range of alpha for ``uniform``, rad.
     alpha_dot : (float, float)
-        Range of alpha_dot for ``uniform``, rad/s.
+        Pendulum: range of alpha_dot for ``uniform``, rad/s.
+    state : tuple of n_state floats or None
+        EdRo arm: the initial state for ``kind: state``.
+    spread : tuple of n_state floats or None
+        EdRo arm: half-widths of a uniform offset added to the initial state (None = none).
     """
 
-    kind: str = _setting("hanging", _choice("hanging", "uniform"))
+    kind: str = _setting("hanging", _choice("hanging", "uniform", "demo_start", "state"))
     alpha: tuple[float, float] = _setting((-_PI, _PI), _interval)
     alpha_dot: tuple[float, float] = _setting((-10.0, 10.0), _interval)
+    state: tuple[float, ...] | None = _setting(
+        None, _optional(_list_of(_number(), "numbers"), "none")
+    )
+    spread: tuple[float, ...] | None = _setting(
+        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no spread")
+    )
 
 
 @dataclass(frozen=True)
@@ -464,6 +702,27 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """Gains of the time-indexed PD trajectory tracker (``mbi imitate --controller
+    tracking``), the baseline imitation is compared with.
+
+    Attributes
+    ----------
+    kp : tuple of float or None
+        Proportional gain per joint (input j drives position j), V per state unit.
+    kd : tuple of float or None
+        Derivative gain per joint, V per state-velocity unit. None: no tracker configured.
+    """
+
+    kp: tuple[float, ...] | None = _setting(
+        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no tracker")
+    )
+    kd: tuple[float, ...] | None = _setting(
+        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no tracker")
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration. Build it with :func:`load_config`; ``Config()`` = defaults.
 
@@ -477,6 +736,7 @@ class Config:
     inverse: InverseConfig = _section(InverseConfig)
     episode: EpisodeConfig = _section(EpisodeConfig)
     run: RunConfig = _section(RunConfig)
+    tracking: TrackingConfig = _section(TrackingConfig)
     source: str = field(default="<defaults>", compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -593,6 +853,13 @@ def _build(cls: type, data: Any, path: tuple[str, ...], ctx: _Context) -> Any:
                 raise ctx.error(sub, str(exc)) from None
     if cls is PendulumParamsConfig:
         return PendulumParams(**values)
+    if cls is EdroParamsConfig:
+        return EdroParams(**values)
+    if cls is JointLimitsConfig:
+        try:
+            return JointLimits(**values)
+        except InputError as exc:
+            raise ctx.error(path, str(exc)) from None
     return cls(**values)
 
 
@@ -631,12 +898,21 @@ def _validate(cfg: Config, ctx: _Context) -> None:
             )
 
     plant = cfg.plant
-    if plant.type == "pendulum" and (n, m) != (2, 1):
-        raise ctx.error(
-            ("plant", "type"),
-            f"the pendulum has 2 states and 1 input, but system declares {n} and {m}",
-        )
-    need("plant.sensor.noise_std", plant.sensor.noise_std, n, "one per state")
+    init = cfg.episode.initial
+    if plant.type == "pendulum":
+        if (n, m) != (2, 1):
+            raise ctx.error(
+                ("plant", "type"),
+                f"the pendulum has 2 states and 1 input, but system declares {n} and {m}",
+            )
+        need("plant.sensor.noise_std", plant.sensor.noise_std, n, "one per state")
+        if init.kind not in ("hanging", "uniform"):
+            raise ctx.error(
+                ("episode", "initial", "kind"),
+                f"expected hanging or uniform for the pendulum, got {init.kind!r}",
+            )
+    elif plant.type == "edro":
+        _validate_edro(cfg, ctx, need)
 
     need("reference.weights", cfg.reference.weights, n, "one per state")
     need("inverse.weights", cfg.inverse.weights, 2 * n, "one per state, then one per state change")
@@ -655,6 +931,66 @@ def _validate(cfg: Config, ctx: _Context) -> None:
         raise ctx.error(
             ("episode", "duration_s"), f"expected at least 1 period ({ts:g} s), got {got:g}"
         )
+
+
+def _validate_edro(cfg: Config, ctx: _Context, need: Callable[..., None]) -> None:
+    """Checks of an ``edro`` config: layout, sensor, obstacles, teacher path, start."""
+    sys_, plant, init = cfg.system, cfg.plant, cfg.episode.initial
+    n, m = sys_.n_state, sys_.n_input
+    if (n, m) != (6, 3):
+        raise ctx.error(
+            ("plant", "type"),
+            f"the EdRo arm has 6 states [alpha, alpha_dot, delta, delta_dot, phi, phi_dot] and "
+            f"3 inputs, but system declares {n} and {m}",
+        )
+    if sys_.name != "edro":
+        raise ctx.error(("system", "name"), f"expected edro for plant.type edro, got {sys_.name!r}")
+    if any(sys_.periodic):
+        raise ctx.error(
+            ("system", "periodic"),
+            "the EdRo joint angles are not periodic (the joints have limits inside (-pi, pi)); "
+            "expected all false",
+        )
+    need("plant.sensor.noise_std", plant.sensor.noise_std, 3, "one per joint angle, rad")
+    for i, obstacle in enumerate(plant.obstacles):
+        try:
+            check_obstacle(obstacle, plant.params, f"item {i}")
+        except InputError as exc:
+            raise ctx.error(("plant", "obstacles"), str(exc)) from None
+    if init.kind not in ("demo_start", "state"):
+        raise ctx.error(
+            ("episode", "initial", "kind"),
+            f"expected demo_start or state for the EdRo arm, got {init.kind!r}",
+        )
+    if init.kind == "state":
+        if init.state is None:
+            raise ctx.error(("episode", "initial", "state"), "expected 6 numbers for kind: state")
+        need("episode.initial.state", init.state, 6, "one per state")
+    if init.spread is not None:
+        need("episode.initial.spread", init.spread, 6, "one per state")
+    path = cfg.teacher.path
+    if path.ramp_s >= 2 * cfg.teacher.duration_s:
+        raise ctx.error(
+            ("teacher", "path", "ramp_s"),
+            f"expected less than twice teacher.duration_s ({2 * cfg.teacher.duration_s:g} s), "
+            f"got {path.ramp_s:g}",
+        )
+    # The demonstration must be feasible: within reach and the joint limits, no jumps.
+    from mbi_cli.teachers.edro import edro_path_from_config, record_edro_demos
+
+    try:
+        record_edro_demos(
+            plant.params,
+            sys_.Ts,
+            edro_path_from_config(cfg),
+            duration=cfg.teacher.duration_s,
+            loops=path.loops,
+            ramp_s=path.ramp_s,
+            elbow=path.elbow,  # type: ignore[arg-type]
+            joint_limits=plant.joint_limits,
+        )
+    except InputError as exc:
+        raise ctx.error(("teacher", "path", path.kind), str(exc)) from None
 
 
 def _to_plain(obj: Any) -> Any:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mbi_cli.config import Config
-from mbi_cli.errors import DataFormatError
+from mbi_cli.errors import ConfigError, DataFormatError, InputError
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
     check_demos_fit_config,
@@ -160,27 +160,40 @@ def imitate_files(
     seed: int | None = None,
     on_step: StepCallback | None = None,
     on_episode: Callable | None = None,
+    controller: str = "mbi",
+    demos_path: PathLike | None = None,
 ) -> ImitationOutcome:
     """Algorithm 3 on the config's plant; save the inverse model and the run log.
 
     Starts from an empty inverse memory, or from ``inverse_path``. Both outputs are saved
-    also when the run is interrupted (Ctrl-C): the result says so.
+    also when the run is interrupted (Ctrl-C): the result says so. ``controller="tracking"``
+    runs the time-indexed PD tracker of ``config.tracking`` along the first demonstration of
+    ``demos_path`` instead (a baseline; the inverse model is saved unchanged).
     """
+    if controller not in ("mbi", "tracking"):
+        raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
     inverse_out = _check_out(inverse_out, "inverse model")
     run_out = _check_out(run_out, "run log")
     reference = load_reference(reference_path, config)
     inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
+    tracker = None
+    if controller == "tracking":
+        tracker = _tracker(config, demos_path)
+    elif demos_path is not None:
+        read_demos(demos_path)  # validated now rather than found broken at evaluation
     plant = make_plant(config)
     with interrupts_as_keyboard_interrupt():
         result = imitate(
             plant, reference, inverse, config, episodes=episodes, seed=seed,
-            on_step=on_step, on_episode=on_episode,
+            on_step=on_step, on_episode=on_episode, tracker=tracker,
         )  # fmt: skip
     meta = {
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
         "inverse_out": str(inverse_out),
         "seed": config.run.seed if seed is None else int(seed),
+        "controller": controller,
+        "demos": None if demos_path is None else str(demos_path),
         "interrupted": result.interrupted,
         "message": result.message,
     }
@@ -194,6 +207,25 @@ def imitate_files(
     return ImitationOutcome(result, run, inverse_out, run_out)
 
 
+def _tracker(config: Config, demos_path: PathLike | None):
+    from mbi_cli.imitation.tracking import TrackingController
+
+    if demos_path is None:
+        raise InputError("controller 'tracking' needs the demonstrations it follows: --demos FILE")
+    tr = config.tracking
+    if tr.kp is None or tr.kd is None:
+        raise ConfigError(
+            f"{config.source}: tracking.kp and tracking.kd: the tracker needs its gains, "
+            "one per joint"
+        )
+    ds = read_demos(demos_path)
+    check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
+    sys_ = config.system
+    return TrackingController(
+        ds.demos[0].state, sys_.state_names, tr.kp, tr.kd, sys_.u_low, sys_.u_high
+    )
+
+
 def evaluate(
     run_path: PathLike, plots: PathLike | None = None, demos_path: PathLike | None = None
 ) -> tuple[dict, list[Path]]:
@@ -202,14 +234,46 @@ def evaluate(
 
     run = read_run(run_path)
     result = evaluate_run(run)
+    if demos_path is None and run.meta.get("demos") and Path(run.meta["demos"]).exists():
+        demos_path = run.meta["demos"]
+    demos = read_demos(demos_path) if demos_path is not None else None
+    arm = _arm_metrics(run, demos)
+    if arm is not None:
+        result["arm"] = arm
+        result["summary"].update(
+            {k: arm["summary"][k] for k in ("ee_path_mean_m", "ee_path_p95_m", "period_ratio")}
+        )
     paths: list[Path] = []
     if plots is not None:
         from mbi_cli.evaluate.plots import plot_run
 
-        demos = read_demos(demos_path) if demos_path is not None else None
         Path(plots).mkdir(parents=True, exist_ok=True)
         paths = plot_run(run, plots, demos=demos)
+        if arm is not None:
+            from mbi_cli.evaluate.arm_plots import plot_arm
+
+            paths += plot_arm(run, plots, demos)
     return result, paths
+
+
+def _arm_metrics(run: RunLog, demos: DemoSet | None) -> dict | None:
+    """Arm metrics, with the demonstrated path from the demos file or, failing that, from
+    the reference model the run used (its inputs are the demonstrated states)."""
+    from mbi_cli.evaluate.arm import arm_metrics, run_config
+
+    cfg = run_config(run)
+    if cfg is None or cfg.plant.type != "edro":
+        return None
+    if demos is not None:
+        states = [d.state for d in demos.demos]
+    elif run.meta.get("reference") and Path(run.meta["reference"]).exists():
+        states = [LLR.load(run.meta["reference"], kinds=("reference",)).inputs]
+    else:
+        raise DataFormatError(
+            f"{run.source}: an arm run needs its demonstrations for the path metrics: give "
+            "--demos FILE (the reference file named in the run log is not there either)"
+        )
+    return arm_metrics(run, states)
 
 
 @dataclass

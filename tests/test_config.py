@@ -5,11 +5,20 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mbi_cli.config import Config, config_from_yaml_text, load_config, parse_override
 from mbi_cli.errors import ConfigError
-from mbi_cli.plants import Pendulum, PendulumParams, make_plant
+from mbi_cli.plants import (
+    EdroArm,
+    EdroParams,
+    JointLimits,
+    Obstacle,
+    Pendulum,
+    PendulumParams,
+    make_plant,
+)
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "pendulum.yaml"
 
@@ -90,7 +99,15 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
         ("inverse:\n  weights: [1.0, 0.0, 1.0, 0.1]\n", "inverse.weights: item 1"),
         ("system:\n  periodic: [true]\n", "system.periodic: expected 2 values"),
         ("plant:\n  sensor:\n    noise_std: [0.1]\n", "plant.sensor.noise_std: expected 2 values"),
-        ("plant:\n  type: edro\n", "plant.type: expected one of pendulum, got 'edro'"),
+        (
+            "plant:\n  type: cartpole\n",
+            "plant.type: expected one of pendulum, edro, got 'cartpole'",
+        ),
+        ("plant:\n  type: edro\n", "plant.type: the EdRo arm has 6 states"),
+        (
+            "episode:\n  initial:\n    kind: demo_start\n",
+            "episode.initial.kind: expected hanging or uniform for the pendulum",
+        ),
         ("plant:\n  params:\n    J: -1\n", "plant.params.J: expected a number > 0"),
         ("inverse:\n  n_max: 10\n", "inverse.n_max: expected n_max >= k = 15"),
         (
@@ -175,3 +192,128 @@ def test_make_plant_from_config():
     assert plant.substeps == 10 and plant.Ts == 0.03
     s, _ = plant.reset(seed=0)
     assert abs(s[1]) <= 10.0
+
+
+# -- the EdRo arm --------------------------------------------------------------------------
+
+EDRO = CONFIG.parent / "edro.yaml"
+EDRO_OBSTACLE = CONFIG.parent / "edro-obstacle.yaml"
+
+
+def test_edro_config_has_the_papers_values():
+    cfg = load_config(EDRO)
+    s = cfg.system
+    assert (s.name, s.Ts, s.n_state, s.n_input) == ("edro", 0.05, 6, 3)
+    assert s.u_low == (-12.0,) * 3 and s.u_high == (12.0,) * 3
+    assert s.periodic == (False,) * 6
+    assert cfg.plant.type == "edro" and cfg.plant.params == EdroParams()
+    assert cfg.plant.joint_limits == JointLimits() and cfg.plant.obstacles == ()
+    assert cfg.reference.k == 15
+    inv = cfg.inverse
+    assert (inv.k, inv.n_max, inv.gamma) == (40, 1000, 0.95)
+    assert len(cfg.reference.weights) == 6 and len(inv.weights) == 12
+    assert cfg.teacher.duration_s == 10.0 and cfg.teacher.path.kind == "tilted_loop"
+    assert cfg.teacher.path.loops == 3.0
+    assert cfg.episode.initial.kind == "demo_start"
+    again = config_from_yaml_text(cfg.to_yaml(), source="roundtrip")
+    assert again == cfg
+
+
+def test_edro_obstacle_config_round_trips():
+    cfg = load_config(EDRO_OBSTACLE)
+    (box,) = cfg.plant.obstacles
+    assert box == Obstacle((0.36, 0.0, 0.35), (0.04, 0.02, 0.04), 5.0)
+    assert config_from_yaml_text(cfg.to_yaml()) == cfg
+    # Everything else is configs/edro.yaml.
+    assert dataclasses.replace(cfg.plant, obstacles=()) == load_config(EDRO).plant
+    assert dataclasses.replace(cfg, plant=load_config(EDRO).plant) == load_config(EDRO)
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        (
+            "plant.obstacles=[{center: [2.0, 0.0, 0.3], half_size: [0.05, 0.05, 0.05]}]",
+            "plant.obstacles: item 0: the box at [2.0, 0.0, 0.3] (half sizes [0.05, 0.05, 0.05]) "
+            "is outside the arm's workspace",
+        ),
+        (
+            "plant.obstacles=[{center: [0.0, 0.0, 0.12], half_size: [0.05, 0.05, 0.05]}]",
+            "plant.obstacles: item 0: the box at [0.0, 0.0, 0.12] (half sizes [0.05, 0.05, 0.05])"
+            " encloses the shoulder",
+        ),
+        (
+            "plant.obstacles=[{centre: [0.3, 0.0, 0.3], half_size: [0.05, 0.05, 0.05]}]",
+            "plant.obstacles: item 0: unknown key 'centre'",
+        ),
+        (
+            "plant.obstacles=[{center: [0.3, 0.0], half_size: [0.05, 0.05, 0.05]}]",
+            "plant.obstacles: item 0: center: expected a list of 3 numbers",
+        ),
+        (
+            "plant.obstacles=[{center: [0.3, 0.0, 0.3], half_size: [0.05, 0.0, 0.05]}]",
+            "plant.obstacles: item 0: half_size: item 1: expected a number > 0",
+        ),
+        (
+            "plant.obstacles=[{center: [0.3, 0.0, 0.3], half_size: [0.1, 0.1, 0.1], "
+            "appear_at_s: -1}]",
+            "plant.obstacles: item 0: appear_at_s: expected a number >= 0",
+        ),
+        ("plant.sensor.noise_std=[0.0, 0.0]", "plant.sensor.noise_std: expected 3 values"),
+        ("plant.params.K=0", "plant.params.K: expected a number > 0"),
+        ("plant.joint_limits.phi=[1.0, -1.0]", "plant.joint_limits.phi: expected [low, high]"),
+        ("plant.joint_limits.phi=[1.0, 1.0]", "plant.joint_limits: JointLimits.phi"),
+        ("system.periodic=[true, false, false, false, false, false]", "system.periodic: the EdRo"),
+        ("system.name=pendulum", "system.name: expected edro for plant.type edro"),
+        ("reference.weights=[1, 1, 1]", "reference.weights: expected 6 values"),
+        ("inverse.weights=[1, 1, 1, 1, 1, 1]", "inverse.weights: expected 12 values"),
+        ("episode.initial.kind=hanging", "episode.initial.kind: expected demo_start or state"),
+        ("episode.initial.kind=state", "episode.initial.state: expected 6 numbers"),
+        ("episode.initial.spread=[0.1, 0.1]", "episode.initial.spread: expected 6 values"),
+        ("teacher.path.kind=bow", "teacher.path.kind: expected one of tilted_loop, circle"),
+        (
+            "teacher.path.tilted_loop.center=[0.6, 0.0, 0.3]",
+            "teacher.path.tilted_loop: teacher path 'tilted_loop': the point",
+        ),
+        (
+            "plant.joint_limits.alpha=[-0.2, 0.2]",
+            "teacher.path.tilted_loop: teacher path 'tilted_loop': sample 0 violates the joint "
+            "limit of alpha",
+        ),
+        ("teacher.path.circle.radius=-0.1", "teacher.path.circle.radius: expected a number > 0"),
+    ],
+)
+def test_invalid_edro_values_are_rejected(override, needle):
+    with pytest.raises(ConfigError) as exc:
+        load_config(EDRO, [override])
+    assert needle in str(exc.value), str(exc.value)
+
+
+def test_edro_path_out_of_reach_names_the_file(tmp_path):
+    text = EDRO.read_text(encoding="utf-8").replace("radius: 0.08", "radius: 0.5")
+    text = text.replace("kind: tilted_loop", "kind: circle")
+    path = _write(tmp_path, text, "edro.yaml")
+    with pytest.raises(ConfigError, match=rf"^{path}: teacher\.path\.circle: .* out of reach"):
+        load_config(path)
+
+
+def test_make_plant_builds_the_edro_arm_at_the_demo_start():
+    from mbi_cli.teachers import record_demos
+
+    cfg = load_config(EDRO)
+    plant = make_plant(cfg)
+    assert isinstance(plant, EdroArm) and plant.substeps == 10 and plant.Ts == 0.05
+    np.testing.assert_array_equal(plant.u_high, [12.0, 12.0, 12.0])
+    s, _ = plant.reset(seed=0)
+    demo = record_demos(cfg)[0]
+    np.testing.assert_allclose(s, demo.state[0], atol=1e-12)
+    assert np.all(s[1::2] == 0.0)
+    spread = load_config(EDRO, ["episode.initial.spread=[0.1, 0, 0.1, 0, 0.1, 0]"])
+    s1, _ = make_plant(spread).reset(seed=1)
+    assert 0 < np.abs(s1 - demo.state[0]).max() <= 0.1
+    state = load_config(
+        EDRO, ["episode.initial.kind=state", "episode.initial.state=[0.1, 0, 0.2, 0, 0.3, 0]"]
+    )
+    np.testing.assert_allclose(make_plant(state).reset()[0], [0.1, 0, 0.2, 0, 0.3, 0])
+    box = make_plant(load_config(EDRO_OBSTACLE))
+    assert len(box.obstacles) == 1 and box.reset()[1]["obstacles_active"] == (False,)

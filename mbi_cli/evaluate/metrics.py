@@ -380,9 +380,11 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     def unit(u: str) -> str:
         return f"\\[{escape(u)}]" if u else ""
 
+    upright_cols = s["success_rate"] is not None  # no success criterion: no such columns
     table.add_column("ep", justify="right")
-    table.add_column("up", justify="center")
-    table.add_column(f"t up\n{unit('s')}", justify="right")
+    if upright_cols:
+        table.add_column("up", justify="center")
+        table.add_column(f"t up\n{unit('s')}", justify="right")
     for name in names:
         table.add_column(f"RMSE\n{escape(name)}\n{unit(units.get(name, ''))}", justify="right")
     table.add_column(
@@ -394,9 +396,10 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     table.add_column("steps", justify="right")
     table.add_column("mem", justify="right")
 
-    def cells(r: dict) -> list[str]:
+    def cells(r: dict, up: str) -> list[str]:
+        first = [up, _num(r["time_to_upright_s"], ".2f")] if upright_cols else []
         return [
-            _num(r["time_to_upright_s"], ".2f"),
+            *first,
             *(_num(r["tracking_rmse"][n]) for n in names),
             _num(r["rms_input"], ".2f"),
             _pct(r["saturated_fraction"]),
@@ -419,11 +422,11 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
             table.add_row("...", *[""] * (len(table.columns) - 1))
             continue
         label = f"{r['index']}" + ("*" if r["interrupted"] else "")
-        table.add_row(label, _ok(r["success"]), *cells(r), end_section=last)
+        table.add_row(label, *cells(r, _ok(r["success"])), end_section=last)
 
     upright = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f}%"
     all_row = dict(s, time_to_upright_s=s["median_time_to_upright_s"])
-    table.add_row("all", upright, *cells(all_row), style="bold")
+    table.add_row("all", *cells(all_row, upright), style="bold")
 
     if s["success_rate"] is None:
         verdict = "no success criterion (no periodic state dimension)"
@@ -437,11 +440,57 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     if hidden:
         notes.append(f"... {hidden} episodes not shown (--json lists all)")
     notes += [
-        "t up: time to upright; in the 'all' row the median over successful episodes",
+        *(
+            ["t up: time to upright; in the 'all' row the median over successful episodes"]
+            if upright_cols
+            else []
+        ),
         f"sat/boot: share of saturated/bootstrap steps; mem: inverse memory size at the end; "
         f"deadline misses: {s['deadline_misses']}",
     ]
     if s["interrupted"]:
         notes.append("the run was interrupted; * marks an episode cut short")
     table.caption = "\n".join(notes)
+    return table
+
+
+def arm_table(arm: dict) -> Table:
+    """A ``rich`` table of :func:`mbi_cli.evaluate.arm.arm_metrics`: one row per episode."""
+    from rich import box
+    from rich.table import Table
+
+    rows = arm["episodes"]
+    contact = any("contact_peak_n" in r for r in rows)
+    table = Table(
+        title="End-effector path (after the first demonstration period)",
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        collapse_padding=True,
+        caption_justify="left",
+    )
+    cols = ["ep", "mean\n\\[mm]", "p95\n\\[mm]", "period\nratio", "max state\ndistance",
+            "extent\nratio"]  # fmt: skip
+    if contact:
+        cols += ["contact\npeak [N]", "contact\nmean [N]", "contact\n\\[s]", "travel\n\\[m]"]
+    for c in cols:
+        table.add_column(c, justify="right")
+
+    def mm(v):
+        return _num(None if v is None else 1000 * v, ".1f")
+
+    for r in rows:
+        cells = [str(r["index"]), mm(r["ee_path_mean_m"]), mm(r["ee_path_p95_m"]),
+                 _num(r["period_ratio"], ".2f"), _num(r["max_state_distance"], ".3f"),
+                 _num(r["ee_extent_ratio"], ".2f")]  # fmt: skip
+        if contact:
+            cells += [_num(r.get("contact_peak_n"), ".2f"), _num(r.get("contact_mean_n"), ".2f"),
+                      _num(r.get("contact_time_s"), ".2f"),
+                      _num(r.get("travel_after_contact_m"), ".3f")]  # fmt: skip
+        table.add_row(*cells)
+    s = arm["summary"]
+    table.caption = (
+        f"summary = episode {s.get('evaluated_episode')} (the last); demonstration period "
+        f"{_num(s.get('demo_period_s'), '.2f')} s; distances to the demonstrated path"
+    )
     return table

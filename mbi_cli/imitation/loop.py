@@ -40,7 +40,7 @@ from mbi_cli.imitation.log import (
     EpisodeLog,
 )
 from mbi_cli.imitation.tracking import TrackingController
-from mbi_cli.llr import LLR, control_step, warm_up
+from mbi_cli.llr import LLR, control_step, reference_step, warm_up
 from mbi_cli.plants.base import Plant
 
 #: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
@@ -78,13 +78,16 @@ def episode_steps(config: Config) -> int:
     return max(1, int(round(config.episode.duration_s / config.system.Ts)))
 
 
-def initial_states(config: Config, episodes: int, seed: int) -> np.ndarray:
-    """The true initial state of each episode, shape (episodes, n_state).
+def initial_states(config: Config, episodes: int, seed: int) -> np.ndarray | None:
+    """The true initial state of each episode, shape (episodes, n_state), or None.
 
     ``hanging``: rest hanging down (alpha = -pi, the other states 0). ``uniform``: alpha and
     alpha_dot uniform in the config's boxes (``episode.initial``), seeded by ``seed``.
+    Other kinds (the arm's ``demo_start``, ``state``): None, the plant's ``reset`` draws them.
     """
     init = config.episode.initial
+    if init.kind not in ("hanging", "uniform"):
+        return None
     n = config.system.n_state
     out = np.zeros((episodes, n))
     if init.kind == "hanging":
@@ -106,6 +109,9 @@ class _Controller:
         self.periodic = sys_.periodic_mask
         self.u_low = np.asarray(sys_.u_low, dtype=float)
         self.u_high = np.asarray(sys_.u_high, dtype=float)
+        mid, half = (self.u_high + self.u_low) / 2, (self.u_high - self.u_low) / 2
+        amp = config.inverse.bootstrap.amplitude
+        self.boot_low, self.boot_high = mid - amp * half, mid + amp * half
         self.boot_steps = config.inverse.bootstrap_steps
         self.rng = rng
         self.n = sys_.n_state
@@ -115,12 +121,11 @@ class _Controller:
         transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
         # bootstrap while the memory, after this step's learning, is smaller than k_P
         if len(self.inverse) + (prev_s is not None) < self.boot_steps:
-            ds, g_ref = self.reference.predict_with_info(s)
+            _, desired, g_ref = reference_step(self.reference, s)
             flags = BOOTSTRAP | (GUARD if g_ref else 0)
             if prev_s is not None:
                 self.learn_last(prev_s, s, prev_u)
-            u = self.rng.uniform(self.u_low, self.u_high)
-            desired = _wrapped(s + ds, self.periodic)
+            u = self.rng.uniform(self.boot_low, self.boot_high)
         else:
             _, desired, u, g_ref, g_inv, _ = control_step(
                 self.reference, self.inverse, s, prev_s, prev_u
@@ -278,11 +283,14 @@ def imitate(
         )
     if initial is None:
         initial = initial_states(config, episodes, seed)
-    initial = np.asarray(initial, dtype=float)
-    if initial.shape != (episodes, plant.n_state):
-        raise InputError(
-            f"initial: expected shape ({episodes}, {plant.n_state}), got {initial.shape}"
-        )
+    if initial is None:
+        initial = [None] * episodes  # the plant draws each initial state on reset
+    else:
+        initial = np.asarray(initial, dtype=float)
+        if initial.shape != (episodes, plant.n_state):
+            raise InputError(
+                f"initial: expected shape ({episodes}, {plant.n_state}), got {initial.shape}"
+            )
     rng = np.random.default_rng([seed, config.inverse.bootstrap.seed])
     warm_up()  # no step should pay for JIT loading
     if tracker is None:

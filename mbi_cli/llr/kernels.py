@@ -546,6 +546,56 @@ def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out)
 
 
 @njit(cache=True)
+def _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out) -> bool:
+    """The reference model's state change at ``s`` into ``ds_out``; returns guard activity.
+
+    With the guard on, besides the query clamp of :func:`predict_one`, the desired next
+    state ``s + ds`` is kept inside the bounding box of the neighbours' demonstrated next
+    states ``x_i + y_i`` (per dimension, wrapped for periodic ones): the reference never asks
+    for a state beyond what the demonstrations reached from nearby, so the motion stays within
+    their domain instead of drifting outward along extrapolated planes.
+    """
+    d = s.shape[0]
+    sw = s.copy()
+    wrap_inputs(sw, wpr[1])
+    kr, ridger, rcondr, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
+    kk_max = min(kr, nr)
+    nb_idx = np.empty(kk_max, dtype=np.int64)
+    nb_dist = np.empty(kk_max)
+    kk = knn(Xr, idsr, nr, wpr, sw, kk_max, nb_idx, nb_dist, bufr)
+    moved = _fit_and_eval(Xr, Yr, wpr, sw, nb_idx, kk, ridger, rcondr, guardr, ds_out)
+    if guardr:
+        for j in range(d):
+            lo = np.inf
+            hi = -np.inf
+            for i in range(kk):
+                sn = nb_idx[i]
+                rel = _wrap_value(Xr[j, sn] + Yr[sn, j] - sw[j], wpr[1, j])
+                lo = min(lo, rel)
+                hi = max(hi, rel)
+            if ds_out[j] < lo:
+                ds_out[j] = lo
+                moved = True
+            elif ds_out[j] > hi:
+                ds_out[j] = hi
+                moved = True
+    return moved
+
+
+@njit(cache=True)
+def reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out, des_out) -> int:
+    """The reference model's state change ``ds_out`` and desired next state ``des_out``
+    (``wrap(s + ds)``) at ``s`` (see :func:`_reference_desired`); returns -1 for a
+    non-finite ``s``, 1 when the guard was active, else 0."""
+    if not _all_finite(s):
+        return -1
+    moved = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
+    for j in range(s.shape[0]):
+        des_out[j] = _wrap_value(s[j] + ds_out[j], wpr[1, j])
+    return 1 if moved else 0
+
+
+@njit(cache=True)
 def control_step(
     Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, prev_s,
     prev_u, learn, new_id, info, ds_out, des_out, u_out,
@@ -566,10 +616,7 @@ def control_step(
     d = s.shape[0]
     if not (_all_finite(s) and _all_finite(prev_s) and _all_finite(prev_u)):
         return -1
-    sw = s.copy()
-    wrap_inputs(sw, wpr[1])
-    kr, ridger, rcondr, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
-    g_ref = _predict_wrapped(Xr, Yr, idsr, nr, wpr, sw, kr, ridger, rcondr, guardr, bufr, ds_out)
+    g_ref = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
     info[5] = 1.0 if g_ref else 0.0
     di = Xi.shape[0]
     q = np.empty(di)

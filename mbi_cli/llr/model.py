@@ -526,7 +526,8 @@ def control_step(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool, dict | None]:
     """The model work of one control step of Algorithm 3, in one compiled call.
 
-    ``ds = R(s)``; ``desired = wrap(s + ds)``; ``u = P^-1([s, ds])``; then, when ``prev_s``
+    ``ds = R(s)`` (see :func:`reference_step` for the reference guard); ``desired = wrap(s +
+    ds)``; ``u = P^-1([s, ds])``; then, when ``prev_s``
     is given, the inverse model learns ``([prev_s, wrap(s - prev_s)], prev_u)``. Identical to
     ``reference.predict_with_info(s)`` followed by ``inverse.query_and_learn(...)`` (or
     ``inverse.predict_with_info`` without a previous transition), only faster.
@@ -585,6 +586,31 @@ def control_step(
     return ds, desired, u, vals[5] == 1.0, vals[4] == 1.0, learned
 
 
+def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(ds, desired, guarded)`` of a reference model (state -> wrapped state change) at
+    the state ``s`` ``(d,)``, exactly as :func:`control_step` computes them.
+
+    With the reference's guard on, the query is clamped to the neighbours' box (as in
+    :meth:`LLR.predict`) and, in addition, the desired next state ``s + ds`` is kept inside
+    the bounding box of the neighbours' demonstrated next states ``x_i + y_i``: the motion
+    stays within the domain of the demonstrations.
+    """
+    d = reference.n_inputs
+    if len(reference) == 0:
+        raise NotFittedError("reference_step: the reference memory is empty")
+    sa = np.asarray(s, dtype=float)
+    if sa.shape != (d,) or reference.n_outputs != d:
+        raise InputError(f"s: expected shape ({d},) for a {d} -> {d} reference, got {sa.shape}")
+    ds, desired = np.empty(d), np.empty(d)
+    st = kernels.reference_desired(
+        reference._X, reference._Y, reference._ids, reference._n, reference._wp,
+        reference._hp, reference._buf1, sa, ds, desired,
+    )  # fmt: skip
+    if st < 0:
+        raise InputError("s: contains NaN or inf")
+    return ds, desired, st == 1
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) every kernel, on a tiny throwaway model.
 
@@ -599,3 +625,4 @@ def warm_up() -> None:
     inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
     control_step(ref, inv, np.zeros(2), np.ones(2), np.zeros(1))
     control_step(ref, inv, np.zeros(2), None, None)
+    reference_step(ref, np.zeros(2))

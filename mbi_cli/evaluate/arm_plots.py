@@ -1,0 +1,75 @@
+"""Plots of EdRo arm runs: joint trajectories (the paper's Fig. 10) and end-effector paths."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from mbi_cli.evaluate.arm import run_config
+from mbi_cli.io.demos import DemoSet
+from mbi_cli.io.runs import RunLog
+from mbi_cli.plants.edro import end_effector
+
+
+def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Path]:
+    """Write ``arm_joints.png`` (demonstration vs imitation, last episode) and
+    ``arm_paths.png`` (end-effector paths in 3-D); return their paths."""
+    out = Path(out_dir)
+    cfg = run_config(run)
+    params = cfg.plant.params
+    ep = run.episodes[-1]
+    Ts = run.Ts
+    paths = []
+
+    fig = Figure(figsize=(11, 7), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2, sharex="col", sharey="row")
+    names = run.state_names
+    for row, j in enumerate(range(0, 6, 2)):
+        if demos is not None and demos.demos:
+            d = demos.demos[0]
+            axes[row, 0].plot(d.t, d.state[:, j], color="0.3")
+        axes[row, 1].plot(np.arange(ep.n_steps + 1) * Ts, ep.state[:, j], color="tab:blue")
+        axes[row, 0].set_ylabel(f"{names[j]} [rad]")
+        for ax in axes[row]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_title("(a) demonstrated")
+    axes[0, 1].set_title(f"(b) imitated, episode {ep.index}")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
+    p = out / "arm_joints.png"
+    fig.savefig(p, dpi=110)
+    paths.append(p)
+
+    fig = Figure(figsize=(8, 7), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    if demos is not None:
+        for i, d in enumerate(demos.demos):
+            e = end_effector(d.state[:, 0::2], params)
+            ax.plot(*e.T, color="0.3", lw=2.5, label="demonstrated" if i == 0 else None)
+    first = run.episodes[0]
+    e = end_effector(first.state[:, 0::2], params)
+    ax.plot(*e.T, color="tab:orange", lw=0.8, alpha=0.7, label=f"episode {first.index}")
+    e = end_effector(ep.state[:, 0::2], params)
+    ax.plot(*e.T, color="tab:blue", lw=1.2, label=f"episode {ep.index}")
+    for ob in getattr(cfg.plant, "obstacles", ()) or ():
+        c, h = np.asarray(ob.center), np.asarray(ob.half_size)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        pts = c + corners * h
+        for a in range(8):
+            for b in range(a + 1, 8):
+                if np.sum(corners[a] != corners[b]) == 1:
+                    ax.plot(*pts[[a, b]].T, color="tab:red", lw=1)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("End-effector paths")
+    ax.legend(loc="upper left")
+    p = out / "arm_paths.png"
+    fig.savefig(p, dpi=110)
+    paths.append(p)
+    return paths
