@@ -103,7 +103,9 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # ~0.05 rad, weighed 5, a volt changes the velocity by
                                     # ~0.75 rad/s within one period, weighed 1)
   adjust: true                      # sample adjustment of Section III-B (paper)
-  guard: false                      # extrapolation guard on the inverse model (assumed off)
+  guard: true                       # no extrapolation of the inverse model either: the input
+                                    # stays within what was learned near the query (assumed;
+                                    # against an obstacle it halves the contact force)
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   replace: relevance                # memory management: drop the least relevant (paper) | oldest
@@ -126,3 +128,12 @@ episode:                            # one imitation episode (assumed)
 run:
   episodes: 10                      # episodes of Algorithm 3; the inverse memory carries over
   seed: 0                           # seed of the initial states and bootstrap inputs
+
+tracking:                           # the time-indexed PD tracker, the baseline of
+                                    # `mbi imitate --controller tracking` (assumed): tuned for
+                                    # free-space tracking of the tilted loop by a grid search
+                                    # (kp 20-160, kd 0.5-5): kp 40, kd 2 gave the smallest
+                                    # end-effector path error (12.8 mm mean, 21 mm p95); larger
+                                    # gains saturate and oscillate at Ts = 0.05 s
+  kp: [40.0, 40.0, 40.0]            # V/rad, per joint (base, shoulder, elbow)
+  kd: [2.0, 2.0, 2.0]               # V s/rad, per joint

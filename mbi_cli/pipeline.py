@@ -25,6 +25,7 @@ from mbi_cli.imitation.models import (
     check_reference,
     leave_one_demo_out,
     new_inverse,
+    new_reference,
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
@@ -119,6 +120,14 @@ def fit_reference(demos_path: PathLike, config: Config, out: PathLike) -> Refere
             f"{demos_path}: {n} transitions in all, fewer than reference.k = "
             f"{config.reference.k}; record longer or more demonstrations"
         )
+    if config.plant.type == "edro":  # a demonstration outside the joint limits is refused
+        from mbi_cli.plants.edro import check_joint_limits
+
+        for i, demo in enumerate(ds.demos):
+            try:
+                check_joint_limits(demo.state, config.plant.joint_limits, f"demo_{i:03d}")
+            except InputError as exc:
+                raise DataFormatError(f"{demos_path}: {exc}") from None
     model = _fit_reference_model(ds.demos, config)
     loo = leave_one_demo_out(ds.demos, config)
     model.save(out, kind="reference", config_yaml=config.to_yaml())
@@ -126,17 +135,24 @@ def fit_reference(demos_path: PathLike, config: Config, out: PathLike) -> Refere
 
 
 def load_reference(path: PathLike, config: Config) -> LLR:
-    """Load a reference model file and check it fits the config."""
+    """Load a reference model file, check it fits the config, and run its memory with the
+    config's settings (``reference.k``, ``weights``, ``guard``, ...)."""
     model = LLR.load(path, kinds=("reference",))
     check_reference(model, config, str(path))
-    return model
+    return new_reference(config).adopt_memory(model)
 
 
 def load_inverse(path: PathLike, config: Config) -> LLR:
-    """Load an inverse model file and check it fits the config."""
+    """Load an inverse model file, check it fits the config, and run its memory with the
+    config's settings (``inverse.k``, ``gamma``, ``guard``, ``n_max``, ...)."""
     model = LLR.load(path, kinds=("inverse",))
     check_inverse(model, config, str(path))
-    return model
+    if len(model) > config.inverse.n_max:
+        raise DataFormatError(
+            f"{path}: the inverse memory holds {len(model)} samples, more than the config's "
+            f"inverse.n_max = {config.inverse.n_max}"
+        )
+    return new_inverse(config).adopt_memory(model)
 
 
 @dataclass

@@ -302,3 +302,20 @@ def test_control_step_equals_the_separate_calls():
         if rng.uniform() < 0.1:
             prev_s = None
     np.testing.assert_allclose(a.outputs, b.outputs, atol=1e-9)
+
+
+def test_adopt_memory_runs_saved_samples_with_new_settings():
+    rng = np.random.default_rng(4)
+    old = LLR(2, 1, k=4, n_max=50, guard=False)
+    for _ in range(80):
+        x = rng.uniform(-1, 1, 2)
+        old.learn(x, [x[0] - x[1] ** 2])
+    new = LLR(2, 1, k=8, n_max=60, guard=True, gamma=0.5).adopt_memory(old)
+    for name in ("inputs", "outputs", "relevance", "ids"):
+        np.testing.assert_array_equal(getattr(new, name), getattr(old, name))
+    assert new.k == 8 and new.guard and new.n_inserted == old.n_inserted
+    assert new.predict_with_info([3.0, 0.0])[1]  # the new guard acts
+    with pytest.raises(InputError, match="exceed n_max"):
+        LLR(2, 1, k=4, n_max=10).adopt_memory(old)
+    with pytest.raises(InputError, match="maps 2 -> 1"):
+        LLR(3, 1, k=4).adopt_memory(old)

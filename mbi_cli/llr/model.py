@@ -391,6 +391,28 @@ class LLR:
             "n_neighbours": int(info[3]),
         }
 
+    def adopt_memory(self, other: LLR) -> LLR:
+        """Take over the samples of ``other`` (inputs, outputs, relevances, ids) exactly, keeping
+        this model's hyperparameters: a saved memory run with new settings (k, gamma, guard...).
+
+        Raises InputError when the dimensions differ or the memory exceeds this ``n_max``.
+        """
+        if (other.n_inputs, other.n_outputs) != (self.n_inputs, self.n_outputs):
+            raise InputError(
+                f"adopt_memory: the memory maps {other.n_inputs} -> {other.n_outputs}, this "
+                f"model {self.n_inputs} -> {self.n_outputs}"
+            )
+        n = len(other)
+        if self.n_max is not None and n > self.n_max:
+            raise InputError(f"adopt_memory: {n} samples exceed n_max = {self.n_max}")
+        self._grow(n + 1)
+        self._X[:, :n] = other._X[:, :n]
+        self._Y[:n] = other._Y[:n]
+        self._eps[:n] = other._eps[:n]
+        self._ids[:n] = other._ids[:n]
+        self._n, self._next_id = n, other._next_id
+        return self
+
     def neighbours(self, x) -> np.ndarray:
         """Insertion ids of the k nearest samples to ``x`` ``(d_in,)``, nearest first."""
         xa = self._check_rows(x, "x", self.n_inputs)[0].copy()

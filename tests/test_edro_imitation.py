@@ -1,0 +1,116 @@
+"""The EdRo arm end to end (paper, Section V-B): imitation, no-extrapolation safety, an
+unexpected obstacle against a trajectory tracker, reuse of the inverse model, bad input."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from mbi_cli import pipeline
+from mbi_cli.config import load_config
+from mbi_cli.errors import ConfigError, DataFormatError
+
+ARM = "configs/edro.yaml"
+OBSTACLE = "configs/edro-obstacle.yaml"
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    """Demos, reference and a learned inverse model on the tilted loop (8 episodes)."""
+    out = tmp_path_factory.mktemp("edro")
+    cfg = load_config(ARM)
+    demos, ref, inv, run = (out / f"{n}.h5" for n in ("demos", "ref", "inv", "run"))
+    pipeline.record(cfg, demos)
+    pipeline.fit_reference(demos, cfg, ref)
+    pipeline.imitate_files(cfg, ref, inv, run, episodes=8, demos_path=demos)
+    return out, demos, ref, inv, run
+
+
+@pytest.mark.slow
+def test_imitated_path_follows_the_demonstration(learned):
+    out, demos, *_, run = learned
+    result, plots = pipeline.evaluate(run, out / "plots", demos)
+    s = result["summary"]
+    assert s["ee_path_mean_m"] <= 0.02 and s["ee_path_p95_m"] <= 0.05
+    assert 0.8 <= s["period_ratio"] <= 1.2
+    assert set(s["tracking_rmse"]) == {"alpha", "alpha_dot", "delta", "delta_dot", "phi",
+                                       "phi_dot"}  # fmt: skip
+    assert {p.name for p in plots} >= {"arm_joints.png", "arm_paths.png"}
+
+
+@pytest.mark.slow
+def test_without_the_guard_the_circle_grows_beyond_the_demonstration(tmp_path):
+    sizes = {}
+    for guard in ("true", "false"):
+        cfg = load_config(ARM, ["teacher.path.kind=circle", f"reference.guard={guard}"])
+        d, r, i, run = (tmp_path / f"{guard}-{n}.h5" for n in ("d", "r", "i", "run"))
+        pipeline.record(cfg, d)
+        pipeline.fit_reference(d, cfg, r)
+        pipeline.imitate_files(cfg, r, i, run, episodes=6, demos_path=d)
+        sizes[guard] = pipeline.evaluate(run)[0]["arm"]["episodes"][1:]  # after bootstrap
+    on, off = sizes["true"], sizes["false"]
+    # guard on: within the demonstrations; off: it leaves them, the circle's size drifts
+    assert max(e["ee_extent_ratio"] for e in on) < 1.15
+    assert max(e["max_state_distance"] for e in on) < 1.0
+    assert max(e["ee_extent_ratio"] for e in off) > 1.5
+    assert min(e["max_state_distance"] for e in off) > 5.0
+
+
+@pytest.mark.slow
+def test_obstacle_imitation_presses_less_than_the_tracker_and_keeps_moving(learned, tmp_path):
+    _, demos, ref, inv, _ = learned
+    cfg = load_config(OBSTACLE)
+    rows = {}
+    for ctl in ("mbi", "tracking"):
+        run = tmp_path / f"{ctl}.h5"
+        pipeline.imitate_files(cfg, ref, tmp_path / f"{ctl}-inv.h5", run, inverse_path=inv,
+                               episodes=1, controller=ctl, demos_path=demos)  # fmt: skip
+        rows[ctl] = pipeline.evaluate(run)[0]["arm"]["episodes"][0]
+    mbi, tracker = rows["mbi"], rows["tracking"]
+    assert tracker["contact_time_s"] > 0 and mbi["contact_time_s"] > 0  # both hit the box
+    assert mbi["contact_mean_n"] < 0.7 * tracker["contact_mean_n"]
+    assert (
+        mbi["contact_time_s"] * mbi["contact_mean_n"]
+        < tracker["contact_time_s"] * tracker["contact_mean_n"]
+    )  # less impulse
+    assert mbi["travel_after_contact_m"] > 0.2  # it moves on from the collision state
+
+
+@pytest.mark.slow
+def test_a_reused_inverse_model_beats_a_fresh_one_on_a_new_path(learned, tmp_path):
+    _, _, _, inv, _ = learned
+    cfg = load_config(ARM, ["teacher.path.kind=circle"])
+    d, r = tmp_path / "d.h5", tmp_path / "r.h5"
+    pipeline.record(cfg, d)
+    pipeline.fit_reference(d, cfg, r)
+    err = {}
+    for label, start in (("reused", inv), ("fresh", None)):
+        run = tmp_path / f"{label}.h5"
+        pipeline.imitate_files(cfg, r, tmp_path / f"{label}-inv.h5", run, inverse_path=start,
+                               episodes=1, seed=3)  # fmt: skip
+        rmse = pipeline.evaluate(run)[0]["summary"]["tracking_rmse"]
+        err[label] = np.sqrt(np.mean(np.square(list(rmse.values()))))
+    assert err["reused"] < 0.5 * err["fresh"]
+
+
+def test_bad_arm_inputs_are_refused(tmp_path, learned):
+    _, demos, ref, *_ = learned
+    cfg = load_config(ARM)
+    pend = load_config("configs/pendulum.yaml")
+    pd, pr = tmp_path / "pd.h5", tmp_path / "pr.h5"
+    pipeline.record(pend, pd)
+    pipeline.fit_reference(pd, pend, pr)
+    with pytest.raises(DataFormatError, match=r"maps 2 -> 2.*state has 6"):
+        pipeline.imitate_files(cfg, pr, tmp_path / "i.h5", tmp_path / "r.h5", episodes=1)
+    with pytest.raises(DataFormatError, match="demonstrations have states"):
+        pipeline.fit_reference(pd, cfg, tmp_path / "x.h5")
+    with pytest.raises(ConfigError, match="obstacle"):
+        load_config(OBSTACLE, ["plant.obstacles=[{center: [3.0, 0.0, 0.3], "
+                               "half_size: [0.04, 0.02, 0.04], appear_at_s: 5.0}]"])  # fmt: skip
+    bent = tmp_path / "bent.h5"
+    bent.write_bytes(demos.read_bytes())
+    with h5py.File(bent, "a") as f:
+        f["demos/demo_000/state"][40, 2] = 2.9  # the shoulder far past its limit
+    with pytest.raises(DataFormatError, match=r"bent.h5.*demo_000.*delta"):
+        pipeline.fit_reference(bent, cfg, tmp_path / "y.h5")
