@@ -78,7 +78,7 @@ def record(
     from mbi_cli import pipeline
 
     cfg = _config(config, overrides)
-    with console.status(f"recording {2 * cfg.teacher.n_per_direction} demonstrations..."):
+    with console.status("recording demonstrations from the simulated teacher..."):
         ds = pipeline.record(cfg, out)
     n = sum(len(d.state) for d in ds.demos)
     console.print(

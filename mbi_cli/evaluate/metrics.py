@@ -460,7 +460,7 @@ def arm_table(arm: dict) -> Table:
     from rich.table import Table
 
     rows = arm["episodes"]
-    contact = any("contact_peak_n" in r for r in rows)
+    contact = any(r.get("contact_peak_n") for r in rows)  # only when something was touched
     table = Table(
         title="End-effector path (after the first demonstration period)",
         title_justify="left",
