@@ -62,8 +62,11 @@ def main(argv: list[str] | None = None) -> None:
         *_, r = _learn(c, out, f"circle-guard-{guard}", n)
         s = r["arm"]["summary"]
         worst = max(e["max_state_distance"] for e in r["arm"]["episodes"])
-        print(f"   guard {'on ' if guard else 'off'}: " + "  ".join(
-            f"{k}={_fmt(s[k])}" for k in KEYS) + f"  worst max_state_distance={worst:.4g}")
+        print(
+            f"   guard {'on ' if guard else 'off'}: "
+            + "  ".join(f"{k}={_fmt(s[k])}" for k in KEYS)
+            + f"  worst max_state_distance={worst:.4g}"
+        )
 
     print("\n3. obstacle (configs/edro-obstacle.yaml), one episode after learning")
     ob = load_config("configs/edro-obstacle.yaml")
