@@ -68,22 +68,136 @@ def _fmt_map(d: dict | None, unit: str = "") -> str:
     return ", ".join(f"{k}={v:.4g}{unit}" for k, v in d.items())
 
 
+PlantOpt = typer.Option(
+    "sim",
+    "--plant",
+    help="sim: the config's simulator. serial:PORT: a rig (or 'mbi emulate') over a serial "
+    "port, any pyserial URL (/dev/ttyUSB0, socket://host:port, ...); protocol and calibration "
+    "from the config's 'serial' section.",
+)
+
+
 @app.command()
 def record(
     config: Path = ConfigArg,
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
+    plant: str = PlantOpt,
+    duration: float = typer.Option(
+        None, "--duration", help="serial: seconds per demonstration (default: Enter stops it)."
+    ),
+    demos: int = typer.Option(
+        None, "--demos", min=1, help="serial: number of demonstrations (default: until Ctrl-C)."
+    ),
     overrides: list[str] = SetOpt,
 ) -> None:
-    """Record demonstrations (states only) from the config's simulated teacher."""
+    """Record demonstrations (states only).
+
+    With the simulator, its teacher demonstrates. With --plant serial:PORT the motors are
+    held at zero while you move the rig by hand: one demonstration per --duration seconds, or
+    from one Enter key press to the next; each is saved as soon as it ends, so a crash loses
+    none. Ctrl-C (or SIGTERM) ends the recording, keeping what was recorded.
+    """
     from mbi_cli import pipeline
 
     cfg = _config(config, overrides)
-    with console.status("recording demonstrations from the simulated teacher..."):
-        ds = pipeline.record(cfg, out)
+    if plant == "sim":
+        with console.status("recording demonstrations from the simulated teacher..."):
+            ds = pipeline.record(cfg, out)
+    else:
+        ds = _record_by_hand(cfg, plant, out, duration, demos)
+        if ds is None:
+            console.print("[yellow]no demonstration recorded[/]")
+            raise typer.Exit(1)
     n = sum(len(d.state) for d in ds.demos)
     console.print(
         f"[green]wrote[/] {out}: {len(ds.demos)} demonstrations, {n} states at Ts={ds.Ts:g} s"
     )
+
+
+def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos):
+    import threading
+
+    from rich.live import Live
+
+    from mbi_cli import pipeline
+
+    names = cfg.system.state_names
+    live = Live(console=console, refresh_per_second=10, transient=True)
+
+    def on_sample(t, s, info):
+        vals = "  ".join(f"{n}={v:+8.3f}" for n, v in zip(names, s, strict=False))
+        live.update(f"[bold]recording[/] t={t:6.2f} s  {vals}")
+
+    def stop_factory(i):
+        if duration is not None:
+            return None
+        console.input(f"demonstration {i + 1}: press Enter to start, Enter again to stop ")
+        event = threading.Event()
+        threading.Thread(target=lambda: (input(), event.set()), daemon=True).start()
+        return event.is_set
+
+    def on_demo(i, rec, saved):
+        live.stop()
+        lost = f", {rec.lost} lost / {rec.filled} filled / {rec.corrupt} corrupt frames"
+        n = 0 if rec.demo is None else len(rec.demo.state)
+        console.print(f"demonstration {i + 1}: {n} states, saved to {out}{lost}")
+        live.start()
+
+    with live:
+        return pipeline.record_hand(
+            cfg, plant, out, n_demos=n_demos, duration_s=duration,
+            stop_factory=stop_factory if duration is None else None, on_sample=on_sample,
+            on_demo=on_demo,
+        )  # fmt: skip
+
+
+@app.command()
+def emulate(
+    config: Path = ConfigArg,
+    link: Path = typer.Option(
+        None, "--link", help="Also make this path a symlink to the pseudo-terminal."
+    ),
+    passive: bool = typer.Option(
+        False, "--passive", help="Replay the teacher's demonstrations as if moved by hand."
+    ),
+    drop: float = typer.Option(None, "--drop", help="Fraction of state frames dropped."),
+    corrupt: float = typer.Option(None, "--corrupt", help="Fraction of frames corrupted."),
+    delay: float = typer.Option(None, "--delay", help="Fraction of frames sent late."),
+    delay_s: float = typer.Option(None, "--delay-s", help="How late, s."),
+    disconnect_after: float = typer.Option(
+        None, "--disconnect-after", help="Pull the cable after this many seconds."
+    ),
+    seed: int = typer.Option(None, "--seed", help="Seed of the fault injection."),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """A device emulator on a pseudo-terminal, backed by the config's simulator in real
+    time: run record / imitate against it with --plant serial:PATH exactly as against a rig.
+
+    Speaks the config's serial protocol (mbi-line, or edro-legacy for the arm); injects the
+    faults of the config's emulator section or of the options. Stops on Ctrl-C.
+    """
+    from mbi_cli.hardware.emulator import serve
+    from mbi_cli.hardware.from_config import emulator as make_emulator
+
+    sets = list(overrides)
+    for key, value in (("drop", drop), ("corrupt_frames", corrupt), ("delay", delay),
+                       ("delay_s", delay_s), ("disconnect_after_s", disconnect_after),
+                       ("seed", seed)):  # fmt: skip
+        if value is not None:
+            sets.append(f"emulator.faults.{key}={value}")
+    cfg = _config(config, sets)
+    emu = make_emulator(cfg, link=None if link is None else str(link), passive=passive)
+
+    def ready(e):
+        console.print(
+            f"[green]serving[/] {cfg.system.name} over {emu.protocol} on [bold]{e.path}[/]"
+            + (f" ({e.pty_path})" if e.path != e.pty_path else "")
+            + (", passive (replaying demonstrations)" if passive else "")
+            + f"; use --plant serial:{e.path}; Ctrl-C stops"
+        )
+
+    counters = serve(emu, on_ready=ready)
+    console.print(f"stopped: {counters.as_dict()}")
 
 
 @app.command("fit-reference")
@@ -165,12 +279,14 @@ def imitate(
         help="Demonstrations file (needed by --controller tracking; kept in "
         "the run log for evaluation).",
     ),
+    plant: str = PlantOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Closed-loop imitation with online inverse learning (Algorithm 3).
 
     The inverse memory carries over between episodes and is saved at the end, and also on
-    Ctrl-C (the loop stops; what was learned and logged is saved intact; exit code 130).
+    Ctrl-C (the loop stops; what was learned and logged is saved intact; exit code 130) and
+    when a serial link fails (zero voltage is sent if the port still takes it; exit code 1).
     """
     from mbi_cli import pipeline
 
@@ -180,6 +296,7 @@ def imitate(
         outcome = pipeline.imitate_files(
             cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
             seed=seed, on_step=on_step, controller=controller, demos_path=demos,
+            plant_spec=plant,
         )  # fmt: skip
     res = outcome.result
     console.print(

@@ -702,6 +702,95 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class CalibrationConfig:
+    """EdRo legacy protocol calibration (see ``docs/protocols.md``); defaults are assumptions.
+
+    Attributes
+    ----------
+    offsets, gains : 7 numbers each: joint value = (raw reading + offset) * gain
+    joint_channels : sensor channel (0-6) of base, shoulder, elbow
+    actuator_channels : actuator (0-5) of base, shoulder, elbow
+    supply_voltage : V of a full-scale command (normalised command = u / supply_voltage)
+    command_limit : largest |normalised command| sent, in (0, 1]
+    """
+
+    offsets: tuple[float, ...] = _setting((-32768.0,) * 7, _list_of(_number(), "7 numbers"))
+    gains: tuple[float, ...] = _setting((1e-4,) * 7, _list_of(_number(), "7 numbers"))
+    joint_channels: tuple[int, ...] = _setting((0, 1, 2), _list_of(_integer(0), "channels"))
+    actuator_channels: tuple[int, ...] = _setting((0, 1, 2), _list_of(_integer(0), "channels"))
+    supply_voltage: float = _setting(12.0, _number(0.0, lo_open=True))
+    command_limit: float = _setting(1.0, _number(0.0, 1.0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    """A rig over a serial port (``--plant serial:PORT``); see ``docs/protocols.md``.
+
+    Attributes
+    ----------
+    protocol : {"auto", "mbi-line", "edro-legacy"}
+        ``auto``: edro-legacy for ``system.name: edro``, mbi-line otherwise.
+    baudrate : int
+    timeout_s : float or None
+        How long to wait for a state before the link counts as dead (None: the driver's
+        default, a few periods).
+    hello_retries : int
+        Handshake attempts at connect.
+    reset : {"rst", "none"}
+        mbi-line: send RST at the start of each episode/demo (honoured by the emulator).
+    reset_pause_s : float
+        edro-legacy: pause polling this long at each reset.
+    calibration : CalibrationConfig
+    """
+
+    protocol: str = _setting("auto", _choice("auto", "mbi-line", "edro-legacy"))
+    baudrate: int = _setting(115200, _integer(1))
+    timeout_s: float | None = _setting(
+        None, _optional(_number(0.0, lo_open=True), "the driver's default")
+    )
+    hello_retries: int = _setting(5, _integer(1))
+    reset: str = _setting("rst", _choice("rst", "none"))
+    reset_pause_s: float = _setting(0.0, _number(0.0))
+    calibration: CalibrationConfig = _section(CalibrationConfig)
+
+    def resolved_protocol(self, system_name: str) -> str:
+        """The protocol to use for a system (``auto`` resolved)."""
+        if self.protocol != "auto":
+            return self.protocol
+        return "edro-legacy" if system_name == "edro" else "mbi-line"
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Faults the device emulator injects (seeded); fractions in [0, 1]."""
+
+    drop: float = _setting(0.0, _number(0.0, 1.0))
+    corrupt_frames: float = _setting(0.0, _number(0.0, 1.0))
+    corrupt_bytes: float = _setting(0.0, _number(0.0, 1.0))
+    delay: float = _setting(0.0, _number(0.0, 1.0))
+    delay_s: float = _setting(0.0, _number(0.0))
+    disconnect_after_s: float | None = _setting(
+        None, _optional(_number(0.0, lo_open=True), "never")
+    )
+    seed: int = _setting(0, _integer(0))
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The device emulator of ``mbi emulate``.
+
+    Attributes
+    ----------
+    watchdog_periods : float
+        Device watchdog: zero the input after this many periods without a command.
+    faults : FaultsConfig
+    """
+
+    watchdog_periods: float = _setting(3.0, _number(0.0, lo_open=True))
+    faults: FaultsConfig = _section(FaultsConfig)
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     """Gains of the time-indexed PD trajectory tracker (``mbi imitate --controller
     tracking``), the baseline imitation is compared with.
@@ -737,6 +826,8 @@ class Config:
     episode: EpisodeConfig = _section(EpisodeConfig)
     run: RunConfig = _section(RunConfig)
     tracking: TrackingConfig = _section(TrackingConfig)
+    serial: SerialConfig = _section(SerialConfig)
+    emulator: EmulatorConfig = _section(EmulatorConfig)
     source: str = field(default="<defaults>", compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mbi_cli.config import Config
-from mbi_cli.errors import ConfigError, DataFormatError, InputError
+from mbi_cli.errors import ConfigError, DataFormatError, InputError, PlantError
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
     check_demos_fit_config,
@@ -29,7 +29,7 @@ from mbi_cli.imitation.models import (
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
-from mbi_cli.io.runs import RunLog, read_run, write_run
+from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR
 from mbi_cli.plants import make_plant
 from mbi_cli.teachers import record_demos
@@ -82,6 +82,62 @@ def _check_out(path: PathLike, what: str) -> Path:
     if not p.parent.exists():
         p.parent.mkdir(parents=True, exist_ok=True)
     return p
+
+
+@contextlib.contextmanager
+def open_plant(config: Config, plant_spec: str | None = None) -> Iterator:
+    """The plant of a run: the config's simulator (``None`` or ``"sim"``), or a rig over a
+    serial port (``"serial:PORT"``, any pyserial URL), closed (zero input sent) on exit."""
+    if plant_spec in (None, "", "sim"):
+        yield make_plant(config)
+        return
+    from mbi_cli.hardware.from_config import open_serial_plant
+
+    plant = open_serial_plant(config, plant_spec)
+    try:
+        yield plant
+    finally:
+        plant.close()
+
+
+def record_hand(
+    config: Config,
+    plant_spec: str,
+    out: PathLike,
+    *,
+    n_demos: int | None = None,
+    duration_s: float | None = None,
+    stop_factory: Callable[[int], Callable[[], bool]] | None = None,
+    on_sample: Callable | None = None,
+    on_demo: Callable | None = None,
+) -> DemoSet | None:
+    """Record demonstrations by hand on a rig: the motors held at zero while a person moves
+    it, one demo per ``duration_s`` or until ``stop_factory(i)()`` says stop; each demo is
+    appended to ``out`` (atomically) as soon as it ends, so a crash loses none. Ctrl-C ends
+    the recording, keeping the demo in progress. Returns the demos saved (None if none)."""
+    from mbi_cli.hardware.recording import record_hand_demo
+    from mbi_cli.io.demos import append_demo
+
+    out = _check_out(out, "demonstrations")
+    if duration_s is None and stop_factory is None:
+        raise InputError("record_hand: give duration_s or a stop_factory")
+    header = DemoSet.from_config([], config, source=str(out))
+    saved = None
+    with open_plant(config, plant_spec) as plant, interrupts_as_keyboard_interrupt():
+        i = 0
+        while n_demos is None or i < n_demos:
+            stop = stop_factory(i) if stop_factory is not None else None
+            rec = record_hand_demo(plant, duration_s=duration_s, stop=stop, on_sample=on_sample,
+                                   source=f"hand:{plant_spec}")  # fmt: skip
+            if rec.demo is not None:
+                with deferred_interrupts():
+                    saved = append_demo(out, rec.demo, header if saved is None else None)
+            if on_demo is not None:
+                on_demo(i, rec, saved)
+            if rec.interrupted:
+                break
+            i += 1
+    return saved
 
 
 def record(config: Config, out: PathLike) -> DemoSet:
@@ -178,6 +234,7 @@ def imitate_files(
     on_episode: Callable | None = None,
     controller: str = "mbi",
     demos_path: PathLike | None = None,
+    plant_spec: str | None = None,
 ) -> ImitationOutcome:
     """Algorithm 3 on the config's plant; save the inverse model and the run log.
 
@@ -185,6 +242,8 @@ def imitate_files(
     also when the run is interrupted (Ctrl-C): the result says so. ``controller="tracking"``
     runs the time-indexed PD tracker of ``config.tracking`` along the first demonstration of
     ``demos_path`` instead (a baseline; the inverse model is saved unchanged).
+    ``plant_spec``: ``"serial:PORT"`` for a rig (see :func:`open_plant`). When the plant
+    fails (a dead link), both files are saved and PlantError says so.
     """
     if controller not in ("mbi", "tracking"):
         raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
@@ -197,12 +256,12 @@ def imitate_files(
         tracker = _tracker(config, demos_path)
     elif demos_path is not None:
         read_demos(demos_path)  # validated now rather than found broken at evaluation
-    plant = make_plant(config)
-    with interrupts_as_keyboard_interrupt():
+    with open_plant(config, plant_spec) as plant, interrupts_as_keyboard_interrupt():
         result = imitate(
             plant, reference, inverse, config, episodes=episodes, seed=seed,
             on_step=on_step, on_episode=on_episode, tracker=tracker,
         )  # fmt: skip
+        totals = dict(getattr(plant, "totals", {}) or {})
     meta = {
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
@@ -212,6 +271,8 @@ def imitate_files(
         "demos": None if demos_path is None else str(demos_path),
         "interrupted": result.interrupted,
         "message": result.message,
+        "plant": plant_spec or "sim",
+        "link": to_jsonable(totals),
     }
     run = RunLog.from_config(config, result.episodes, meta)
     yaml_text = config.to_yaml()
@@ -220,6 +281,12 @@ def imitate_files(
         write_run(run_out, run)
         if pending:
             result.interrupted = True
+    if result.plant_error:
+        raise PlantError(
+            f"{result.plant_error} -- stopped after {sum(e.n_steps for e in result.episodes)} "
+            f"steps; saved the inverse model ({len(inverse)} samples) to {inverse_out} and the "
+            f"run log to {run_out}"
+        )
     return ImitationOutcome(result, run, inverse_out, run_out)
 
 

@@ -312,6 +312,9 @@ def evaluate_run(
         "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
         **stats,
         "interrupted": bool(run.interrupted),
+        # link faults a serial plant reported (lost and corrupt state frames), 0 in simulation
+        "frames_lost": int(sum(np.sum(e.extras.get("lost", 0)) for e in run.episodes)),
+        "frames_corrupt": int(sum(np.sum(e.extras.get("corrupt", 0)) for e in run.episodes)),
         "final_memory_size": final_memory,
         "success_angle": float(success_angle),
         "hold_s": float(hold_s),
@@ -446,7 +449,13 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
             else []
         ),
         f"sat/boot: share of saturated/bootstrap steps; mem: inverse memory size at the end; "
-        f"deadline misses: {s['deadline_misses']}",
+        f"deadline misses: {s['deadline_misses']}"
+        + (
+            f"; link: {s['frames_lost']} frames lost, {s['frames_corrupt']} corrupt, "
+            f"{100 * (s['not_learned_fraction'] or 0):.1f}% of transitions not learned"
+            if s.get("frames_lost") or s.get("frames_corrupt")
+            else ""
+        ),
     ]
     if s["interrupted"]:
         notes.append("the run was interrupted; * marks an episode cut short")

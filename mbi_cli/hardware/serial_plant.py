@@ -710,13 +710,16 @@ class _MbiLineLink:
             errs = self.device_errors
             sf = None
             after = None if self.last is None else self.last.seq
+            unflagged = 0
+            resent = 0
             while True:
                 try:
                     cand, t_rx, _ = self._next_state(after, deadline, "waiting for the reset")
                 except PlantError:
                     if sf is None:
                         raise
-                    self.rst_supported = False  # streams, but never flagged the reset
+                    if self.rst_supported is None:
+                        self.rst_supported = False  # streams, but never flagged the reset
                     break
                 after = cand.seq
                 sf = (cand, t_rx)
@@ -724,6 +727,13 @@ class _MbiLineLink:
                     how = "device"
                     self.rst_supported = True
                     break
+                unflagged += 1
+                if self.rst_supported and unflagged >= 5 and resent < 3:
+                    # a device that honoured RST before: its acknowledging frame was lost on
+                    # the link (or the RST itself); ask again rather than give up on resets
+                    self.io.write(ml.reset_frame(ints), "sending RST")
+                    resent += 1
+                    unflagged = 0
                 if (
                     self.device_errors > errs
                     and self.last_error
@@ -736,7 +746,8 @@ class _MbiLineLink:
                     self.rst_supported = False
                     break
                 if time.perf_counter() > deadline:
-                    self.rst_supported = False  # silently ignored
+                    if self.rst_supported is None:
+                        self.rst_supported = False  # silently ignored
                     break
             frame, t_rx = sf
         else:

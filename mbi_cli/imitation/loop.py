@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mbi_cli.config import Config
-from mbi_cli.errors import InputError
+from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.log import (
     BOOTSTRAP,
     DEADLINE_MISS,
@@ -44,7 +44,7 @@ from mbi_cli.llr import LLR, control_step, reference_step, warm_up
 from mbi_cli.plants.base import Plant
 
 #: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
-EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s")
+EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s", "lost", "corrupt")
 
 #: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
 StepCallback = Callable[[int, float, float, int], None]
@@ -62,7 +62,10 @@ class ImitationResult:
     inverse : LLR
         The inverse model after the last completed step (the same object that was passed in).
     interrupted : bool
-        True when a KeyboardInterrupt stopped the run; everything up to it is kept.
+        True when a KeyboardInterrupt or a plant failure stopped the run; everything up to it
+        is kept.
+    plant_error : str or None
+        The plant's failure (e.g. a dead serial link), when that stopped the run.
     message : str
         A sentence for the user about how the run ended.
     """
@@ -71,6 +74,7 @@ class ImitationResult:
     inverse: LLR | None = None
     interrupted: bool = False
     message: str = ""
+    plant_error: str | None = None
 
 
 def episode_steps(config: Config) -> int:
@@ -183,6 +187,7 @@ def run_episode(
     flags = np.zeros(n_steps, dtype=np.uint8)
     mem = np.zeros(n_steps, dtype=np.int64)
     extras: dict[str, np.ndarray] = {}
+    ep_info: dict = {}
     controller.start_episode()
     s, _ = plant.reset(state=initial_state)
     state[0] = s
@@ -198,6 +203,8 @@ def run_episode(
             if elapsed > Ts:
                 fl |= DEADLINE_MISS
             s_next, info = plant.step(u)
+            if info.get("deadline_miss", False):
+                fl |= DEADLINE_MISS
             if info.get("saturated", False):
                 fl |= SATURATED
             for key in EXTRA_KEYS:
@@ -225,6 +232,9 @@ def run_episode(
             mem[-1] = len(controller.inverse)
     except KeyboardInterrupt:
         interrupted = True
+    except PlantError as exc:  # a dead link: keep what was done, the caller saves and says so
+        interrupted = True
+        ep_info["plant_error"] = str(exc)
     return EpisodeLog(
         index=index,
         t=np.arange(done) * Ts,
@@ -236,6 +246,7 @@ def run_episode(
         memory_size=mem[:done].copy(),
         interrupted=interrupted,
         extras={k: np.nan_to_num(v[:done], nan=0.0) for k, v in extras.items()},
+        info=ep_info,
     )
 
 
@@ -292,6 +303,11 @@ def imitate(
                 f"initial: expected shape ({episodes}, {plant.n_state}), got {initial.shape}"
             )
     rng = np.random.default_rng([seed, config.inverse.bootstrap.seed])
+    if plant.n_state != config.system.n_state or plant.n_input != config.system.n_input:
+        raise InputError(
+            f"plant: {plant.n_state} states and {plant.n_input} inputs, the config's system "
+            f"has {config.system.n_state} and {config.system.n_input}"
+        )
     warm_up()  # no step should pay for JIT loading
     if tracker is None:
         controller = _Controller(reference, inverse, config, rng)
@@ -311,11 +327,17 @@ def imitate(
                 on_episode(log)
             if log.interrupted:
                 result.interrupted = True
+                result.plant_error = log.info.get("plant_error")
                 break
     except KeyboardInterrupt:  # between two episodes
         result.interrupted = True
     done = len(result.episodes)
-    if result.interrupted:
+    if result.plant_error:
+        result.message = (
+            f"stopped by the plant: {result.plant_error}; kept {done} episode(s), the last "
+            f"one partial ({result.episodes[-1].n_steps} steps)"
+        )
+    elif result.interrupted:
         last = result.episodes[-1] if done else None
         result.message = f"interrupted: kept {done} episode(s)" + (
             f", the last one partial ({last.n_steps} steps)" if last and last.interrupted else ""
