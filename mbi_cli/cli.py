@@ -69,11 +69,12 @@ def _fmt_map(d: dict | None, unit: str = "") -> str:
 
 
 PlantOpt = typer.Option(
-    "sim",
+    None,
     "--plant",
     help="sim: the config's simulator. serial:PORT: a rig (or 'mbi emulate') over a serial "
     "port, any pyserial URL (/dev/ttyUSB0, socket://host:port, ...); protocol and calibration "
-    "from the config's 'serial' section.",
+    "from the config's 'serial' section. Default: serial.port of the config if set, else sim.",
+    show_default=False,
 )
 
 
@@ -100,7 +101,9 @@ def record(
     from mbi_cli import pipeline
 
     cfg = _config(config, overrides)
-    if plant == "sim":
+    if plant is None and cfg.serial.port:
+        plant = f"serial:{cfg.serial.port}"
+    if plant in (None, "sim"):
         with console.status("recording demonstrations from the simulated teacher..."):
             ds = pipeline.record(cfg, out)
     else:

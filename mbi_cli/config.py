@@ -728,6 +728,9 @@ class SerialConfig:
 
     Attributes
     ----------
+    port : str or None
+        The rig's port (any pyserial URL, e.g. ``/dev/ttyUSB0``): commands use it when no
+        ``--plant`` is given; None: the simulator.
     protocol : {"auto", "mbi-line", "edro-legacy"}
         ``auto``: edro-legacy for ``system.name: edro``, mbi-line otherwise.
     baudrate : int
@@ -743,6 +746,7 @@ class SerialConfig:
     calibration : CalibrationConfig
     """
 
+    port: str | None = _setting(None, _optional(_text, "the simulator"))
     protocol: str = _setting("auto", _choice("auto", "mbi-line", "edro-legacy"))
     baudrate: int = _setting(115200, _integer(1))
     timeout_s: float | None = _setting(

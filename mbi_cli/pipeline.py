@@ -86,8 +86,11 @@ def _check_out(path: PathLike, what: str) -> Path:
 
 @contextlib.contextmanager
 def open_plant(config: Config, plant_spec: str | None = None) -> Iterator:
-    """The plant of a run: the config's simulator (``None`` or ``"sim"``), or a rig over a
-    serial port (``"serial:PORT"``, any pyserial URL), closed (zero input sent) on exit."""
+    """The plant of a run: the config's simulator (``"sim"``), or a rig over a serial port
+    (``"serial:PORT"``, any pyserial URL), closed (zero input sent) on exit. ``None``: the
+    config's ``serial.port`` if set, else the simulator."""
+    if plant_spec is None and config.serial.port:
+        plant_spec = f"serial:{config.serial.port}"
     if plant_spec in (None, "", "sim"):
         yield make_plant(config)
         return
@@ -247,6 +250,8 @@ def imitate_files(
     """
     if controller not in ("mbi", "tracking"):
         raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
+    if plant_spec is None and config.serial.port:
+        plant_spec = f"serial:{config.serial.port}"
     inverse_out = _check_out(inverse_out, "inverse model")
     run_out = _check_out(run_out, "run log")
     reference = load_reference(reference_path, config)

@@ -106,3 +106,9 @@ def test_arm_over_the_edro_legacy_protocol(tmp_path):
     result, _ = pipeline.evaluate(tmp_path / "run.h5", None, tmp_path / "demos.h5")
     assert result["summary"]["episodes"] == 1 and result["episodes"][0]["n_steps"] == 60
     assert result["arm"]["episodes"][0]["ee_path_mean_m"] is not None
+
+
+def test_the_port_can_come_from_the_config(tmp_path):
+    cfg = load_config("configs/pendulum.yaml", [f"serial.port={tmp_path}/no-such-port"])
+    with pytest.raises(PlantError, match="no-such-port"), pipeline.open_plant(cfg):
+        pass  # the config's serial.port is opened when no --plant is given
