@@ -4,6 +4,12 @@ over the EdRo legacy protocol; and a pulled cable saves everything and says so."
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,10 +18,12 @@ from mbi_cli.config import load_config
 from mbi_cli.errors import PlantError
 from mbi_cli.hardware.emulator import Faults
 from mbi_cli.hardware.from_config import emulator
+from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
 
 PENDULUM = ["teacher.n_per_direction=2", "episode.duration_s=3.0"]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _emulated(cfg, **kw):
@@ -112,3 +120,29 @@ def test_the_port_can_come_from_the_config(tmp_path):
     cfg = load_config("configs/pendulum.yaml", [f"serial.port={tmp_path}/no-such-port"])
     with pytest.raises(PlantError, match="no-such-port"), pipeline.open_plant(cfg):
         pass  # the config's serial.port is opened when no --plant is given
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_hand_recording_keeps_the_saved_demos(tmp_path, sig):
+    cfg = load_config("configs/pendulum.yaml", PENDULUM)
+    emu = _emulated(cfg, passive=True)
+    out = tmp_path / "demos.h5"
+    cmd = [sys.executable, "-c", "from mbi_cli.cli import main; main()", "record",
+           "configs/pendulum.yaml", *sum((["--set", o] for o in PENDULUM), []),
+           "--plant", f"serial:{emu.path}", "--duration", "1.0", "--out", str(out)]  # fmt: skip
+    try:
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)  # fmt: skip
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not out.exists():
+            time.sleep(0.1)
+        time.sleep(1.5)  # inside a later demonstration
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        emu.stop()
+    assert proc.returncode == 0, stdout + stderr
+    saved = read_demos(out)
+    assert len(saved.demos) >= 2  # the first ones, and the one in progress
+    assert emu.u_applied is None or not np.any(emu.u_applied)  # motors at zero
