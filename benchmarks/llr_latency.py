@@ -6,7 +6,7 @@ Run from the repository root::
     python benchmarks/llr_latency.py --quick    # fewer repetitions
 
 A "full step" is what one control step of Algorithm 3 does: the reference query plus the
-inverse query and learning step, as the control loop runs them (``mbi_cli.llr.control_step``:
+inverse query and learning step, as the control loop runs them (``mbi_cli.llr.ControlStepper``:
 one compiled call, one pass over the inverse memory for both of its searches; without a
 reference model, ``LLR.query_and_learn``).
 Prints, per scenario and operation, the median and 99th percentile latency of the numba
@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mbi_cli.llr import LLR, control_step  # noqa: E402
+from mbi_cli.llr import LLR, ControlStepper  # noqa: E402
 from tests.llr_oracle import OracleLLR  # noqa: E402
 
 TARGETS = {  # scenario -> (median us, p99 us) for one full step, from the issue
@@ -98,11 +98,12 @@ def _scenario(name, ref_spec, inv_spec, steps, oracle_steps, seed=0):
         t_ref.append(t1 - t0)
         t_inv.append(t2 - t1)
         t_learn.append(t3 - t2)
+    stepper = ControlStepper(ref, inv) if ref is not None else None
     for t in range(1, steps + 1):  # one control step as the loop runs it
-        if ref is not None:
+        if stepper is not None:
             s, prev = Qr[t], Qr[t - 1]
             t0 = pc()
-            control_step(ref, inv, s, prev, Ys[t - 1])
+            stepper(s, prev, Ys[t - 1])
         else:
             t0 = pc()
             inv.query_and_learn(Xs[t], Xs[t - 1], Ys[t - 1])

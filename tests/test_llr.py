@@ -319,3 +319,31 @@ def test_adopt_memory_runs_saved_samples_with_new_settings():
         LLR(2, 1, k=4, n_max=10).adopt_memory(old)
     with pytest.raises(InputError, match="maps 2 -> 1"):
         LLR(3, 1, k=4).adopt_memory(old)
+
+
+def test_control_stepper_equals_control_step():
+    from mbi_cli.llr import ControlStepper, control_step
+
+    rng = np.random.default_rng(8)
+    ref = LLR(2, 2, k=10, periodic=[True, False], guard=True)
+    ref.add(rng.uniform(-3, 3, (200, 2)), rng.normal(size=(200, 2)))
+    kw = {"k": 12, "periodic": [True, False, False, False], "n_max": 80}
+    a, b = LLR(4, 1, **kw), LLR(4, 1, **kw)
+    for _ in range(20):
+        x = rng.normal(size=4)
+        a.learn(x, [x[2]])
+        b.learn(x, [x[2]])
+    stepper = ControlStepper(ref, b)
+    prev_s = prev_u = None
+    for i in range(200):
+        s = rng.uniform(-3, 3, 2)
+        _, des, u, g_ref, g_inv, _ = control_step(ref, a, s, prev_s, prev_u)
+        des2, u2, g_ref2, g_inv2 = stepper(s, prev_s, prev_u)
+        np.testing.assert_array_equal(des2, des)
+        np.testing.assert_array_equal(u2, u)
+        assert (g_ref2, g_inv2) == (g_ref, g_inv)
+        prev_s, prev_u = (None, None) if i % 17 == 0 else (s, u.copy())
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    assert a.n_inserted == b.n_inserted
+    with pytest.raises(InputError, match="bounded memory"):
+        ControlStepper(ref, LLR(4, 1, k=3))

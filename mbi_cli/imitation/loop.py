@@ -10,7 +10,7 @@ Each control step t, as the paper states it:
    wrap(s_t - s_{t-1})], u_{t-1})`` — before the next measurement, so learning never delays
    the next input.
 
-Steps 2, 3 and 5 run as one :func:`mbi_cli.llr.control_step` call (the inverse query sees the
+Steps 2, 3 and 5 run as one :class:`mbi_cli.llr.ControlStepper` call (the inverse query sees the
 memory before the learning step, exactly as in the paper's order; one pass over memory
 serves both neighbour searches). The
 input learned is the one *applied*, after clipping to the plant's limits, since that is what
@@ -40,7 +40,7 @@ from mbi_cli.imitation.log import (
     EpisodeLog,
 )
 from mbi_cli.imitation.tracking import TrackingController
-from mbi_cli.llr import LLR, control_step, reference_step, warm_up
+from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
 from mbi_cli.plants.base import Plant
 
 #: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
@@ -119,6 +119,7 @@ class _Controller:
         self.boot_steps = config.inverse.bootstrap_steps
         self.rng = rng
         self.n = sys_.n_state
+        self.stepper = ControlStepper(reference, inverse)
 
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
@@ -131,9 +132,7 @@ class _Controller:
                 self.learn_last(prev_s, s, prev_u)
             u = self.rng.uniform(self.boot_low, self.boot_high)
         else:
-            _, desired, u, g_ref, g_inv, _ = control_step(
-                self.reference, self.inverse, s, prev_s, prev_u
-            )
+            desired, u, g_ref, g_inv = self.stepper(s, prev_s, prev_u)
             flags = GUARD if (g_ref or g_inv) else 0
         u_applied = np.minimum(np.maximum(u, self.u_low), self.u_high)
         if np.any(u_applied != u):

@@ -293,6 +293,25 @@ def local_fit(X, Y, wp, q, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B) -> None:
 
 
 @njit(cache=True)
+def _min_value(a, n) -> float:
+    """min(a[:n]) with four independent accumulators (exact; no fastmath, which would flush
+    the tiny relevances of well-fitted samples to zero)."""
+    m0 = m1 = m2 = m3 = np.inf
+    i = 0
+    while i + 4 <= n:
+        v0, v1, v2, v3 = a[i], a[i + 1], a[i + 2], a[i + 3]
+        m0 = v0 if v0 < m0 else m0
+        m1 = v1 if v1 < m1 else m1
+        m2 = v2 if v2 < m2 else m2
+        m3 = v3 if v3 < m3 else m3
+        i += 4
+    while i < n:
+        m0 = a[i] if a[i] < m0 else m0
+        i += 1
+    return min(min(m0, m1), min(m2, m3))
+
+
+@njit(cache=True)
 def _eval_at(zpoint, zbar, ybar, B, out) -> None:
     """out = ybar + (zpoint - zbar) @ B."""
     d = B.shape[0]
@@ -440,8 +459,10 @@ def _learn_with(
                 if ids[s] < ids[jmin]:
                     jmin = s
         else:
-            for s in range(1, n):
-                if eps[s] < eps[jmin] or (eps[s] == eps[jmin] and ids[s] < ids[jmin]):
+            emin = _min_value(eps, n)
+            jmin = -1
+            for s in range(n):  # the least relevant; equal relevance: the oldest
+                if eps[s] == emin and (jmin < 0 or ids[s] < ids[jmin]):
                     jmin = s
         info[1] = ids[jmin]
         info[2] = jmin

@@ -648,3 +648,65 @@ def warm_up() -> None:
     control_step(ref, inv, np.zeros(2), np.ones(2), np.zeros(1))
     control_step(ref, inv, np.zeros(2), None, None)
     reference_step(ref, np.zeros(2))
+
+
+class ControlStepper:
+    """:func:`control_step` for a control loop: the two models' arrays bound once.
+
+    Binding the memories' arrays at construction saves the per-call argument handling of
+    :func:`control_step` (about 1 us of a 15 us pendulum step). The inverse model must have a
+    bounded memory (``n_max``: its arrays are never reallocated) and the reference model must
+    not change while the stepper is used.
+
+    Parameters
+    ----------
+    reference : LLR, d -> d
+    inverse : LLR, 2 d -> n_u, bounded (``n_max``)
+    """
+
+    def __init__(self, reference: LLR, inverse: LLR) -> None:
+        d = reference.n_inputs
+        if inverse.n_inputs != 2 * d or reference.n_outputs != d:
+            raise InputError(
+                f"ControlStepper: reference maps {d} -> {reference.n_outputs}, inverse takes "
+                f"{inverse.n_inputs} inputs; expected d -> d and 2 d"
+            )
+        if inverse.n_max is None:
+            raise InputError("ControlStepper: the inverse model needs a bounded memory (n_max)")
+        self.reference, self.inverse = reference, inverse
+        self._d, self._m = d, inverse.n_outputs
+        self._shape = (d,)
+        self._zero_u = np.zeros(inverse.n_outputs)
+        self._ds = np.empty(d)
+
+    def __call__(self, s: np.ndarray, prev_s: np.ndarray | None, prev_u):
+        """``(desired (d,), u (n_u,), reference_guarded, inverse_guarded)``; learns the
+        previous transition when ``prev_s`` is given (see :func:`control_step`)."""
+        ref, inv = self.reference, self.inverse
+        if ref._n == 0 or inv._n == 0:
+            raise NotFittedError(
+                "ControlStepper: the reference and inverse memories must not be empty"
+            )
+        if s.shape != self._shape or (prev_s is not None and prev_s.shape != self._shape):
+            raise InputError(f"s, prev_s: expected shape {self._shape}, got {s.shape}")
+        learn = prev_s is not None
+        if learn:
+            ua = np.asarray(prev_u, dtype=float)
+            if ua.shape != (self._m,):
+                raise InputError(f"prev_u: expected shape ({self._m},), got {ua.shape}")
+        else:
+            prev_s, ua = s, self._zero_u
+        desired = np.empty(self._d)
+        u = np.empty(self._m)
+        info = inv._info
+        n = kernels.control_step(
+            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
+            inv._next_id, info, self._ds, desired, u,
+        )  # fmt: skip
+        if n < 0:
+            LLR._raise_non_finite(s=s, prev_s=prev_s, prev_u=ua)
+        if learn:
+            inv._n = n
+            inv._next_id += 1
+        return desired, u, info[5] == 1.0, info[4] == 1.0
