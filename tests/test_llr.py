@@ -260,7 +260,7 @@ def test_query_and_learn_equals_predict_then_learn():
         b.query_and_learn([np.nan, 0.0], [0.0, 0.0], [0.0])
 
 
-def test_control_step_equals_the_separate_calls():
+def test_control_stepper_equals_the_separate_calls():
     rng = np.random.default_rng(21)
     ref = LLR(2, 2, k=10, weights=[1.0, 0.1], periodic=[True, False])
     ref.add(np.stack([rng.uniform(-np.pi, np.pi, 300), rng.uniform(-10, 10, 300)], 1),
@@ -272,8 +272,9 @@ def test_control_step_equals_the_separate_calls():
         x = rng.normal(size=4)
         a.learn(x, [x[3]])
         b.learn(x, [x[3]])
-    from mbi_cli.llr import control_step
+    from mbi_cli.llr import ControlStepper
 
+    stepper = ControlStepper(ref, b)
     prev_s, prev_u = None, None
     for _ in range(300):
         s = np.array([rng.uniform(-4, 4), rng.uniform(-10, 10)])  # alpha possibly unwrapped
@@ -290,18 +291,18 @@ def test_control_step_equals_the_separate_calls():
             want_u, want_g, want_info = a.query_and_learn(
                 q, np.concatenate([prev_s, dprev]), prev_u
             )
-        got = control_step(ref, b, s, prev_s, prev_u)
-        np.testing.assert_allclose(got[0], ds, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got[1], want_des, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got[2], want_u, rtol=0, atol=1e-9)
-        assert got[3:5] == (g_ref, want_g)
-        assert (got[5] is None) == (want_info is None)
-        if want_info is not None:
-            assert got[5]["evicted_id"] == want_info["evicted_id"]
+        des, u, got_g_ref, got_g_inv = stepper(s, prev_s, prev_u)
+        np.testing.assert_allclose(des, want_des, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(u, want_u, rtol=0, atol=1e-9)
+        assert (got_g_ref, got_g_inv) == (g_ref, want_g)
+        if want_info is not None and want_info["evicted_id"] is not None:
+            assert want_info["evicted_id"] not in set(b.ids)
         prev_s, prev_u = s, rng.uniform(-3, 3, 1)
         if rng.uniform() < 0.1:
             prev_s = None
     np.testing.assert_allclose(a.outputs, b.outputs, atol=1e-9)
+    with pytest.raises(InputError, match="bounded memory"):
+        ControlStepper(ref, LLR(4, 1, k=3))
 
 
 def test_adopt_memory_runs_saved_samples_with_new_settings():
@@ -319,31 +320,3 @@ def test_adopt_memory_runs_saved_samples_with_new_settings():
         LLR(2, 1, k=4, n_max=10).adopt_memory(old)
     with pytest.raises(InputError, match="maps 2 -> 1"):
         LLR(3, 1, k=4).adopt_memory(old)
-
-
-def test_control_stepper_equals_control_step():
-    from mbi_cli.llr import ControlStepper, control_step
-
-    rng = np.random.default_rng(8)
-    ref = LLR(2, 2, k=10, periodic=[True, False], guard=True)
-    ref.add(rng.uniform(-3, 3, (200, 2)), rng.normal(size=(200, 2)))
-    kw = {"k": 12, "periodic": [True, False, False, False], "n_max": 80}
-    a, b = LLR(4, 1, **kw), LLR(4, 1, **kw)
-    for _ in range(20):
-        x = rng.normal(size=4)
-        a.learn(x, [x[2]])
-        b.learn(x, [x[2]])
-    stepper = ControlStepper(ref, b)
-    prev_s = prev_u = None
-    for i in range(200):
-        s = rng.uniform(-3, 3, 2)
-        _, des, u, g_ref, g_inv, _ = control_step(ref, a, s, prev_s, prev_u)
-        des2, u2, g_ref2, g_inv2 = stepper(s, prev_s, prev_u)
-        np.testing.assert_array_equal(des2, des)
-        np.testing.assert_array_equal(u2, u)
-        assert (g_ref2, g_inv2) == (g_ref, g_inv)
-        prev_s, prev_u = (None, None) if i % 17 == 0 else (s, u.copy())
-    np.testing.assert_array_equal(a.outputs, b.outputs)
-    assert a.n_inserted == b.n_inserted
-    with pytest.raises(InputError, match="bounded memory"):
-        ControlStepper(ref, LLR(4, 1, k=3))

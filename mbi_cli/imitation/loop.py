@@ -118,7 +118,6 @@ class _Controller:
         self.boot_low, self.boot_high = mid - amp * half, mid + amp * half
         self.boot_steps = config.inverse.bootstrap_steps
         self.rng = rng
-        self.n = sys_.n_state
         self.stepper = ControlStepper(reference, inverse)
 
     def act(self, s, prev_s, prev_u):

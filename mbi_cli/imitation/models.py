@@ -154,11 +154,3 @@ def check_demos_fit_config(state_names: Sequence[str], Ts: float, config: Config
             f"{path}: demonstrations were recorded at Ts={Ts:g} s, config has "
             f"system.Ts={config.system.Ts:g} s"
         )
-
-
-def desired_next_state(reference: LLR, s: np.ndarray, periodic: np.ndarray):
-    """``(s_hat_{t+1}, guarded)``: the reference model's desired next state for ``s``."""
-    ds, guarded = reference.predict_with_info(s)
-    nxt = s + ds
-    nxt = np.where(periodic, (nxt + np.pi) % (2 * np.pi) - np.pi, nxt)
-    return nxt, guarded

@@ -4,9 +4,8 @@ from mbi_cli.llr.model import (
     LLR,
     MEMORY_KINDS,
     ControlStepper,
-    control_step,
     reference_step,
     warm_up,
 )
 
-__all__ = ["LLR", "MEMORY_KINDS", "ControlStepper", "control_step", "reference_step", "warm_up"]
+__all__ = ["LLR", "MEMORY_KINDS", "ControlStepper", "reference_step", "warm_up"]

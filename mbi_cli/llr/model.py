@@ -543,74 +543,9 @@ class LLR:
         )
 
 
-def control_step(
-    reference: LLR, inverse: LLR, s: np.ndarray, prev_s: np.ndarray | None, prev_u
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool, dict | None]:
-    """The model work of one control step of Algorithm 3, in one compiled call.
-
-    ``ds = R(s)`` (see :func:`reference_step` for the reference guard); ``desired = wrap(s +
-    ds)``; ``u = P^-1([s, ds])``; then, when ``prev_s``
-    is given, the inverse model learns ``([prev_s, wrap(s - prev_s)], prev_u)``. Identical to
-    ``reference.predict_with_info(s)`` followed by ``inverse.query_and_learn(...)`` (or
-    ``inverse.predict_with_info`` without a previous transition), only faster.
-
-    Parameters
-    ----------
-    reference : LLR, d -> d (state -> wrapped state change)
-    inverse : LLR, 2 d -> n_u, not empty
-    s : (d,) measured state
-    prev_s : (d,) previous state, or None (first step of an episode: nothing to learn)
-    prev_u : (n_u,) input applied in the previous step (ignored when ``prev_s`` is None)
-
-    Returns
-    -------
-    ds : (d,); desired : (d,); u : (n_u,) unclipped
-    reference_guarded, inverse_guarded : bool
-    learned : dict as returned by :meth:`LLR.learn`, or None
-    """
-    d = reference.n_inputs
-    if len(reference) == 0 or len(inverse) == 0:
-        raise NotFittedError("control_step: the reference and inverse memories must not be empty")
-    if inverse.n_inputs != 2 * d or reference.n_outputs != d:
-        raise InputError(
-            f"control_step: reference maps {d} -> {reference.n_outputs}, inverse takes "
-            f"{inverse.n_inputs} inputs; expected d -> d and 2 d"
-        )
-    sa = np.asarray(s, dtype=float)
-    if sa.shape != (d,):
-        raise InputError(f"s: expected shape ({d},), got {np.shape(s)}")
-    learn = prev_s is not None
-    if learn:
-        pa = np.asarray(prev_s, dtype=float)
-        ua = np.asarray(prev_u, dtype=float)
-        if pa.shape != (d,):
-            raise InputError(f"prev_s: expected shape ({d},), got {np.shape(prev_s)}")
-        if ua.shape != (inverse.n_outputs,):
-            raise InputError(
-                f"prev_u: expected shape ({inverse.n_outputs},), got {np.shape(prev_u)}"
-            )
-    else:
-        pa, ua = sa, np.zeros(inverse.n_outputs)
-    ds = np.empty(d)
-    desired = np.empty(d)
-    u = np.empty(inverse.n_outputs)
-    info = inverse._info
-    n = kernels.control_step(
-        reference._X, reference._Y, reference._ids, reference._n, reference._wp, reference._hp,
-        reference._buf1, inverse._X, inverse._Y, inverse._eps, inverse._ids, inverse._n,
-        inverse._wp, inverse._hp, inverse._buf2, sa, pa, ua, learn, inverse._next_id, info,
-        ds, desired, u,
-    )  # fmt: skip
-    if n < 0:
-        LLR._raise_non_finite(s=sa, prev_s=pa, prev_u=ua)
-    vals = info.tolist()
-    learned = inverse._after_learn(n, vals) if learn else None
-    return ds, desired, u, vals[5] == 1.0, vals[4] == 1.0, learned
-
-
 def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:
     """``(ds, desired, guarded)`` of a reference model (state -> wrapped state change) at
-    the state ``s`` ``(d,)``, exactly as :func:`control_step` computes them.
+    the state ``s`` ``(d,)``, exactly as :class:`ControlStepper` computes them.
 
     With the reference's guard on, the query is clamped to the neighbours' box (as in
     :meth:`LLR.predict`) and, in addition, the desired next state ``s + ds`` is kept inside
@@ -645,18 +580,22 @@ def warm_up() -> None:
         inv.learn(np.full(4, float(i)), [float(i)])
     ref.predict(np.zeros((2, 2)))
     inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
-    control_step(ref, inv, np.zeros(2), np.ones(2), np.zeros(1))
-    control_step(ref, inv, np.zeros(2), None, None)
+    step = ControlStepper(ref, inv)
+    step(np.zeros(2), np.ones(2), np.zeros(1))
+    step(np.zeros(2), None, None)
     reference_step(ref, np.zeros(2))
 
 
 class ControlStepper:
-    """:func:`control_step` for a control loop: the two models' arrays bound once.
+    """The model work of one control step of Algorithm 3, in one compiled call.
 
-    Binding the memories' arrays at construction saves the per-call argument handling of
-    :func:`control_step` (about 1 us of a 15 us pendulum step). The inverse model must have a
-    bounded memory (``n_max``: its arrays are never reallocated) and the reference model must
-    not change while the stepper is used.
+    ``ds = R(s)`` (see :func:`reference_step` for the reference guard); ``desired = wrap(s +
+    ds)``; ``u = P^-1([s, ds])``; then, when ``prev_s`` is given, the inverse model learns
+    ``([prev_s, wrap(s - prev_s)], prev_u)``. Identical to ``reference_step(reference, s)``
+    followed by ``inverse.query_and_learn(...)`` (or ``inverse.predict_with_info`` without a
+    previous transition), only faster: both searches share one pass over the inverse memory,
+    and the models are bound once, so a call handles few arguments. The inverse model must
+    have a bounded memory (``n_max``) and neither model may be replaced while stepping.
 
     Parameters
     ----------
@@ -680,8 +619,14 @@ class ControlStepper:
         self._ds = np.empty(d)
 
     def __call__(self, s: np.ndarray, prev_s: np.ndarray | None, prev_u):
-        """``(desired (d,), u (n_u,), reference_guarded, inverse_guarded)``; learns the
-        previous transition when ``prev_s`` is given (see :func:`control_step`)."""
+        """``(desired (d,), u (n_u,) unclipped, reference_guarded, inverse_guarded)``.
+
+        Parameters
+        ----------
+        s : (d,) measured state
+        prev_s : (d,) previous state, or None (first step of an episode: nothing to learn)
+        prev_u : (n_u,) input applied in the previous step (ignored when ``prev_s`` is None)
+        """
         ref, inv = self.reference, self.inverse
         if ref._n == 0 or inv._n == 0:
             raise NotFittedError(
