@@ -37,13 +37,16 @@ def test_passive_pendulum_records_the_teachers_motion_with_motors_at_zero(teache
                 rec = record_hand_demo(
                     plant,
                     duration_s=(N - 1) * TS,
-                    on_sample=lambda t, s, info: seen.append(info.get("passive", True)),
+                    on_sample=lambda t, s, info: seen.append((t, info)),
                 )
                 assert rec.stopped_by == "duration" and rec.lost == rec.filled == 0
                 assert rec.demo.state.shape == (N, 2) and rec.demo.source == "hand"
                 np.testing.assert_allclose(rec.demo.state, want, atol=1e-6)
                 np.testing.assert_allclose(rec.demo.t, TS * np.arange(N))
-            assert all(seen)  # every state frame said: motors held, moved by hand
+            # every state frame after the reset said: motors held, moved by hand (the
+            # reset's info documents no such flag)
+            steps = [info["passive"] for t, info in seen if t > 0]
+            assert len(steps) == 2 * (N - 1) and all(steps)
         assert np.all(emu.u_applied == 0) and emu.counters.resets == 2
         assert emu.counters.watchdog_trips == 0  # the recorder keeps sending zero
 

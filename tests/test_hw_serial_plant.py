@@ -188,17 +188,27 @@ def test_watchdog_zeroes_the_voltage_when_the_host_goes_silent():
 def test_a_disconnect_raises_promptly_with_a_clear_message():
     sim = Pendulum(Ts=TS)
     with Emulator(sim, faults=Faults(disconnect_after_s=0.3)) as emu:
+        cut: list[float] = []
+
+        def watch() -> None:  # the emulator's loop ends right after it closed the pty
+            if emu.wait(timeout=10.0):
+                cut.append(time.perf_counter())
+
+        watcher = threading.Thread(target=watch, daemon=True)
         plant = SerialPlant(emu.path, _layout())
         plant.reset()
-        t_cut = None
+        watcher.start()
+        steps = 0
         with pytest.raises(PlantError, match=r"was lost while .*disconnected") as exc:
             while True:
                 plant.step(1.0)
-                if emu.counters.disconnected and t_cut is None:
-                    t_cut = time.perf_counter()
+                steps += 1
         t_raise = time.perf_counter()
+        watcher.join(timeout=10.0)
     assert emu.counters.disconnected and plant.closed
-    assert t_cut is None or t_raise - t_cut < 1.0
+    assert cut, "the emulator's loop never ended: the cable was not pulled"
+    assert steps >= 0.2 / TS  # the link worked until the cut, ~0.3 s in
+    assert t_raise - cut[0] < 1.0  # raised within a second of the cut, not at a far timeout
     assert emu.path in str(exc.value)
 
 

@@ -157,9 +157,13 @@ def test_memory_smaller_than_k_and_duplicates():
     off = [0.5, 1.3]  # 0.3 off the line
     assert abs(LLR(2, 1, k=10).add(near, y).predict(off)[0] - 1.5) < 1e-3
     assert abs(LLR(2, 1, k=10, rcond=0.0).add(near, y).predict(off)[0] - 1.5) > 0.1
-    # fewer samples than unknowns: still finite
+    # fewer samples than unknowns: finite, and exact for a constant function
     few = LLR(4, 2, k=15).add(np.eye(4)[:3], np.ones((3, 2)))
-    assert np.isfinite(few.predict(np.zeros(4))).all()
+    np.testing.assert_allclose(few.predict(np.zeros(4)), [1.0, 1.0], rtol=0, atol=1e-12)
+    # ... and for an affine one, anywhere on the samples' affine hull (the plane through them)
+    few = LLR(4, 1, k=15).add(np.eye(4)[:3], np.array([[2.0], [3.0], [5.0]]))
+    hull = [[0.5, 0.5, 0, 0], [1 / 3, 1 / 3, 1 / 3, 0], [1.5, 0, -0.5, 0]]
+    np.testing.assert_allclose(few.predict(hull), [[2.5], [10 / 3], [0.5]], rtol=0, atol=1e-9)
 
 
 def test_learning_into_an_empty_memory():

@@ -21,14 +21,26 @@ from mbi_cli.plants import (
     wrapped_diff,
 )
 
+# The paper's constants (Section V-A), written here again rather than read from the code.
+J, M, G, L, B, K, R = 1.91e-4, 0.055, 9.81, 0.042, 3e-6, 0.0536, 9.5
 
-def _reference_trajectory(x0, inputs, Ts, params):  # noqa: N803
-    """solve_ivp with tight tolerances, one call per zero-order-hold interval (unwrapped)."""
+
+def _paper_rhs(s, u):
+    """The paper's model, transcribed independently of ``pendulum_rhs``:
+    alpha_ddot = (m g l sin(alpha) - b alpha_dot - K^2/R alpha_dot + K/R u) / J."""
+    alpha, alpha_dot = s
+    return [alpha_dot, (M * G * L * np.sin(alpha) - B * alpha_dot - K**2 / R * alpha_dot
+                        + K / R * u) / J]  # fmt: skip
+
+
+def _reference_trajectory(x0, inputs, Ts):  # noqa: N803
+    """solve_ivp of the paper's equation with tight tolerances, one call per zero-order-hold
+    interval (unwrapped)."""
     y = np.asarray(x0, dtype=float)
     out = []
     for u in inputs:
         sol = solve_ivp(
-            lambda _t, s, u=u: pendulum_rhs(s, u, params),
+            lambda _t, s, u=u: _paper_rhs(s, u),
             (0.0, Ts),
             y,
             method="DOP853",
@@ -48,7 +60,7 @@ def test_rk4_matches_solve_ivp_over_5_s_with_piecewise_constant_input():
     # Piecewise-constant input that switches every 0.3 s and stays within the limits.
     inputs = np.repeat(rng.uniform(-3.0, 3.0, n // 10 + 1), 10)[:n]
     x0 = np.array([math.pi - 0.2, 0.5])
-    ref = _reference_trajectory(x0, inputs, plant.Ts, params)
+    ref = _reference_trajectory(x0, inputs, plant.Ts)
     plant.reset(state=x0)
     got = np.array([plant.step(float(u))[0] for u in inputs])
     angle_err = np.abs(wrap_angle(got[:, 0] - ref[:, 0]))
@@ -56,6 +68,25 @@ def test_rk4_matches_solve_ivp_over_5_s_with_piecewise_constant_input():
     assert np.abs(got[:, 1] - ref[:, 1]).max() <= 1e-4
     # The run really swings through the wrap point, so wrapping is exercised too.
     assert np.abs(ref[:, 0]).max() > math.pi
+
+
+def test_rhs_is_the_papers_equation():
+    """Each term on its own, against hand-evaluated values of the paper's equation."""
+    p = PendulumParams()
+    # gravity only: at alpha = pi/2 at rest, alpha_ddot = m g l / J
+    np.testing.assert_allclose(pendulum_rhs(np.array([np.pi / 2, 0.0]), 0.0, p),
+                               [0.0, M * G * L / J], rtol=1e-12)  # fmt: skip
+    # input only: upright at rest, 1 V gives K / (R J)
+    np.testing.assert_allclose(pendulum_rhs(np.array([0.0, 0.0]), 1.0, p),
+                               [0.0, K / (R * J)], rtol=1e-12)  # fmt: skip
+    # damping only: friction plus back-EMF, -(b + K^2 / R) alpha_dot / J
+    np.testing.assert_allclose(pendulum_rhs(np.array([0.0, 2.0]), 0.0, p),
+                               [2.0, -(B + K**2 / R) * 2.0 / J], rtol=1e-12)  # fmt: skip
+    # all together, batched, against the transcription above
+    S = np.array([[0.3, -2.0, 3.1], [1.0, 5.0, -7.0]])
+    U = np.array([1.5, -3.0, 0.2])
+    want = np.array([_paper_rhs(S[:, i], U[i]) for i in range(3)]).T
+    np.testing.assert_allclose(pendulum_rhs(S, U, p), want, rtol=1e-12)
 
 
 def test_input_is_clipped_and_flagged():

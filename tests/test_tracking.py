@@ -26,9 +26,17 @@ def test_pd_law_time_index_and_saturation():
     np.testing.assert_allclose(u, [10 * 0.1 + 1 * 1.0, 5.0])  # 20 * 0.1 + 2 * 2 = 6 -> 5
     assert fl == SATURATED
     des, u, fl = tr.act(np.array([0.2, 1.0, 1.3, 2.0]))
-    np.testing.assert_array_equal(des, traj[2]) and np.testing.assert_allclose(u, [0, 0])
+    np.testing.assert_array_equal(des, traj[2])
+    np.testing.assert_array_equal(u, [0.0, 0.0])  # on the trajectory: no error, no input
     assert fl == 0
-    des, _, _ = tr.act(np.zeros(4))  # cyclic: after the last sample comes the first
+    des, u, fl = tr.act(np.zeros(4))  # cyclic: after the last sample comes the first
     np.testing.assert_array_equal(des, traj[0])
+    np.testing.assert_allclose(u, [0.0, 5.0])  # 20 * 1.0 = 20 -> 5
+    assert fl == SATURATED
+    # velocity error alone: the D term acts on desired minus *measured* velocity
+    tr.reset()
+    des, u, fl = tr.act(np.array([0.1, 0.5, 1.1, 1.5]))
+    np.testing.assert_allclose(u, [1 * (1.0 - 0.5), 2 * (2.0 - 1.5)])
+    assert fl == 0
     tr.reset()
     np.testing.assert_array_equal(tr.act(np.zeros(4))[0], traj[1])
