@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import pty
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import h5py
@@ -157,6 +162,47 @@ def test_mismatched_models_are_refused_before_anything_is_written(tmp_path, caps
     assert inv_out.read_bytes() == b"old inverse" and not run_out.exists()
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]|\x1b\][^\x07]*\x07")
+
+
+@contextlib.contextmanager
+def _on_a_pty(cmd: list[str]) -> Iterator[tuple[subprocess.Popen, Callable[[], str]]]:
+    """Run ``cmd`` with stdout and stderr on a pseudo-terminal (rich then draws its live
+    progress); yields the process and a function returning its output so far, escape
+    sequences removed. A thread drains the terminal so that the process never blocks."""
+    master, slave = pty.openpty()
+    env = dict(os.environ, COLUMNS="200", TERM="xterm")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=slave,
+                            stderr=slave, env=env)  # fmt: skip
+    os.close(slave)
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO: the process closed its end
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+
+    def output() -> str:
+        return _ANSI.sub("", b"".join(chunks).decode(errors="replace"))
+
+    try:
+        yield proc, output
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        reader.join(timeout=10)
+        os.close(master)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
@@ -165,15 +211,18 @@ def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
     cmd = [sys.executable, "-c", "from mbi_cli.cli import main; main()", "imitate",
            "--config", CONFIG, "--reference", str(ref), "--inverse-out", str(inv),
            "--run-out", str(run), "-n", "100000"]  # fmt: skip
-    proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ, COLUMNS="200"),
-    )  # fmt: skip
-    time.sleep(6.0)
-    proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, out + err
-    assert "interrupted" in (out + err)
+    # on a terminal, mbi imitate shows its progress, memory size included: the signal goes
+    # once the inverse memory is full (several episodes in), whatever the machine's speed
+    with _on_a_pty(cmd) as (proc, output):
+        deadline = time.monotonic() + 120
+        while "memory=1000" not in output() and proc.poll() is None:
+            assert time.monotonic() < deadline, "no full memory after 120 s:\n" + output()
+            time.sleep(0.05)
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+    text = output()
+    assert proc.returncode == 130, text
+    assert "interrupted" in text
     log = read_run(run)
     assert log.meta["interrupted"] and len(log.episodes) >= 2
     assert log.episodes[-1].interrupted
