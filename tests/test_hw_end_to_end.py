@@ -21,6 +21,7 @@ from mbi_cli.hardware.from_config import emulator
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
+from mbi_cli.plants.edro import end_effector
 
 PENDULUM = ["teacher.n_per_direction=2", "episode.duration_s=3.0"]
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,7 +114,20 @@ def test_arm_over_the_edro_legacy_protocol(tmp_path):
         emu.stop()
     result, _ = pipeline.evaluate(tmp_path / "run.h5", None, tmp_path / "demos.h5")
     assert result["summary"]["episodes"] == 1 and result["episodes"][0]["n_steps"] == 60
-    assert result["arm"]["episodes"][0]["ee_path_mean_m"] is not None
+    # the path metric is this run's: recomputed from the logged joint angles and the
+    # recorded demonstration (one loop: no first period to skip), the demonstrated path
+    # resampled densely (brute force)
+    arm = result["arm"]["episodes"][0]
+    ee = end_effector(read_run(tmp_path / "run.h5").episodes[0].state[1:, 0::2],
+                      cfg.plant.params)  # fmt: skip
+    path = end_effector(demo[:, 0::2], cfg.plant.params)
+    f = np.linspace(0.0, 1.0, 201)[:, None, None]
+    dense = (path[:-1] + f * (path[1:] - path[:-1])).reshape(-1, 3)
+    d = np.array([np.linalg.norm(dense - p, axis=1).min() for p in ee])
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1).max()
+    assert abs(arm["ee_path_mean_m"] - d.mean()) <= seg / 400 + 1e-12
+    assert abs(arm["ee_path_p95_m"] - np.percentile(d, 95)) <= seg / 400 + 1e-12
+    assert 0 < arm["ee_path_mean_m"] <= arm["ee_path_p95_m"]
 
 
 def test_the_port_can_come_from_the_config(tmp_path):
@@ -145,4 +159,4 @@ def test_a_signal_during_hand_recording_keeps_the_saved_demos(tmp_path, sig):
     assert proc.returncode == 0, stdout + stderr
     saved = read_demos(out)
     assert len(saved.demos) >= 2  # the first ones, and the one in progress
-    assert emu.u_applied is None or not np.any(emu.u_applied)  # motors at zero
+    np.testing.assert_array_equal(emu.u_applied, np.zeros(1))  # motors at zero
