@@ -2,27 +2,45 @@
 
 Run from the repository root::
 
-    python benchmarks/llr_latency.py            # full run (~1-2 min on 2 cores)
-    python benchmarks/llr_latency.py --quick    # fewer repetitions
+    python benchmarks/llr_latency.py            # full run (~2-3 min on 2 cores)
+    python benchmarks/llr_latency.py --quick    # fewer steps, the 1e5 memory left out
 
-A "full step" is what one control step of Algorithm 3 does: the reference query plus the
-inverse query and learning step, as the control loop runs them (``mbi_cli.llr.ControlStepper``:
-one compiled call, one pass over the inverse memory for both of its searches; without a
-reference model, ``LLR.query_and_learn``).
-Prints, per scenario and operation, the median and 99th percentile latency of the numba
-path, the oracle's median (the literal numpy implementation in ``tests/llr_oracle.py``, run in
-the same process on the same data) and the oracle-to-kernel ratio; then the JIT warm-up time
-of a fresh process without and with the on-disk cache.
+Every scenario runs a config's real settings (``configs/pendulum.yaml``, ``configs/edro.yaml``:
+k, metric weights, periodic dimensions, gamma, sample adjustment, guards) on data from real
+trajectories of the simulated plants:
+
+* the reference model is fitted to the config's demonstrations (its simulated teacher);
+* the inverse model's memory is the one ``run.episodes`` episodes of imitation left (full,
+  with its relevances); for the ``n_max=1e4``/``1e5`` scenarios it is instead filled, with
+  ``LLR.add`` (relevance 0), by transitions of the plant driven by random held inputs;
+* the timed steps replay a recorded imitation run (its own later episodes): each step
+  queries at the logged state and learns the logged previous transition and input, exactly
+  as the loop does (no learning at the first step of an episode).
+
+A "full step" is one control step of Algorithm 3 as the loop runs it: one
+``mbi_cli.llr.ControlStepper`` call (reference query, inverse query and learning, one pass
+over the inverse memory for both of its searches). The separate operations are
+``reference_step`` (the reference query with its guard), ``LLR.predict`` and ``LLR.learn``.
+Every path is run before timing (``warm_up()``, which the loop calls, then untimed steps of
+each operation on the scenario's own models), so no timed step pays for compilation.
+
+Prints, per scenario and operation, the median, 99th percentile and maximum latency of the
+numba path, the median of the oracle (the literal numpy implementation in
+``tests/llr_oracle.py``, run in the same process on the same memory and queries) and the
+oracle-to-kernel ratio; then the start-up time of a fresh process (``import mbi_cli.llr``
+and ``warm_up()``) with an empty and with a filled on-disk numba cache.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,26 +48,39 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mbi_cli.llr import LLR, ControlStepper  # noqa: E402
+from mbi_cli.config import Config, load_config  # noqa: E402
+from mbi_cli.imitation.loop import episode_steps, imitate  # noqa: E402
+from mbi_cli.imitation.models import fit_reference, new_inverse  # noqa: E402
+from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up  # noqa: E402
+from mbi_cli.plants import make_plant  # noqa: E402
+from mbi_cli.teachers import record_demos  # noqa: E402
 from tests.llr_oracle import OracleLLR  # noqa: E402
 
 TARGETS = {  # scenario -> (median us, p99 us) for one full step, from the issue
     "pendulum": (15.0, 40.0),
     "arm": (30.0, 80.0),
-    "n_max=1e5": (1000.0, None),
+    "arm n_max=1e5": (1000.0, None),
 }
+WARM_STEPS = 50  # untimed steps of each operation before timing
 
 
-def _smooth(X: np.ndarray, d_out: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    A = rng.normal(size=(X.shape[1], d_out))
-    return np.sin(X @ A) + 0.1 * (X @ A)
+@dataclass
+class Step:
+    """One replayed control step: the measured state, and the previous transition."""
+
+    s: np.ndarray
+    prev_s: np.ndarray | None
+    prev_u: np.ndarray | None
+
+
+def _copy(model: LLR) -> LLR:
+    return LLR(**model.hyperparameters()).adopt_memory(model)
 
 
 def _oracle_like(model: LLR) -> OracleLLR:
     o = OracleLLR(
         model.n_inputs, model.n_outputs, model.k, model.weights, model.periodic, model.n_max,
-        model.gamma, model.adjust, model.guard, model.ridge,
+        model.gamma, model.adjust, model.guard, model.ridge, model.replace, model.rcond,
     )  # fmt: skip
     for i, x, y, e in zip(model.ids, model.inputs, model.outputs, model.relevance, strict=True):
         o.samples.append({"id": int(i), "x": x, "y": y, "eps": float(e)})
@@ -57,139 +88,235 @@ def _oracle_like(model: LLR) -> OracleLLR:
     return o
 
 
-def _stats(ns: list[int]) -> tuple[float, float]:
+def _stats(ns: list[int]) -> tuple[float, float, float]:
     a = np.asarray(ns) / 1e3
-    return float(np.median(a)), float(np.percentile(a, 99))
+    return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
 
 
-def _scenario(name, ref_spec, inv_spec, steps, oracle_steps, seed=0):
-    """Time reference query + inverse query + inverse learning, as one control step does."""
+def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    return np.where(periodic, (v + np.pi) % (2 * np.pi) - np.pi, v)
+
+
+def _replay(config: str, ref: LLR, inv: LLR, steps: int, seed: int) -> list[Step]:
+    """``steps`` control steps of a recorded imitation run that continues from ``inv`` (on a
+    copy; pendulum: uniform initial states, so the run covers the state space)."""
+    cfg = load_config(config)
+    if cfg.plant.type == "pendulum":
+        cfg = load_config(config, ["episode.initial.kind=uniform"])
+    n_ep = -(-steps // episode_steps(cfg))
+    res = imitate(make_plant(cfg), ref, _copy(inv), cfg, episodes=n_ep, seed=seed)
+    out: list[Step] = []
+    for ep in res.episodes:
+        for t in range(ep.n_steps):
+            prev = (ep.state[t - 1], ep.u[t - 1]) if t > 0 else (None, None)
+            out.append(Step(ep.state[t].copy(), *prev))
+    return out[:steps]
+
+
+def _excited_transitions(cfg: Config, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` inverse-model samples ``[s, wrap(s' - s)] -> u`` from the simulated plant driven
+    by random inputs (bootstrap amplitude, each held 1-5 steps) in 100-step episodes."""
     rng = np.random.default_rng(seed)
-    rows = []
-    ref = None
-    if ref_spec is not None:
-        d, m, k, n = ref_spec
-        ref = LLR(d, m, k=k).add(Xr := rng.uniform(-1, 1, (n, d)), _smooth(Xr, m, 1))
-    d, m, k, n_max, gamma = inv_spec
-    inv = LLR(d, m, k=k, n_max=n_max, gamma=gamma)
-    fill = rng.uniform(-1, 1, (n_max + n_max // 2, d))
-    Yf = _smooth(fill, m, 2)
-    for x, y in zip(fill, Yf, strict=True):  # to capacity, with evictions
-        inv.learn(x, y)
-    Xs = rng.uniform(-1, 1, (steps + 1, d))
-    Ys = _smooth(Xs, m, 2)
-    Qr = rng.uniform(-1, 1, (steps + 1, ref_spec[0])) if ref is not None else None
+    plant = make_plant(cfg)
+    per = cfg.system.periodic_mask
+    lo, hi = np.asarray(cfg.system.u_low, float), np.asarray(cfg.system.u_high, float)
+    mid, half = (hi + lo) / 2, cfg.inverse.bootstrap.amplitude * (hi - lo) / 2
+    X, Y = [], []
+    plant.reset(seed=seed)
+    while len(X) < n:
+        if cfg.plant.type == "pendulum":
+            s, _ = plant.reset(state=[rng.uniform(-np.pi, np.pi), rng.uniform(-10, 10)])
+        else:
+            s, _ = plant.reset()
+        hold, u = 0, mid
+        for _ in range(100):
+            if hold == 0:
+                u, hold = rng.uniform(mid - half, mid + half), int(rng.integers(1, 6))
+            hold -= 1
+            s_next, info = plant.step(u)
+            X.append(np.concatenate([s, _wrapped(s_next - s, per)]))
+            Y.append(np.asarray(info.get("u", u), dtype=float).reshape(-1))
+            s = s_next
+    return np.array(X[:n]), np.array(Y[:n])
 
-    # warm every kernel once
-    if ref is not None:
-        ref.predict(Qr[0])
-    inv.predict(Xs[0])
-    t_ref, t_inv, t_learn, t_step = [], [], [], []
+
+def _time_ops(ref: LLR, inv: LLR, stream: list[Step], periodic: np.ndarray):
+    """Per step (ns): reference query, inverse query, inverse learn, full step."""
     pc = time.perf_counter_ns
-    for t in range(1, steps + 1):  # the three operations one by one
+    t_ref, t_inv, t_learn, t_step = [], [], [], []
+    a, b = _copy(inv), _copy(inv)  # the same memory and stream for both ways of running
+    stepper = ControlStepper(ref, b)
+    spare = _copy(inv)  # LLR.query_and_learn, the path without a reference model
+    for st in stream[:WARM_STEPS]:  # untimed: every path on these very models
+        ds = reference_step(ref, st.s)[0]
+        a.predict(np.concatenate([st.s, ds]))
+        stepper(st.s, st.prev_s, st.prev_u)
+        if st.prev_s is not None:
+            x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)])
+            a.learn(x, st.prev_u)
+            spare.query_and_learn(np.concatenate([st.s, ds]), x, st.prev_u)
+    for st in stream[WARM_STEPS:]:  # the three operations one by one
         t0 = pc()
-        if ref is not None:
-            ref.predict(Qr[t])
+        ds = reference_step(ref, st.s)[0]
         t1 = pc()
-        inv.predict(Xs[t])
+        a.predict(np.concatenate([st.s, ds]))
         t2 = pc()
-        inv.learn(Xs[t - 1], Ys[t - 1])
-        t3 = pc()
         t_ref.append(t1 - t0)
         t_inv.append(t2 - t1)
-        t_learn.append(t3 - t2)
-    stepper = ControlStepper(ref, inv) if ref is not None else None
-    for t in range(1, steps + 1):  # one control step as the loop runs it
-        if stepper is not None:
-            s, prev = Qr[t], Qr[t - 1]
-            t0 = pc()
-            stepper(s, prev, Ys[t - 1])
-        else:
-            t0 = pc()
-            inv.query_and_learn(Xs[t], Xs[t - 1], Ys[t - 1])
-        t_step.append(pc() - t0)
-
-    # the oracle, on the same memory contents
-    o_inv = _oracle_like(inv)
-    o_ref = _oracle_like(ref) if ref is not None else None
-    o_ref_t, o_inv_t, o_learn_t = [], [], []
-    for t in range(1, oracle_steps + 1):
+        if st.prev_s is not None:
+            x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)])
+            t2 = pc()
+            a.learn(x, st.prev_u)
+            t_learn.append(pc() - t2)
+    for st in stream[WARM_STEPS:]:  # one control step as the loop runs it
         t0 = pc()
-        if o_ref is not None:
-            o_ref.predict(Qr[t])
+        stepper(st.s, st.prev_s, st.prev_u)
+        t_step.append(pc() - t0)
+    return t_ref, t_inv, t_learn, t_step
+
+
+def _time_oracle(ref: LLR, inv: LLR, stream: list[Step], periodic: np.ndarray):
+    """The same per-operation times (ns) of the oracle, on copies of the same memories."""
+    pc = time.perf_counter_ns
+    o_ref, o_inv = _oracle_like(ref), _oracle_like(inv)
+    t_ref, t_inv, t_learn, t_step = [], [], [], []
+    for st in stream:
+        t0 = pc()
+        ds = o_ref.predict(st.s)
         t1 = pc()
-        o_inv.predict(Xs[t])
+        o_inv.predict(np.concatenate([st.s, ds]))
         t2 = pc()
-        o_inv.learn(Xs[t - 1], Ys[t - 1])
-        t3 = pc()
-        o_ref_t.append(t1 - t0)
-        o_inv_t.append(t2 - t1)
-        o_learn_t.append(t3 - t2)
-    o_step_t = [a + b + c for a, b, c in zip(o_ref_t, o_inv_t, o_learn_t, strict=True)]
-
-    ops = [("reference query", t_ref, o_ref_t)] if ref is not None else []
-    ops += [
-        ("inverse query", t_inv, o_inv_t),
-        ("inverse learn", t_learn, o_learn_t),
-        ("full step", t_step, o_step_t),  # reference query + fused inverse query & learn
-    ]
-    for op, ts, os_ in ops:
-        med, p99 = _stats(ts)
-        omed, _ = _stats(os_)
-        rows.append((name, op, med, p99, omed, omed / med))
-    return rows
+        if st.prev_s is not None:
+            o_inv.learn(np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)]),
+                        st.prev_u)  # fmt: skip
+            t_learn.append(pc() - t2)
+        t_ref.append(t1 - t0)
+        t_inv.append(t2 - t1)
+        t_step.append(pc() - t0)
+    return t_ref, t_inv, t_learn, t_step
 
 
-WARMUP_SNIPPET = """
-import time, numpy as np
+def _describe(config: str, cfg: Config, inv: LLR, how: str) -> str:
+    r, i = cfg.reference, cfg.inverse
+    per = [n for n, p in zip(cfg.system.state_names, cfg.system.periodic_mask, strict=True) if p]
+    return (
+        f"{config}: reference k={r.k}, guard={r.guard}; inverse k={i.k}, n_max={inv.n_max},"
+        f" gamma={i.gamma}, adjust={i.adjust}, guard={i.guard}; periodic: "
+        f"{', '.join(per) or 'none'}; inverse memory: {len(inv)} samples, {how}"
+    )
+
+
+@functools.cache
+def _learned(config: str, steps: int) -> tuple[LLR, LLR, list[Step]]:
+    """The reference model, the inverse model after ``run.episodes`` episodes of imitation
+    and ``steps`` replayed steps of a recorded run that continued from it."""
+    cfg = load_config(config)
+    ref = fit_reference(record_demos(cfg), cfg)
+    inv = new_inverse(cfg)
+    imitate(make_plant(cfg), ref, inv, cfg, seed=0)
+    return ref, inv, _replay(config, ref, inv, steps, seed=1)
+
+
+def scenario(
+    name: str, config: str, steps: int, oracle_steps: int, n_max: int | None, longest: int
+):
+    """Rows ``(scenario, operation, median, p99, max, oracle median, ratio)`` and a note."""
+    overrides = [] if n_max is None else [f"inverse.n_max={n_max}"]
+    cfg = load_config(config, overrides)
+    ref, inv, stream = _learned(config, longest + WARM_STEPS)  # one recorded run per config
+    stream = stream[: steps + WARM_STEPS]
+    if n_max is None:
+        how = f"left by {cfg.run.episodes} imitation episodes"
+    else:  # a big memory of real plant transitions, with the config's other settings
+        X, Y = _excited_transitions(cfg, n_max, seed=2)
+        inv = new_inverse(cfg).add(X, Y)
+        how = "plant transitions under random held inputs (LLR.add)"
+    per = cfg.system.periodic_mask
+    note = (
+        f"{name}: " + _describe(config, cfg, inv, how) + f"; reference: {len(ref)} demonstrated "
+        f"transitions; timed: {steps} steps replaying a recorded imitation run"
+    )
+    t_ref, t_inv, t_learn, t_step = _time_ops(ref, inv, stream, per)
+    o_ref, o_inv, o_learn, o_step = _time_oracle(ref, inv, stream[WARM_STEPS:][:oracle_steps],
+                                                 per)  # fmt: skip
+    rows = []
+    for op, ts, os_ in [
+        ("reference query", t_ref, o_ref),
+        ("inverse query", t_inv, o_inv),
+        ("inverse learn", t_learn, o_learn),
+        ("full step", t_step, o_step),  # reference query + fused inverse query & learn
+    ]:
+        med, p99, mx = _stats(ts)
+        omed = float(np.median(os_)) / 1e3
+        rows.append((name, op, med, p99, mx, omed, omed / med))
+    return rows, note
+
+
+STARTUP_SNIPPET = """
+import time
 t0 = time.perf_counter()
-from mbi_cli.llr import LLR
-m = LLR(4, 1, k=15, n_max=100)
-for i in range(20):
-    m.learn(np.random.rand(4), np.random.rand(1))
-m.predict(np.random.rand(4)); m.predict(np.random.rand(3, 4))
-print(time.perf_counter() - t0)
+from mbi_cli.llr import warm_up
+t1 = time.perf_counter()
+warm_up()
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
 """
 
 
-def _warmup_times() -> tuple[float, float]:
+def _startup_times() -> list[tuple[float, float]]:
+    """(import s, warm_up() s) of a fresh process: empty numba cache, then the one it left."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
         runs = []
         for _ in range(2):
             out = subprocess.run(
-                [sys.executable, "-c", WARMUP_SNIPPET], env=env, capture_output=True,
+                [sys.executable, "-c", STARTUP_SNIPPET], env=env, capture_output=True,
                 text=True, check=True, cwd=ROOT,
             )  # fmt: skip
-            runs.append(float(out.stdout.strip().splitlines()[-1]))
-    return runs[0], runs[1]
+            imp, wu = out.stdout.strip().splitlines()[-1].split()
+            runs.append((float(imp), float(wu)))
+    return runs
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--quick", action="store_true", help="fewer steps, no 1e5 memory")
     args = p.parse_args(argv)
     reps = 2000 if args.quick else 10000
     orep = 50 if args.quick else 200
-    rows = []
-    rows += _scenario("pendulum", (2, 2, 10, 660), (4, 1, 15, 1000, 0.9), reps, orep)
-    rows += _scenario("arm", (6, 6, 15, 200), (12, 3, 40, 1000, 0.95), reps, orep)
     big = 500 if args.quick else 2000
-    rows += _scenario("n_max=1e4", None, (12, 3, 40, 10_000, 0.95), big, 10)
-    rows += _scenario("n_max=1e5", None, (12, 3, 40, 100_000, 0.95), big // 4, 3)
+    warm_up()  # as the loop does before its first step
+    plan = [
+        ("pendulum", "configs/pendulum.yaml", reps, orep, None),
+        ("arm", "configs/edro.yaml", reps, orep, None),
+        ("pendulum n_max=1e4", "configs/pendulum.yaml", big, 10, 10_000),
+        ("arm n_max=1e4", "configs/edro.yaml", big, 10, 10_000),
+    ]
+    if not args.quick:
+        plan.append(("arm n_max=1e5", "configs/edro.yaml", big // 4, 3, 100_000))
+    rows, notes = [], []
+    for name, cfg, steps, osteps, n_max in plan:
+        r, note = scenario(name, cfg, steps, osteps, n_max, longest=reps)
+        rows += r
+        notes.append(note)
 
-    print(f"{'scenario':<11} {'operation':<16} {'median us':>10} {'p99 us':>10} "
-          f"{'oracle us':>11} {'oracle/kernel':>14}  target")  # fmt: skip
-    for name, op, med, p99, omed, ratio in rows:
+    print("Scenarios (the configs' settings, on data from real trajectories):")
+    for n in notes:
+        print(f"  {n}")
+    print(f"\n{'scenario':<19} {'operation':<16} {'median us':>10} {'p99 us':>9} {'max us':>9} "
+          f"{'oracle us':>10} {'oracle/kernel':>14}  target")  # fmt: skip
+    for name, op, med, p99, mx, omed, ratio in rows:
         tgt = ""
         if op == "full step" and name in TARGETS:
             tm, tp = TARGETS[name]
             ok = med <= tm and (tp is None or p99 <= tp)
             tgt = f"median<={tm:g}" + (f", p99<={tp:g}" if tp else "") + (" ok" if ok else " MISS")
-        print(f"{name:<11} {op:<16} {med:>10.1f} {p99:>10.1f} {omed:>11.1f} {ratio:>13.1f}x  {tgt}")
-    cold, warm = _warmup_times()
-    print(f"\nJIT warm-up in a fresh process: {cold:.2f} s with an empty cache, "
-          f"{warm:.2f} s with the cache it left (import + first calls)")  # fmt: skip
+        print(f"{name:<19} {op:<16} {med:>10.1f} {p99:>9.1f} {mx:>9.1f} {omed:>10.1f} "
+              f"{ratio:>13.1f}x  {tgt}")  # fmt: skip
+    (ci, cw), (wi, ww) = _startup_times()
+    print(f"\nStart-up of a fresh process (import mbi_cli.llr + warm_up(), which the loop calls): "
+          f"{ci:.2f} + {cw:.2f} s with an empty numba cache, {wi:.2f} + {ww:.2f} s with the "
+          f"cache it left")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ sinusoidal input and ``--compute-ms`` of simulated controller work per step, and
   (the link both ways plus the I/O on both ends); edro-legacy: poll byte out to the 14-byte
   reply in, as the host measures it.
 * state age, ms: from the state's arrival to ``step`` returning it.
+* late, ms (edro-legacy): how far after its scheduled time each poll went out.
 * deadline misses: steps whose command did not act over exactly the next period (mbi-line)
   or whose poll was more than 10 % of Ts late (edro-legacy), and lost/corrupt samples.
 
@@ -44,6 +45,11 @@ from mbi_cli.plants import Pendulum  # noqa: E402
 
 def _pct(x: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(x), q)) if x else float("nan")
+
+
+def _ms(v: float) -> str:
+    """A column of 8: the number, or '-' where the protocol has no such figure."""
+    return f"{'-':>8}" if np.isnan(v) else f"{v:>8.3f}"
 
 
 def raw_pty_echo(n: int, Ts: float) -> list[float]:  # noqa: N803
@@ -141,7 +147,9 @@ def run(protocol: str, seconds: float, Ts: float, compute_s: float, in_process: 
         "rtt_max_ms": 1e3 * max(rtt) if rtt else float("nan"),
         "age_med_ms": 1e3 * _pct(age, 50),
         "age_p99_ms": 1e3 * _pct(age, 99),
+        "late_med_ms": 1e3 * _pct(late, 50) if late else float("nan"),
         "late_p99_ms": 1e3 * _pct(late, 99) if late else float("nan"),
+        "late_max_ms": 1e3 * max(late) if late else float("nan"),
         "misses": misses,
         "miss_frac": misses / max(steps, 1),
         "lost": lost,
@@ -168,7 +176,8 @@ def main() -> None:
         f"\nSerialPlant <-> Emulator ({where}) over a pty, Ts = {a.Ts * 1e3:.1f} ms "
         f"({1 / a.Ts:.1f} Hz), {a.seconds:.0f} s each, compute {a.compute_ms:.1f} ms/step"
     )
-    cols = ["steps", "rtt med", "rtt p99", "rtt max", "age med", "age p99", "misses", "miss %"]
+    cols = ["steps", "rtt med", "rtt p99", "rtt max", "age med", "age p99", "late med",
+            "late p99", "late max", "misses", "miss %"]  # fmt: skip
     head = f"{'protocol':<12} " + " ".join(f"{c:>8}" for c in cols) + f" {'lost':>5} {'corr':>5}"
     print(head)
     print("-" * len(head))
@@ -176,9 +185,12 @@ def main() -> None:
         print(
             f"{r['protocol']:<12} {r['steps']:>8d} {r['rtt_med_ms']:>8.3f} {r['rtt_p99_ms']:>8.3f} "
             f"{r['rtt_max_ms']:>8.3f} {r['age_med_ms']:>8.3f} {r['age_p99_ms']:>8.3f} "
+            f"{_ms(r['late_med_ms'])} {_ms(r['late_p99_ms'])} {_ms(r['late_max_ms'])} "
             f"{r['misses']:>8d} {100 * r['miss_frac']:>7.2f}% {r['lost']:>5d} {r['corrupt']:>5d}"
         )
-    print("(times in ms; rtt: link round trip; age: state arrival to step() return)")
+    print("(times in ms; rtt: link round trip; age: state arrival to step() return; late: "
+          "how far after its scheduled time a poll went out, edro-legacy only: mbi-line is "
+          "clocked by the device)")  # fmt: skip
 
 
 if __name__ == "__main__":
