@@ -60,6 +60,33 @@ __all__ = [
 
 _PI = math.pi
 
+# -- bounds ----------------------------------------------------------------------------------
+# Values that are valid numbers but absurd would otherwise surface as MemoryError,
+# OverflowError or a run without end; each has a bound and a message instead.
+
+#: Largest magnitude of any number in a config unless a key has its own bounds.
+MAX_MAGNITUDE = 1e9
+#: Largest integer in a config unless a key has its own bounds (fits an int64).
+MAX_INTEGER = 2**63 - 1
+#: Most items in any list of a config.
+MAX_LIST_ITEMS = 1000
+#: Longest config text (file or stored in an mbi file), characters.
+MAX_CONFIG_CHARS = 1 << 20
+#: Deepest nesting of mappings and lists in a config document.
+MAX_DEPTH = 20
+#: Most samples in one demonstration or one imitation episode (duration_s / Ts).
+MAX_STEPS = 10_000_000
+#: Most control steps of a run over all episodes, and samples over all simulated demos.
+MAX_TOTAL_STEPS = 10_000_000
+#: Longest demonstration or episode, s (one day).
+MAX_DURATION_S = 86_400.0
+#: Largest inverse memory (inverse.n_max) and bootstrap length.
+MAX_MEMORY = 10_000_000
+#: Largest k of a model.
+MAX_K = 100_000
+#: Largest |input limit| (system.u_low, system.u_high).
+MAX_INPUT = 1e6
+
 # -- value checkers ------------------------------------------------------------------------
 # Each checker takes the raw YAML value and returns the typed value, or raises _Invalid
 # with the tail of the message ("expected ..., got ...").
@@ -73,7 +100,12 @@ Checker = Callable[[Any], Any]
 
 
 def _got(value: Any) -> str:
-    return f"got {value!r}" if not isinstance(value, dict | list) else f"got {type(value).__name__}"
+    if isinstance(value, dict | list):
+        return f"got {type(value).__name__}"
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        return f"got an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
+    return f"got {text}" if len(text) <= 60 else f"got {text[:57]}..."
 
 
 def _is_number(value: Any) -> bool:
@@ -95,22 +127,31 @@ def _number(
         desc = "a number"
 
     def check(value: Any) -> float:
-        if not _is_number(value) or not math.isfinite(value):
+        if not _is_number(value):
             raise _Invalid(f"expected {desc}, {_got(value)}")
-        v = float(value)
+        try:
+            v = float(value)  # a huge YAML integer does not fit a float
+        except OverflowError:
+            v = math.inf
+        if not math.isfinite(v):
+            raise _Invalid(f"expected {desc}, {_got(value)}")
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise _Invalid(f"expected {desc}, {_got(value)}")
         if hi is not None and (v > hi or (hi_open and v == hi)):
             raise _Invalid(f"expected {desc}, {_got(value)}")
+        if abs(v) > MAX_MAGNITUDE:
+            raise _Invalid(f"expected {desc} of magnitude at most {MAX_MAGNITUDE:g}, {_got(value)}")
         return v
 
     return check
 
 
-def _integer(lo: int) -> Checker:
+def _integer(lo: int, hi: int = MAX_INTEGER) -> Checker:
     def check(value: Any) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < lo:
             raise _Invalid(f"expected an integer >= {lo}, {_got(value)}")
+        if value > hi:
+            raise _Invalid(f"expected an integer <= {hi}, {_got(value)}")
         return int(value)
 
     return check
@@ -153,6 +194,10 @@ def _list_of(check: Checker, what: str, min_len: int = 1) -> Checker:
     def check_list(value: Any) -> tuple:
         if not isinstance(value, list) or len(value) < min_len:
             raise _Invalid(f"expected a list of {what} (at least {min_len}), {_got(value)}")
+        if len(value) > MAX_LIST_ITEMS:
+            raise _Invalid(
+                f"expected a list of {what} (at most {MAX_LIST_ITEMS}), got {len(value)} items"
+            )
         out = []
         for i, item in enumerate(value):
             try:
@@ -259,25 +304,29 @@ class SystemConfig:
     name : {"pendulum", "edro"}
         The task.
     Ts : float
-        Sampling period, s (> 0).
+        Sampling period, s, in [1e-4, 10].
     state_names, units : tuple of str, length n_state
         Names and units of the state dimensions.
     periodic : tuple of bool, length n_state
         Which state dimensions are angles in [-pi, pi) (distances wrap there).
     input_names, input_units : tuple of str, length n_input
     u_low, u_high : tuple of float, length n_input
-        Input limits (u_low < u_high).
+        Input limits (u_low < u_high), each within [-1e6, 1e6].
     """
 
     name: str = _setting("pendulum", _choice("pendulum", "edro"))
-    Ts: float = _setting(0.03, _number(0.0, lo_open=True))
+    Ts: float = _setting(0.03, _number(1e-4, 10.0))
     state_names: tuple[str, ...] = _setting(("alpha", "alpha_dot"), _list_of(_text, "names"))
     units: tuple[str, ...] = _setting(("rad", "rad/s"), _list_of(_text, "units"))
     periodic: tuple[bool, ...] = _setting((True, False), _list_of(_boolean, "true/false"))
     input_names: tuple[str, ...] = _setting(("u",), _list_of(_text, "names"))
     input_units: tuple[str, ...] = _setting(("V",), _list_of(_text, "units"))
-    u_low: tuple[float, ...] = _setting((-3.0,), _list_of(_number(), "numbers"))
-    u_high: tuple[float, ...] = _setting((3.0,), _list_of(_number(), "numbers"))
+    u_low: tuple[float, ...] = _setting(
+        (-3.0,), _list_of(_number(-MAX_INPUT, MAX_INPUT), "numbers")
+    )
+    u_high: tuple[float, ...] = _setting(
+        (3.0,), _list_of(_number(-MAX_INPUT, MAX_INPUT), "numbers")
+    )
 
     @property
     def n_state(self) -> int:
@@ -308,7 +357,7 @@ class SensorConfig:
     """
 
     noise_std: tuple[float, ...] = _setting((0.0, 0.0), _list_of(_number(0.0), "numbers >= 0"))
-    encoder_counts: int | None = _setting(None, _optional(_integer(1), "no quantisation"))
+    encoder_counts: int | None = _setting(None, _optional(_integer(1, 2**31), "no quantisation"))
 
 
 @dataclass(frozen=True)
@@ -343,7 +392,7 @@ class PendulumPlantConfig:
     params: PendulumParams = field(
         default_factory=PendulumParams, metadata={"section": PendulumParamsConfig}
     )
-    substeps: int = _setting(5, _integer(1))
+    substeps: int = _setting(5, _integer(1, 10_000))
     sensor: SensorConfig = _section(SensorConfig)
 
 
@@ -382,7 +431,7 @@ class EdroSensorConfig:
         Standard deviation of additive Gaussian noise on alpha, delta, phi, rad (0 = none).
     """
 
-    encoder_counts: int | None = _setting(None, _optional(_integer(1), "no quantisation"))
+    encoder_counts: int | None = _setting(None, _optional(_integer(1, 2**31), "no quantisation"))
     noise_std: tuple[float, ...] = _setting((0.0, 0.0, 0.0), _list_of(_number(0.0), "numbers >= 0"))
 
 
@@ -418,7 +467,7 @@ class EdroPlantConfig:
 
     type: str = _setting("edro", _choice("edro"))
     params: EdroParams = field(default_factory=EdroParams, metadata={"section": EdroParamsConfig})
-    substeps: int = _setting(10, _integer(1))
+    substeps: int = _setting(10, _integer(1, 10_000))
     sensor: EdroSensorConfig = _section(EdroSensorConfig)
     joint_limits: JointLimits = field(
         default_factory=JointLimits, metadata={"section": JointLimitsConfig}
@@ -522,10 +571,11 @@ class TeacherConfig:
     Attributes
     ----------
     n_per_direction : int
-        Pendulum: demos per direction (clockwise and counter-clockwise).
+        Pendulum: demos per direction (clockwise and counter-clockwise), at most 1000.
     duration_s : float
         Length of each demo, s (floor(duration_s / Ts) transitions); for the EdRo arm the
-        length of its one demonstration (10 s in the paper).
+        length of its one demonstration (10 s in the paper). At most one day and
+        ``MAX_STEPS`` samples.
     seed : int
         Seed of the start states and sensor noise.
     initial : TeacherInitialConfig
@@ -534,8 +584,8 @@ class TeacherConfig:
         EdRo arm: the hand's path.
     """
 
-    n_per_direction: int = _setting(5, _integer(1))
-    duration_s: float = _setting(2.0, _number(0.0, lo_open=True))
+    n_per_direction: int = _setting(5, _integer(1, 1000))
+    duration_s: float = _setting(2.0, _number(0.0, MAX_DURATION_S, lo_open=True))
     seed: int = _setting(0, _integer(0))
     initial: TeacherInitialConfig = _section(TeacherInitialConfig)
     path: EdroPathConfig = _section(EdroPathConfig)
@@ -561,7 +611,7 @@ class ReferenceConfig:
         it, a combination of the others among the neighbours gets slope 0.
     """
 
-    k: int = _setting(10, _integer(1))
+    k: int = _setting(10, _integer(1, MAX_K))
     weights: tuple[float, ...] = _setting(
         (1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
     )
@@ -588,7 +638,7 @@ class BootstrapConfig:
     """
 
     rule: str = _setting("random", _choice("random"))
-    steps: int | None = _setting(None, _optional(_integer(1), "inverse.k"))
+    steps: int | None = _setting(None, _optional(_integer(1, MAX_MEMORY), "inverse.k"))
     seed: int = _setting(0, _integer(0))
     amplitude: float = _setting(1.0, _number(0.0, 1.0, lo_open=True))
 
@@ -602,7 +652,7 @@ class InverseConfig:
     k : int
         Nearest neighbours per local fit.
     n_max : int
-        Memory size (>= k); beyond it the least relevant sample is removed.
+        Memory size (>= k, at most 1e7); beyond it the least relevant sample is removed.
     gamma : float
         Relevance forgetting factor, in (0, 1].
     weights : tuple of float, length 2 n_state
@@ -621,8 +671,8 @@ class InverseConfig:
     bootstrap : BootstrapConfig
     """
 
-    k: int = _setting(15, _integer(1))
-    n_max: int = _setting(1000, _integer(1))
+    k: int = _setting(15, _integer(1, MAX_K))
+    n_max: int = _setting(1000, _integer(1, MAX_MEMORY))
     gamma: float = _setting(0.9, _number(0.0, 1.0, lo_open=True))
     weights: tuple[float, ...] = _setting(
         (1.0, 0.1, 1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
@@ -678,11 +728,11 @@ class EpisodeConfig:
     Attributes
     ----------
     duration_s : float
-        Episode length, s.
+        Episode length, s (at most one day and ``MAX_STEPS`` control steps).
     initial : EpisodeInitialConfig
     """
 
-    duration_s: float = _setting(4.0, _number(0.0, lo_open=True))
+    duration_s: float = _setting(4.0, _number(0.0, MAX_DURATION_S, lo_open=True))
     initial: EpisodeInitialConfig = _section(EpisodeInitialConfig)
 
 
@@ -697,7 +747,7 @@ class RunConfig:
         Seed of the initial states.
     """
 
-    episodes: int = _setting(10, _integer(1))
+    episodes: int = _setting(10, _integer(1, 100_000))
     seed: int = _setting(0, _integer(0))
 
 
@@ -748,13 +798,13 @@ class SerialConfig:
 
     port: str | None = _setting(None, _optional(_text, "the simulator"))
     protocol: str = _setting("auto", _choice("auto", "mbi-line", "edro-legacy"))
-    baudrate: int = _setting(115200, _integer(1))
+    baudrate: int = _setting(115200, _integer(1, 100_000_000))
     timeout_s: float | None = _setting(
-        None, _optional(_number(0.0, lo_open=True), "the driver's default")
+        None, _optional(_number(0.0, 3600.0, lo_open=True), "the driver's default")
     )
-    hello_retries: int = _setting(5, _integer(1))
+    hello_retries: int = _setting(5, _integer(1, 1000))
     reset: str = _setting("rst", _choice("rst", "none"))
-    reset_pause_s: float = _setting(0.0, _number(0.0))
+    reset_pause_s: float = _setting(0.0, _number(0.0, 3600.0))
     calibration: CalibrationConfig = _section(CalibrationConfig)
 
     def resolved_protocol(self, system_name: str) -> str:
@@ -772,7 +822,7 @@ class FaultsConfig:
     corrupt_frames: float = _setting(0.0, _number(0.0, 1.0))
     corrupt_bytes: float = _setting(0.0, _number(0.0, 1.0))
     delay: float = _setting(0.0, _number(0.0, 1.0))
-    delay_s: float = _setting(0.0, _number(0.0))
+    delay_s: float = _setting(0.0, _number(0.0, 60.0))
     disconnect_after_s: float | None = _setting(
         None, _optional(_number(0.0, lo_open=True), "never")
     )
@@ -790,7 +840,7 @@ class EmulatorConfig:
     faults : FaultsConfig
     """
 
-    watchdog_periods: float = _setting(3.0, _number(0.0, lo_open=True))
+    watchdog_periods: float = _setting(3.0, _number(0.0, 1e6, lo_open=True))
     faults: FaultsConfig = _section(FaultsConfig)
 
 
@@ -883,14 +933,44 @@ class _Dumper(yaml.SafeDumper):
     pass
 
 
+def _depth(data: Any) -> int:
+    """Nesting depth of mappings and lists (each shared YAML alias counted once)."""
+    deepest, seen = 0, set()
+    stack = [(data, 1)]
+    while stack:
+        node, level = stack.pop()
+        if not isinstance(node, dict | list) or id(node) in seen:
+            continue
+        seen.add(id(node))
+        deepest = max(deepest, level)
+        if deepest > MAX_DEPTH:
+            break
+        children = node.values() if isinstance(node, dict) else node
+        stack.extend((child, level + 1) for child in children)
+    return deepest
+
+
 def _load_yaml(text: str, source: str) -> Any:
+    if len(text) > MAX_CONFIG_CHARS:
+        raise ConfigError(
+            f"{source}: {len(text)} characters, more than the {MAX_CONFIG_CHARS} a config may have"
+        )
     try:
-        return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no arbitrary objects
+        data = yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(f"{source}: invalid YAML{where}: {problem}") from None
+    except RecursionError:  # PyYAML composes nested nodes recursively
+        raise ConfigError(
+            f"{source}: YAML nested too deeply (at most {MAX_DEPTH} levels of mappings/lists)"
+        ) from None
+    if _depth(data) > MAX_DEPTH:
+        raise ConfigError(
+            f"{source}: YAML nested too deeply (at most {MAX_DEPTH} levels of mappings/lists)"
+        )
+    return data
 
 
 # -- building and validation ---------------------------------------------------------------
@@ -1026,6 +1106,37 @@ def _validate(cfg: Config, ctx: _Context) -> None:
         raise ctx.error(
             ("episode", "duration_s"), f"expected at least 1 period ({ts:g} s), got {got:g}"
         )
+    _check_steps(cfg, ctx)
+
+
+def _check_steps(cfg: Config, ctx: _Context) -> None:
+    """Bound the work a config asks for: samples per demo/episode and in all."""
+    ts = cfg.system.Ts
+    for section, duration in (
+        ("teacher", cfg.teacher.duration_s),
+        ("episode", cfg.episode.duration_s),
+    ):
+        steps = duration / ts
+        if steps > MAX_STEPS:
+            raise ctx.error(
+                (section, "duration_s"),
+                f"expected at most {MAX_STEPS:_} steps of system.Ts = {ts:g} s "
+                f"({MAX_STEPS * ts:g} s), got {duration:g} s ({steps:.3g} steps)",
+            )
+    demo_samples = 2 * cfg.teacher.n_per_direction * (cfg.teacher.duration_s / ts + 1)
+    if demo_samples > MAX_TOTAL_STEPS:
+        raise ctx.error(
+            ("teacher", "n_per_direction"),
+            f"2 x n_per_direction demos of teacher.duration_s make {demo_samples:.3g} samples, "
+            f"expected at most {MAX_TOTAL_STEPS:_}",
+        )
+    run_steps = cfg.run.episodes * (cfg.episode.duration_s / ts)
+    if run_steps > MAX_TOTAL_STEPS:
+        raise ctx.error(
+            ("run", "episodes"),
+            f"run.episodes episodes of episode.duration_s make {run_steps:.3g} control steps, "
+            f"expected at most {MAX_TOTAL_STEPS:_}",
+        )
 
 
 def _validate_edro(cfg: Config, ctx: _Context, need: Callable[..., None]) -> None:
@@ -1103,6 +1214,11 @@ def _to_plain(obj: Any) -> Any:
 # -- public API ----------------------------------------------------------------------------
 
 
+def _shown(text: str) -> str:
+    """An override as quoted in messages (a huge one shortened, so errors stay one line)."""
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     """Parse ``"dotted.key=value"``; the value is read as a YAML scalar or list.
 
@@ -1111,16 +1227,17 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     (key path, value)
         e.g. ``(("inverse", "gamma"), 0.95)`` for ``"inverse.gamma=0.95"``.
     """
+    shown = _shown(text)
     key, sep, raw = text.partition("=")
     key = key.strip()
     parts = tuple(key.split("."))
     if not sep or not key or not all(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", p) for p in parts):
-        raise ConfigError(f"--set {text}: expected dotted.key=value, e.g. inverse.gamma=0.95")
+        raise ConfigError(f"--set {shown}: expected dotted.key=value, e.g. inverse.gamma=0.95")
     if not raw.strip():
-        raise ConfigError(f"--set {text}: no value after '='; write null to unset a key")
-    value = _load_yaml(raw, f"--set {text}")
+        raise ConfigError(f"--set {shown}: no value after '='; write null to unset a key")
+    value = _load_yaml(raw, f"--set {shown}")
     if isinstance(value, dict):
-        raise ConfigError(f"--set {text}: expected a scalar or a list, got a mapping")
+        raise ConfigError(f"--set {shown}: expected a scalar or a list, got a mapping")
     return parts, value
 
 
@@ -1131,7 +1248,9 @@ def _apply_override(data: dict, parts: tuple[str, ...], value: Any, text: str) -
         if child is None:
             child = node[p] = {}
         elif not isinstance(child, dict):
-            raise ConfigError(f"--set {text}: {'.'.join(parts[: i + 1])} is a value, not a section")
+            raise ConfigError(
+                f"--set {_shown(text)}: {'.'.join(parts[: i + 1])} is a value, not a section"
+            )
         node = child
     node[parts[-1]] = value
 
@@ -1159,7 +1278,7 @@ def config_from_yaml_text(
     for item in overrides:
         parts, value = parse_override(item)
         _apply_override(data, parts, value, item)
-        origins[parts] = item
+        origins[parts] = _shown(item)
     ctx = _Context(source, origins)
     cfg = _build(Config, data, (), ctx)
     _validate(cfg, ctx)

@@ -89,7 +89,7 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
         ("inverse:\n  k: 2.5\n", "inverse.k: expected an integer >= 1"),
         ("inverse:\n  gamma: 0\n", "inverse.gamma: expected a number in (0, 1]"),
         ("inverse:\n  gamma: 1.01\n", "inverse.gamma"),
-        ("system:\n  Ts: -0.03\n", "system.Ts: expected a number > 0"),
+        ("system:\n  Ts: -0.03\n", "system.Ts: expected a number in [0.0001, 10]"),
         (
             "system:\n  u_low: [3.0]\n  u_high: [-3.0]\n",
             "system.u_low: item 0: expected u_low < u_high",
@@ -317,3 +317,75 @@ def test_make_plant_builds_the_edro_arm_at_the_demo_start():
     np.testing.assert_allclose(make_plant(state).reset()[0], [0.1, 0, 0.2, 0, 0.3, 0])
     box = make_plant(load_config(EDRO_OBSTACLE))
     assert len(box.obstacles) == 1 and box.reset()[1]["obstacles_active"] == (False,)
+
+
+# -- absurd but valid numbers: bounds with messages (issue 8, item 4) ------------------------
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("inverse.n_max=1000000000000", "inverse.n_max: expected an integer <= 10000000"),
+        ("inverse.n_max=1e12", "inverse.n_max: expected an integer >= 1, got 1000000000000.0"),
+        ("inverse.k=1000000000", "inverse.k: expected an integer <= 100000"),
+        ("reference.k=1000000000", "reference.k: expected an integer <= 100000"),
+        ("inverse.bootstrap.steps=100000000000", "inverse.bootstrap.steps: expected an integer"),
+        ("system.Ts=1e-300", "system.Ts: expected a number in [0.0001, 10], got 1e-300"),
+        ("system.Ts=1e300", "system.Ts: expected a number in [0.0001, 10]"),
+        ("system.u_low=[-1e308]", "system.u_low: item 0: expected a number in [-1e+06, 1e+06]"),
+        ("system.u_high=[1e308]", "system.u_high: item 0: expected a number in [-1e+06, 1e+06]"),
+        ("episode.duration_s=1e12", "episode.duration_s: expected a number in (0, 86400]"),
+        ("teacher.duration_s=1e12", "teacher.duration_s: expected a number in (0, 86400]"),
+        (
+            "teacher.n_per_direction=10000000",
+            "teacher.n_per_direction: expected an integer <= 1000",
+        ),
+        ("run.episodes=10000000", "run.episodes: expected an integer <= 100000"),
+        ("run.seed=" + "9" * 400, "run.seed: expected an integer <= 9223372036854775807, got an"),
+        (
+            "plant.params.J=1e300",
+            "plant.params.J: expected a number > 0 of magnitude at most 1e+09",
+        ),
+        ("plant.substeps=1000000000", "plant.substeps: expected an integer <= 10000"),
+        ("serial.timeout_s=1e300", "serial.timeout_s: expected a number in (0, 3600]"),
+        ("system.state_names=[" + ", ".join(["a"] * 2000) + "]", "at most 1000"),
+    ],
+)
+def test_absurd_values_have_bounds_and_messages(override, needle):
+    with pytest.raises(ConfigError) as exc:
+        load_config(CONFIG, [override])
+    msg = str(exc.value)
+    assert msg.startswith("--set ") and needle in msg, msg
+    assert "\n" not in msg and len(msg) < 300
+
+
+def test_work_a_config_asks_for_is_bounded():
+    # each value is within its own bounds, but together they ask for too many steps
+    with pytest.raises(ConfigError, match=r"episode\.duration_s: expected at most 10_000_000"):
+        load_config(CONFIG, ["system.Ts=0.0001", "episode.duration_s=86400"])
+    with pytest.raises(ConfigError, match=r"run\.episodes: .* control steps, expected at most"):
+        load_config(CONFIG, ["episode.duration_s=3000", "run.episodes=1000"])
+    with pytest.raises(ConfigError, match=r"teacher\.n_per_direction: .* samples, expected at"):
+        load_config(CONFIG, ["teacher.n_per_direction=1000", "teacher.duration_s=1000"])
+    load_config(CONFIG, ["teacher.n_per_direction=1000"])  # large but bounded: fine
+
+
+@pytest.mark.parametrize("depth", [25, 5000, 100_000])
+def test_deeply_nested_yaml_is_a_config_error(tmp_path, depth):
+    path = _write(tmp_path, "system:\n  state_names: " + "[" * depth + "]" * depth + "\n")
+    with pytest.raises(ConfigError, match=rf"^{path}: YAML nested too deeply"):
+        load_config(path)
+    with pytest.raises(ConfigError, match=r"^--set system\.state_names=\[\[\[.*: YAML nested"):
+        load_config(CONFIG, ["system.state_names=" + "[" * depth + "]" * depth])
+
+
+def test_a_huge_config_text_and_an_alias_bomb_are_refused(tmp_path):
+    path = _write(tmp_path, "# " + "x" * (1 << 21) + "\n")
+    with pytest.raises(ConfigError, match=r"characters, more than the 1048576"):
+        load_config(path)
+    bomb = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{c}: &{c} [{', '.join([f'*{p}'] * 9)}]\n"
+        for p, c in zip("abcdefgh", "bcdefghi", strict=True)
+    )
+    with pytest.raises(ConfigError, match=r"unknown key a"):  # aliases are shared, not copied
+        config_from_yaml_text(bomb, source="bomb.yaml")
