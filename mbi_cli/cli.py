@@ -319,6 +319,12 @@ def evaluate(
     demos: Path = typer.Option(
         None, "--demos", help="Demonstrations file, drawn in the phase plot."
     ),
+    use_run_paths: bool = typer.Option(
+        False,
+        "--use-run-paths",
+        help="Also read the demonstrations (or, for an arm run, the reference model) that the "
+        "run log names; without it mbi opens only the files given on the command line.",
+    ),
 ) -> None:
     """Tracking error, task success and timing of a run, per episode and in summary.
 
@@ -331,7 +337,7 @@ def evaluate(
     from mbi_cli import pipeline
     from mbi_cli.evaluate.metrics import arm_table, summary_table
 
-    result, paths = pipeline.evaluate(run, plots, demos)
+    result, paths = pipeline.evaluate(run, plots, demos, follow_meta=use_run_paths)
     if json_out:
         typer.echo(json.dumps(result, indent=2))
     else:

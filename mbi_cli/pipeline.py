@@ -315,17 +315,27 @@ def _tracker(config: Config, demos_path: PathLike | None):
 
 
 def evaluate(
-    run_path: PathLike, plots: PathLike | None = None, demos_path: PathLike | None = None
+    run_path: PathLike,
+    plots: PathLike | None = None,
+    demos_path: PathLike | None = None,
+    *,
+    follow_meta: bool = False,
 ) -> tuple[dict, list[Path]]:
-    """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs."""
+    """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs.
+
+    The files a run log names (``meta.demos``, ``meta.reference``) are opened only with
+    ``follow_meta=True``: a run file is input like any other, and the paths inside it must not
+    make mbi open (or reveal the existence of) files the user did not ask for.
+    """
     from mbi_cli.evaluate.metrics import evaluate_run
 
     run = read_run(run_path)
     result = evaluate_run(run)
-    if demos_path is None and run.meta.get("demos") and Path(run.meta["demos"]).exists():
-        demos_path = run.meta["demos"]
-    demos = read_demos(demos_path) if demos_path is not None else None
-    arm = _arm_metrics(run, demos)
+    if demos_path is None and follow_meta and run.meta.get("demos"):
+        demos = _read_named(run, "demos", read_demos)
+    else:
+        demos = read_demos(demos_path) if demos_path is not None else None
+    arm = _arm_metrics(run, demos, follow_meta)
     if arm is not None:
         result["arm"] = arm
         result["summary"].update(
@@ -344,9 +354,17 @@ def evaluate(
     return result, paths
 
 
-def _arm_metrics(run: RunLog, demos: DemoSet | None) -> dict | None:
-    """Arm metrics, with the demonstrated path from the demos file or, failing that, from
-    the reference model the run used (its inputs are the demonstrated states)."""
+def _read_named(run: RunLog, key: str, read: Callable):
+    """Read the file the run log names under ``meta[key]`` (the user confirmed it)."""
+    try:
+        return read(run.meta[key])
+    except DataFormatError as exc:
+        raise DataFormatError(f"{run.source}: the file its meta.{key} names: {exc}") from None
+
+
+def _arm_metrics(run: RunLog, demos: DemoSet | None, follow_meta: bool = False) -> dict | None:
+    """Arm metrics, with the demonstrated path from the demos file or, with ``follow_meta``,
+    from the reference model the run names (its inputs are the demonstrated states)."""
     from mbi_cli.evaluate.arm import arm_metrics, run_config
 
     cfg = run_config(run)
@@ -354,12 +372,13 @@ def _arm_metrics(run: RunLog, demos: DemoSet | None) -> dict | None:
         return None
     if demos is not None:
         states = [d.state for d in demos.demos]
-    elif run.meta.get("reference") and Path(run.meta["reference"]).exists():
-        states = [LLR.load(run.meta["reference"], kinds=("reference",)).inputs]
-    else:
+    elif follow_meta and run.meta.get("reference"):
+        model = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
+        states = [model.inputs]
+    else:  # the same words whether or not the files the log names exist
         raise DataFormatError(
             f"{run.source}: an arm run needs its demonstrations for the path metrics: give "
-            "--demos FILE (the reference file named in the run log is not there either)"
+            "--demos FILE, or --use-run-paths to read the files the run log names"
         )
     return arm_metrics(run, states)
 

@@ -48,7 +48,7 @@ def test_without_the_guard_the_circle_grows_beyond_the_demonstration(tmp_path):
         pipeline.record(cfg, d)
         pipeline.fit_reference(d, cfg, r)
         pipeline.imitate_files(cfg, r, i, run, episodes=6, demos_path=d)
-        sizes[guard] = pipeline.evaluate(run)[0]["arm"]["episodes"][1:]  # after bootstrap
+        sizes[guard] = pipeline.evaluate(run, None, d)[0]["arm"]["episodes"][1:]  # after bootstrap
     on, off = sizes["true"], sizes["false"]
     # guard on: within the demonstrations; off: it leaves them, the circle's size drifts
     assert max(e["ee_extent_ratio"] for e in on) < 1.15
@@ -66,7 +66,7 @@ def test_obstacle_imitation_presses_less_than_the_tracker_and_keeps_moving(learn
         run = tmp_path / f"{ctl}.h5"
         pipeline.imitate_files(cfg, ref, tmp_path / f"{ctl}-inv.h5", run, inverse_path=inv,
                                episodes=1, controller=ctl, demos_path=demos)  # fmt: skip
-        rows[ctl] = pipeline.evaluate(run)[0]["arm"]["episodes"][0]
+        rows[ctl] = pipeline.evaluate(run, None, demos)[0]["arm"]["episodes"][0]
     mbi, tracker = rows["mbi"], rows["tracking"]
     assert tracker["contact_time_s"] > 0 and mbi["contact_time_s"] > 0  # both hit the box
     assert mbi["contact_mean_n"] < 0.7 * tracker["contact_mean_n"]
@@ -89,7 +89,7 @@ def test_a_reused_inverse_model_beats_a_fresh_one_on_a_new_path(learned, tmp_pat
         run = tmp_path / f"{label}.h5"
         pipeline.imitate_files(cfg, r, tmp_path / f"{label}-inv.h5", run, inverse_path=start,
                                episodes=1, seed=3)  # fmt: skip
-        rmse = pipeline.evaluate(run)[0]["summary"]["tracking_rmse"]
+        rmse = pipeline.evaluate(run, None, d)[0]["summary"]["tracking_rmse"]
         err[label] = np.sqrt(np.mean(np.square(list(rmse.values()))))
     assert err["reused"] < 0.5 * err["fresh"]
 

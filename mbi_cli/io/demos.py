@@ -17,9 +17,12 @@ or more are stored chunked and gzip-compressed. Groups are named ``demo_%03d`` b
 (``demo_1000`` follows ``demo_999``); readers order them by the number, not the name.
 
 Reading validates what ``fit-reference`` relies on: the kind, matching shapes of ``t`` and
-``state``, the state dimension against ``state_names``, finite values, a time step equal to
+``state`` (from metadata, before any data is read), the state dimension against
+``state_names``, finite values, periodic columns within [-pi, pi], a time step equal to
 ``Ts`` (within 1e-6 relative) in every demo, at least 2 samples per demo and at least one
-demo. Each failure is a :class:`DataFormatError` naming the file, the demo and the field.
+demo, and ``n_demos``. Each failure is a :class:`DataFormatError` naming the file, the demo
+and the field. Datasets are written with Fletcher-32 checksums; the file is opened through
+:mod:`mbi_cli.io.untrusted` like every input.
 
 Reading one demo without mbi::
 
@@ -44,7 +47,15 @@ import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, MbiError
-from mbi_cli.io.hdf5 import atomic_h5, open_mbi, read_attr, read_str_list, str_list
+from mbi_cli.io.hdf5 import (
+    atomic_h5,
+    dataset_options,
+    open_mbi,
+    read_dataset,
+    read_str_list,
+    str_list,
+)
+from mbi_cli.io.untrusted import attr_bool_list, attr_float, attr_int, attr_str, dataset_shape
 from mbi_cli.teachers.demo import Demo
 
 if TYPE_CHECKING:
@@ -56,6 +67,10 @@ __all__ = ["TS_RTOL", "DemoSet", "append_demo", "demo_group_name", "read_demos",
 TS_RTOL = 1e-6
 #: Demos with at least this many samples are written chunked and gzip-compressed.
 COMPRESS_FROM = 1024
+#: How far a periodic state may lie beyond [-pi, pi] (rounding at the wrap point).
+PERIODIC_TOL = 1e-9
+#: Most state dimensions a demos file may declare.
+MAX_STATE_DIM = 256
 
 _GROUP_RE = re.compile(r"^demo_(\d+)$")
 
@@ -65,6 +80,24 @@ def demo_group_name(i: int) -> str:
     return f"demo_{i:03d}"
 
 
+def _check_demo_shapes(
+    where: str, t_shape: tuple[int, ...], state_shape: tuple[int, ...], d: int, err: type[MbiError]
+) -> None:
+    """Check the shapes of one demo's ``t`` and ``state`` (before any data is read)."""
+    if len(t_shape) != 1:
+        raise err(f"{where}: 't' has shape {t_shape}, expected (n,)")
+    if len(state_shape) != 2 or state_shape[0] != t_shape[0]:
+        raise err(
+            f"{where}: 'state' has shape {state_shape}, expected ({t_shape[0]}, {d}) to match 't'"
+        )
+    if state_shape[1] != d:
+        raise err(
+            f"{where}: 'state' has {state_shape[1]} columns, expected {d} (one per state name)"
+        )
+    if t_shape[0] < 2:
+        raise err(f"{where}: has {t_shape[0]} sample(s), expected at least 2")
+
+
 def _check_demo_arrays(
     where: str,
     t: np.ndarray,
@@ -72,20 +105,14 @@ def _check_demo_arrays(
     Ts: float,
     d: int,
     err: type[MbiError],
+    periodic: np.ndarray | None = None,
 ) -> None:
-    """Check one demo's arrays; raise ``err`` with a message starting with ``where``."""
-    if t.ndim != 1:
-        raise err(f"{where}: 't' has shape {t.shape}, expected (n,)")
-    if state.ndim != 2 or state.shape[0] != t.shape[0]:
-        raise err(
-            f"{where}: 'state' has shape {state.shape}, expected ({t.shape[0]}, {d}) to match 't'"
-        )
-    if state.shape[1] != d:
-        raise err(
-            f"{where}: 'state' has {state.shape[1]} columns, expected {d} (one per state name)"
-        )
-    if t.shape[0] < 2:
-        raise err(f"{where}: has {t.shape[0]} sample(s), expected at least 2")
+    """Check one demo's arrays; raise ``err`` with a message starting with ``where``.
+
+    With ``periodic`` (bool, d), those state columns must lie within [-pi, pi] (angles are
+    stored wrapped; an unwrapped angle would be a different state to the models).
+    """
+    _check_demo_shapes(where, t.shape, state.shape, d, err)
     for name, arr in (("t", t), ("state", state)):
         bad = ~np.isfinite(arr)
         if bad.any():
@@ -100,6 +127,16 @@ def _check_demo_arrays(
             f"{where}: time step {dt[i]:.9g} s (between samples {i} and {i + 1}) differs from "
             f"Ts = {Ts:.9g} s; every demo must be sampled at Ts"
         )
+    if periodic is not None and periodic.any():
+        angles = state[:, periodic]
+        bad = np.abs(angles) > math.pi + PERIODIC_TOL
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            col = int(np.flatnonzero(periodic)[j])
+            raise err(
+                f"{where}: 'state' column {col} is periodic but holds {angles[i, j]:.6g} at "
+                f"sample {i}; expected angles wrapped to [-pi, pi]"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,7 +194,9 @@ class DemoSet:
         for i, demo in enumerate(demos):
             if not isinstance(demo, Demo):
                 raise InputError(f"DemoSet.demos[{i}]: expected a Demo, got {type(demo).__name__}")
-            _check_demo_arrays(f"DemoSet.demos[{i}]", demo.t, demo.state, Ts, d, InputError)
+            _check_demo_arrays(
+                f"DemoSet.demos[{i}]", demo.t, demo.state, Ts, d, InputError, periodic
+            )
         object.__setattr__(self, "Ts", Ts)
         object.__setattr__(self, "state_names", names)
         object.__setattr__(self, "units", units)
@@ -241,14 +280,16 @@ def write_demos(path: str | os.PathLike, demo_set: DemoSet) -> None:
             if not isinstance(demo, Demo):
                 raise InputError(f"{path}: demo {i}: expected a Demo, got {type(demo).__name__}")
             _check_demo_arrays(
-                f"{path}: {demo_group_name(i)}", demo.t, demo.state, demo_set.Ts, d, InputError
+                f"{path}: {demo_group_name(i)}",
+                demo.t,
+                demo.state,
+                demo_set.Ts,
+                d,
+                InputError,
+                demo_set.periodic,
             )
             g = root.create_group(demo_group_name(i))
-            comp = (
-                {"chunks": True, "compression": "gzip", "compression_opts": 4}
-                if demo.t.size >= COMPRESS_FROM
-                else {}
-            )
+            comp = dataset_options(compress=demo.t.size >= COMPRESS_FROM)
             g.create_dataset("t", data=np.asarray(demo.t, dtype=np.float64), **comp)
             g.create_dataset("state", data=np.asarray(demo.state, dtype=np.float64), **comp)
             g.attrs["direction"] = demo.direction
@@ -265,18 +306,6 @@ def _sorted_groups(root: h5py.Group, pattern: re.Pattern, path: Path, what: str)
             )
         names.append((int(m.group(1)), name))
     return [name for _, name in sorted(names)]
-
-
-def _read_float_array(g: h5py.Group, name: str, where: str) -> np.ndarray:
-    if name not in g or not isinstance(g[name], h5py.Dataset):
-        raise DataFormatError(f"{where}: missing dataset '{name}'")
-    arr = g[name][()]
-    try:
-        return np.asarray(arr, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DataFormatError(
-            f"{where}: dataset '{name}' has type {g[name].dtype}, expected numbers"
-        ) from None
 
 
 def read_demos(path: str | os.PathLike) -> DemoSet:
@@ -300,21 +329,16 @@ def read_demos(path: str | os.PathLike) -> DemoSet:
     """
     path = Path(path)
     with open_mbi(path, ("demos",)) as f:
-        config_yaml = str(read_attr(f, "config", path))
+        config_yaml = attr_str(f, "config", path)
         state_names = read_str_list(f, "state_names", path)
         units = read_str_list(f, "units", path)
-        periodic = np.atleast_1d(np.asarray(read_attr(f, "periodic", path))).astype(bool)
-        try:
-            Ts = float(read_attr(f, "Ts", path))
-        except (TypeError, ValueError):
-            raise DataFormatError(f"{path}: root attribute 'Ts' is not a number") from None
+        periodic = attr_bool_list(f, "periodic", path)
+        Ts = attr_float(f, "Ts", path, 0.0, lo_open=True)
         d = len(state_names)
-        if not (math.isfinite(Ts) and Ts > 0):
-            raise DataFormatError(f"{path}: root attribute 'Ts' = {Ts!r}, expected a number > 0")
-        if d == 0 or len(units) != d or periodic.shape != (d,):
+        if d == 0 or d > MAX_STATE_DIM or len(units) != d or periodic.shape != (d,):
             raise DataFormatError(
                 f"{path}: root attributes 'state_names' ({d}), 'units' ({len(units)}) and "
-                f"'periodic' ({periodic.size}) must have the same, non-zero length"
+                f"'periodic' ({periodic.size}) must have the same length, 1 to {MAX_STATE_DIM}"
             )
         if "demos" not in f or not isinstance(f["demos"], h5py.Group):
             raise DataFormatError(f"{path}: missing group '/demos'")
@@ -322,17 +346,26 @@ def read_demos(path: str | os.PathLike) -> DemoSet:
         names = _sorted_groups(root, _GROUP_RE, path, "demo_000, demo_001, ...")
         if not names:
             raise DataFormatError(f"{path}: holds no demonstrations, expected at least one")
+        n_demos = attr_int(f, "n_demos", path, 0, default=None)
+        if n_demos is not None and n_demos != len(names):
+            raise DataFormatError(
+                f"{path}: root attribute 'n_demos' is {n_demos}, but the file holds "
+                f"{len(names)} demonstrations"
+            )
         demos = []
         for name in names:
             g = root[name]
             where = f"{path}: {name}"
-            t = _read_float_array(g, "t", where)
-            state = _read_float_array(g, "state", where)
-            _check_demo_arrays(where, t, state, Ts, d, DataFormatError)
-            direction = read_attr(g, "direction", path)
-            source = read_attr(g, "source", path)
+            # shapes from metadata first: nothing is read from a demo that cannot be right
+            t_shape, state_shape = dataset_shape(g, "t", where), dataset_shape(g, "state", where)
+            _check_demo_shapes(where, t_shape, state_shape, d, DataFormatError)
+            t = read_dataset(g, "t", where, t_shape)
+            state = read_dataset(g, "state", where, state_shape)
+            _check_demo_arrays(where, t, state, Ts, d, DataFormatError, periodic)
+            direction = attr_str(g, "direction", path)
+            source = attr_str(g, "source", path)
             try:
-                demos.append(Demo(t=t, state=state, direction=str(direction), source=str(source)))
+                demos.append(Demo(t=t, state=state, direction=direction, source=source))
             except InputError as exc:
                 raise DataFormatError(f"{where}: {exc}") from None
     try:

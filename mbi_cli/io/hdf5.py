@@ -10,6 +10,10 @@ Every file carries the root attributes
 Files are written to a temporary file in the target's folder and moved over the target with
 ``os.replace`` only once complete, so a crash or an error never leaves half a file and never
 damages the file that was there before.
+
+Reading goes through :mod:`mbi_cli.io.untrusted` (:func:`open_mbi`): only regular files,
+audited from their metadata before any data is read, every h5py error a DataFormatError.
+Writers pass :func:`dataset_options` to every ``create_dataset`` (Fletcher-32 checksums).
 """
 
 from __future__ import annotations
@@ -26,6 +30,16 @@ import numpy as np
 
 from mbi_cli import __version__
 from mbi_cli.errors import DataFormatError
+from mbi_cli.io.untrusted import (
+    attr_str_list,
+    converted_errors,
+    open_h5,
+    read_array,
+    read_attr,
+)
+from mbi_cli.io.untrusted import (
+    dataset_options as dataset_options,  # re-exported: the writers' options
+)
 
 #: Newest version of each file kind this mbi reads and writes.
 FORMAT_VERSIONS: dict[str, int] = {
@@ -79,22 +93,25 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
 
 def file_kind(f: h5py.File, path: str | os.PathLike) -> tuple[str, int]:
     """Return ``(kind, version)`` of an open mbi file, or raise DataFormatError."""
-    fmt = f.attrs.get("mbi_format")
-    if isinstance(fmt, bytes):
-        fmt = fmt.decode()
+    fmt = read_attr(f, "mbi_format", path, default=None)
+    if isinstance(fmt, np.str_):
+        fmt = str(fmt)
     if not isinstance(fmt, str) or "/" not in fmt:
         raise DataFormatError(f"{path}: not an mbi file (no 'mbi_format' root attribute)")
     kind, _, ver = fmt.partition("/")
-    try:
-        version = int(ver)
-    except ValueError:
-        raise DataFormatError(f"{path}: malformed mbi_format attribute {fmt!r}") from None
-    return kind, version
+    if not ver.isdigit() or len(ver) > 6:
+        raise DataFormatError(f"{path}: malformed mbi_format attribute {fmt[:40]!r}")
+    return kind, int(ver)
 
 
 @contextlib.contextmanager
 def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.File]:
-    """Open an existing mbi file for reading, checking its kind and version.
+    """Open an existing mbi file for reading, safely, checking its kind and version.
+
+    The file goes through :func:`mbi_cli.io.untrusted.open_h5` (only a regular file; external
+    links and storage, virtual datasets, dangling or looping soft links, unwritten or
+    oversized datasets refused from metadata), and any h5py error raised while the block
+    reads it becomes a DataFormatError naming the file.
 
     Parameters
     ----------
@@ -104,20 +121,14 @@ def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.Fil
     Raises
     ------
     DataFormatError
-        The file is missing, not HDF5 (or truncated), not an mbi file, of another kind, or
-        of a newer version than this mbi reads. The message names the file and both kinds.
+        The file is missing, not a regular file, not HDF5 (or truncated), refused by the
+        audit, not an mbi file, of another kind, of a newer version than this mbi reads, or
+        damaged. The message names the file (and both kinds).
     """
     path = Path(path)
     kinds = tuple(kinds)
-    if not path.exists():
-        raise DataFormatError(f"{path}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise DataFormatError(
-            f"{path}: not a readable HDF5 file (truncated or another format): {exc}"
-        ) from None
-    with f:
+    f = open_h5(path)
+    with converted_errors(path), f:
         kind, version = file_kind(f, path)
         if kind not in kinds:
             raise DataFormatError(
@@ -132,33 +143,22 @@ def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.Fil
 
 
 def read_dataset(
-    f: h5py.File, name: str, path: str | os.PathLike, shape: tuple[int | None, ...]
+    f: h5py.File | h5py.Group,
+    name: str,
+    path: str | os.PathLike,
+    shape: tuple[int | None, ...],
+    dtype: type | np.dtype = np.float64,
+    *,
+    integral: bool = False,
+    max_rows: int | None = None,
 ) -> np.ndarray:
-    """Read dataset ``name`` as float64/int array and check its shape (None = any size).
+    """Read dataset ``name`` as ``dtype`` after checking its shape (None = any size) and type
+    from metadata (see :func:`mbi_cli.io.untrusted.read_array`).
 
-    Raises DataFormatError naming the file, the dataset and the expected shape.
+    Raises DataFormatError naming the file, the dataset and the expected shape or type, or
+    saying the file is damaged (checksum mismatch).
     """
-    if name not in f or not isinstance(f[name], h5py.Dataset):
-        raise DataFormatError(f"{path}: missing dataset '{name}'")
-    arr = f[name][()]
-    arr = np.asarray(arr)
-    ok = arr.ndim == len(shape) and all(
-        want is None or got == want for got, want in zip(arr.shape, shape, strict=True)
-    )
-    if not ok:
-        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
-        raise DataFormatError(f"{path}: dataset '{name}' has shape {arr.shape}, expected {want}")
-    return arr
-
-
-def read_attr(f: h5py.File | h5py.Group, name: str, path: str | os.PathLike):
-    """Read attribute ``name`` (bytes decoded to str), or raise DataFormatError."""
-    if name not in f.attrs:
-        raise DataFormatError(f"{path}: missing attribute '{name}' on '{f.name}'")
-    v = f.attrs[name]
-    if isinstance(v, bytes):
-        v = v.decode()
-    return v
+    return read_array(f, name, str(path), shape, dtype, integral=integral, max_rows=max_rows)
 
 
 def str_list(values: Iterable[str]) -> np.ndarray:
@@ -166,7 +166,8 @@ def str_list(values: Iterable[str]) -> np.ndarray:
     return np.array(list(values), dtype=h5py.string_dtype())
 
 
-def read_str_list(f: h5py.File | h5py.Group, name: str, path: str | os.PathLike) -> list[str]:
-    """Read a string-list attribute written by :func:`str_list`."""
-    v = read_attr(f, name, path)
-    return [s.decode() if isinstance(s, bytes) else str(s) for s in np.atleast_1d(v)]
+def read_str_list(
+    f: h5py.File | h5py.Group, name: str, path: str | os.PathLike, n: int | None = None
+) -> list[str]:
+    """Read a string-list attribute written by :func:`str_list` (``n`` items when given)."""
+    return attr_str_list(f, name, path, n)

@@ -1,7 +1,10 @@
 """What an mbi file holds, for ``mbi inspect``: kind, version, sizes and the config.
 
-:func:`describe` reads only attributes and dataset shapes (no sample data), so it is fast
-on large files and works on any kind in :data:`mbi_cli.io.hdf5.FORMAT_VERSIONS`.
+:func:`describe` reads only attributes and dataset shapes (no sample data but the last
+memory size of a run), so it is fast on large files and works on any kind in
+:data:`mbi_cli.io.hdf5.FORMAT_VERSIONS`. The file is opened like every input
+(:func:`mbi_cli.io.hdf5.open_mbi`): a FIFO or device is refused unopened, and a file with
+external links or storage, virtual datasets or looping links is refused from its metadata.
 :func:`format_description` turns its result into plain text lines.
 """
 
@@ -17,6 +20,7 @@ import numpy as np
 
 from mbi_cli.errors import DataFormatError
 from mbi_cli.io.hdf5 import FORMAT_VERSIONS, open_mbi
+from mbi_cli.io.untrusted import h5_message, read_array
 
 __all__ = ["describe", "format_description"]
 
@@ -115,12 +119,14 @@ def _describe_memory(f: h5py.File) -> dict:
     }
 
 
-def _describe_run(f: h5py.File) -> dict:
+def _describe_run(f: h5py.File, path: Path) -> dict:
     meta_text = _attr(f, "meta", "{}")
     try:
         meta = json.loads(meta_text)
-    except (TypeError, json.JSONDecodeError):
-        meta = {"unreadable": str(meta_text)}
+    except (TypeError, json.JSONDecodeError, RecursionError):
+        meta = None
+    if not isinstance(meta, dict):  # shown, not trusted: this is a look inside the file
+        meta = {"unreadable": str(meta_text)[:200]}
     root = f.get("episodes")
     steps, interrupted, memory = [], [], None
     if isinstance(root, h5py.Group):
@@ -131,7 +137,9 @@ def _describe_run(f: h5py.File) -> dict:
             interrupted.append(bool(_attr(g, "interrupted", False)))
             ms = g.get("memory_size")
             if isinstance(ms, h5py.Dataset) and ms.shape and ms.shape[0] > 0:
-                memory = int(ms[-1])
+                # read like any dataset: shape and type first, a checksum mismatch is "damaged"
+                sizes = read_array(g, "memory_size", f"{path}: {name}", (None,), np.int64)
+                memory = int(sizes[-1])
     return {
         "Ts": _attr(f, "Ts"),
         "state_names": _attr(f, "state_names", []),
@@ -197,9 +205,11 @@ def describe(path: str | os.PathLike) -> dict:
             elif kind in _MEMORY_KINDS:
                 out.update(_describe_memory(f))
             elif kind == "run":
-                out.update(_describe_run(f))
-        except (OSError, KeyError, TypeError, ValueError) as exc:
-            raise DataFormatError(f"{path}: cannot describe this '{kind}' file: {exc}") from None
+                out.update(_describe_run(f, path))
+        except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise DataFormatError(
+                f"{path}: cannot describe this '{kind}' file: {h5_message(exc)}"
+            ) from None
         shown = set(out) | _COMMON
         out["attrs"] = {k: _plain(v) for k, v in f.attrs.items() if k not in shown}
         out["config"] = str(_attr(f, "config", "") or "")

@@ -72,7 +72,23 @@ import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, MbiError
 from mbi_cli.imitation.log import EpisodeLog
-from mbi_cli.io.hdf5 import atomic_h5, open_mbi, read_attr, read_str_list, str_list
+from mbi_cli.io.hdf5 import (
+    atomic_h5,
+    dataset_options,
+    open_mbi,
+    read_dataset,
+    read_str_list,
+    str_list,
+)
+from mbi_cli.io.untrusted import (
+    attr_bool,
+    attr_bool_list,
+    attr_float,
+    attr_int,
+    attr_str,
+    dataset_shape,
+    read_attr,
+)
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
@@ -83,6 +99,13 @@ __all__ = ["RunLog", "episode_group_name", "read_run", "to_jsonable", "write_run
 COMPRESS_FROM = 1024
 
 _GROUP_RE = re.compile(r"^ep_(\d+)$")
+
+#: Most state dimensions or inputs a run file may declare.
+MAX_DIM = 256
+#: Most JSON text of a ``meta`` or ``info`` attribute, characters.
+MAX_JSON_CHARS = 1 << 20
+#: Fields stored as integers (a float there is a damaged or foreign file).
+_INTEGRAL = {"flags", "memory_size"}
 
 #: (field, dtype) of the per-episode datasets, in file order.
 _FIELDS: tuple[tuple[str, type], ...] = (
@@ -131,14 +154,14 @@ def _json_text(value: dict, what: str) -> str:
         raise InputError(f"{what}: {exc}") from None
 
 
-def _check_episode(
-    where: str, arrays: dict[str, np.ndarray], d: int, n_u: int, err: type[MbiError]
+def _check_episode_shapes(
+    where: str, shapes: dict[str, tuple[int, ...]], d: int, n_u: int, err: type[MbiError]
 ) -> None:
-    """Check the shapes and finiteness of one episode's arrays (``err`` on failure)."""
-    t = arrays["t"]
-    if t.ndim != 1:
-        raise err(f"{where}: 't' has shape {t.shape}, expected (T,)")
-    T = t.shape[0]
+    """Check the shapes of one episode's arrays against each other (before reading data)."""
+    t = shapes["t"]
+    if len(t) != 1:
+        raise err(f"{where}: 't' has shape {t}, expected (T,)")
+    T = t[0]
     want = {
         "state": (T + 1, d),
         "desired": (T, d),
@@ -148,9 +171,16 @@ def _check_episode(
         "memory_size": (T,),
     }
     for name, shape in want.items():
-        got = arrays[name].shape
+        got = shapes[name]
         if got != shape:
             raise err(f"{where}: '{name}' has shape {got}, expected {shape} (T = {T} steps)")
+
+
+def _check_episode(
+    where: str, arrays: dict[str, np.ndarray], d: int, n_u: int, err: type[MbiError]
+) -> None:
+    """Check the shapes and finiteness of one episode's arrays (``err`` on failure)."""
+    _check_episode_shapes(where, {k: v.shape for k, v in arrays.items()}, d, n_u, err)
     for name in ("t", "state", "desired", "u", "step_time"):
         bad = ~np.isfinite(arrays[name])
         if bad.any():
@@ -310,11 +340,7 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
             _check_episode(f"{path}: {name}", arrays, d, n_u, InputError)
             info_text = _json_text(ep.info, f"{path}: {name}: EpisodeLog.info")
             g = root.create_group(name)
-            comp = (
-                {"chunks": True, "compression": "gzip", "compression_opts": 4}
-                if ep.n_steps >= COMPRESS_FROM
-                else {}
-            )
+            comp = dataset_options(compress=ep.n_steps >= COMPRESS_FROM)
             for fname, dtype in _FIELDS:
                 g.create_dataset(fname, data=arrays[fname].astype(dtype, copy=False), **comp)
             g.attrs["index"] = int(ep.index)
@@ -333,13 +359,51 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
 
 
 def _load_json(text: Any, where: str, attr: str) -> dict:
+    if isinstance(text, np.str_):
+        text = str(text)
+    if not isinstance(text, str):
+        raise DataFormatError(f"{where}: attribute '{attr}' is not text (JSON), expected an object")
+    if len(text) > MAX_JSON_CHARS:
+        raise DataFormatError(
+            f"{where}: attribute '{attr}' holds {len(text)} characters of JSON, more than "
+            f"{MAX_JSON_CHARS}"
+        )
     try:
-        value = json.loads(str(text))
+        value = json.loads(text)
     except json.JSONDecodeError as exc:
         raise DataFormatError(f"{where}: attribute '{attr}' is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise DataFormatError(f"{where}: attribute '{attr}' is JSON nested too deeply") from None
     if not isinstance(value, dict):
         raise DataFormatError(f"{where}: attribute '{attr}' is not a JSON object")
     return value
+
+
+#: Types of the ``meta`` keys mbi itself reads (others are kept as they are).
+_META_TYPES: dict[str, tuple[type, ...]] = {
+    "reference": (str, type(None)),
+    "inverse": (str, type(None)),
+    "inverse_out": (str, type(None)),
+    "demos": (str, type(None)),
+    "controller": (str, type(None)),
+    "message": (str, type(None)),
+    "plant": (str, type(None)),
+    "interrupted": (bool,),
+    "seed": (int, type(None)),
+    "link": (dict,),
+}
+
+
+def _check_meta(meta: dict, where: str) -> None:
+    for key, types in _META_TYPES.items():
+        if key in meta and not isinstance(meta[key], types):
+            want = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+            raise DataFormatError(
+                f"{where}: attribute 'meta': key '{key}' is {type(meta[key]).__name__}, "
+                f"expected {want}"
+            )
+    if isinstance(meta.get("seed"), bool):
+        raise DataFormatError(f"{where}: attribute 'meta': key 'seed' is bool, expected int")
 
 
 def read_run(path: str | os.PathLike) -> RunLog:
@@ -362,18 +426,21 @@ def read_run(path: str | os.PathLike) -> RunLog:
     """
     path = Path(path)
     with open_mbi(path, ("run",)) as f:
-        config_yaml = str(read_attr(f, "config", path))
+        config_yaml = attr_str(f, "config", path)
         state_names = read_str_list(f, "state_names", path)
         units = read_str_list(f, "units", path)
-        periodic = np.atleast_1d(np.asarray(read_attr(f, "periodic", path))).astype(bool)
+        periodic = attr_bool_list(f, "periodic", path)
         input_names = read_str_list(f, "input_names", path)
         input_units = read_str_list(f, "input_units", path) if "input_units" in f.attrs else []
-        try:
-            Ts = float(read_attr(f, "Ts", path))
-        except (TypeError, ValueError):
-            raise DataFormatError(f"{path}: root attribute 'Ts' is not a number") from None
+        Ts = attr_float(f, "Ts", path, 0.0, lo_open=True)
         meta = _load_json(read_attr(f, "meta", path), str(path), "meta")
+        _check_meta(meta, str(path))
         d, n_u = len(state_names), len(input_names)
+        if not (0 < d <= MAX_DIM and 0 < n_u <= MAX_DIM):
+            raise DataFormatError(
+                f"{path}: declares {d} state dimensions and {n_u} inputs, expected 1 to "
+                f"{MAX_DIM} of each"
+            )
         if "episodes" not in f or not isinstance(f["episodes"], h5py.Group):
             raise DataFormatError(f"{path}: missing group '/episodes'")
         root = f["episodes"]
@@ -385,36 +452,43 @@ def read_run(path: str | os.PathLike) -> RunLog:
                     f"{path}: unexpected entry '/episodes/{name}', expected groups ep_000, ..."
                 )
             names.append((int(m.group(1)), name))
+        n_episodes = attr_int(f, "n_episodes", path, 0, default=None)
+        if n_episodes is not None and n_episodes != len(names):
+            raise DataFormatError(
+                f"{path}: root attribute 'n_episodes' is {n_episodes}, but the file holds "
+                f"{len(names)} episodes"
+            )
         episodes = []
         for _, name in sorted(names):
             g = root[name]
             where = f"{path}: episode {name}"
-            arrays = {}
-            for fname, dtype in _FIELDS:
-                if fname not in g or not isinstance(g[fname], h5py.Dataset):
-                    raise DataFormatError(f"{where}: missing dataset '{fname}'")
-                raw = np.asarray(g[fname][()])
-                if raw.dtype.kind not in "biuf":
-                    raise DataFormatError(
-                        f"{where}: dataset '{fname}' has type {raw.dtype}, expected numbers"
-                    )
-                arrays[fname] = raw.astype(dtype, copy=False)
+            # every shape from metadata first: nothing is read from an episode that cannot fit
+            shapes = {fname: dataset_shape(g, fname, where) for fname, _ in _FIELDS}
+            _check_episode_shapes(where, shapes, d, n_u, DataFormatError)
+            arrays = {
+                fname: read_dataset(
+                    g, fname, where, shapes[fname], dtype, integral=fname in _INTEGRAL
+                )
+                for fname, dtype in _FIELDS
+            }
             _check_episode(where, arrays, d, n_u, DataFormatError)
-            info = _load_json(g.attrs.get("info", "{}"), where, "info")
+            if (arrays["memory_size"] < 0).any() or (arrays["step_time"] < 0).any():
+                raise DataFormatError(
+                    f"{where}: 'memory_size' and 'step_time' must not be negative"
+                )
+            info = _load_json(read_attr(g, "info", path, default="{}"), where, "info")
             extras = {}
             if "extras" in g:
-                for xname, ds in g["extras"].items():
-                    values = np.asarray(ds[()], dtype=np.float64)
-                    if values.shape != arrays["t"].shape:
-                        raise DataFormatError(
-                            f"{where}: extras '{xname}' has shape {values.shape}, "
-                            f"expected {arrays['t'].shape}"
-                        )
-                    extras[xname] = values
+                xg = g["extras"]
+                if not isinstance(xg, h5py.Group):
+                    raise DataFormatError(f"{where}: 'extras' is not a group")
+                for xname in xg:
+                    # NaN is allowed here: a step the plant reported nothing for
+                    extras[xname] = read_dataset(xg, xname, f"{where}: extras", shapes["t"])
             episodes.append(
                 EpisodeLog(
-                    index=int(read_attr(g, "index", path)),
-                    interrupted=bool(read_attr(g, "interrupted", path)),
+                    index=attr_int(g, "index", path, 0),
+                    interrupted=attr_bool(g, "interrupted", path),
                     info=info,
                     extras=extras,
                     **arrays,

@@ -5,14 +5,39 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, NotFittedError
-from mbi_cli.io.hdf5 import atomic_h5, open_mbi, read_attr, read_dataset, read_str_list, str_list
+from mbi_cli.io.hdf5 import (
+    atomic_h5,
+    dataset_options,
+    open_mbi,
+    read_dataset,
+    read_str_list,
+    str_list,
+)
+from mbi_cli.io.untrusted import (
+    attr_bool,
+    attr_bool_list,
+    attr_float,
+    attr_float_list,
+    attr_int,
+    attr_str,
+    dataset_shape,
+)
 from mbi_cli.llr import kernels
 
 #: File kinds that hold an LLR memory.
 MEMORY_KINDS = ("llr", "reference", "inverse")
+#: Most samples a memory file may hold (and largest n_max it may declare).
+MAX_FILE_SAMPLES = 10_000_000
+#: Largest k a memory file may declare.
+MAX_FILE_K = 100_000
+#: Most input or output dimensions a memory file may declare.
+MAX_FILE_DIM = 256
+#: How far a stored periodic input may lie beyond [-pi, pi] (rounding at the wrap point).
+_PERIODIC_TOL = 1e-9
 
 
 def _as_bool_vector(value, n: int, name: str) -> np.ndarray:
@@ -448,7 +473,7 @@ class LLR:
     def write_group(self, g) -> None:
         """Write the memory into the HDF5 group ``g`` (layout in ``docs/formats.md``)."""
         n = self._n
-        comp = {"compression": "gzip", "compression_opts": 4} if n >= 1024 else {}
+        comp = dataset_options(compress=n >= 1024)
         g.create_dataset("inputs", data=self._X[:, :n].T, **comp)
         g.create_dataset("outputs", data=self._Y[:n], **comp)
         g.create_dataset("relevance", data=self._eps[:n], **comp)
@@ -469,44 +494,93 @@ class LLR:
 
     @classmethod
     def read_group(cls, g, path: str | os.PathLike) -> LLR:
-        """Rebuild a model from a group written by :meth:`write_group`."""
+        """Rebuild a model from a group written by :meth:`write_group`.
+
+        Every attribute is type- and range-checked and every dataset's shape checked from
+        metadata before any sample is read, so a damaged or hostile file cannot make this
+        allocate more than its declared (bounded) memory. The samples must then be finite,
+        with non-negative relevances, unique ids below ``next_id`` and periodic inputs
+        within [-pi, pi].
+
+        Raises
+        ------
+        DataFormatError
+            Naming the file and the attribute or dataset, and what was expected.
+        """
+        where = str(path)
+        k = attr_int(g, "k", path, 1, MAX_FILE_K)
+        n_max = attr_int(g, "n_max", path, -1, MAX_FILE_SAMPLES)
+        if n_max == 0:
+            raise DataFormatError(
+                f"{path}: attribute 'n_max' of '{g.name}' is 0, expected -1 (unbounded) or >= 1"
+            )
+        in_shape = dataset_shape(g, "inputs", where)
+        out_shape = dataset_shape(g, "outputs", where)
+        if len(in_shape) != 2 or not 1 <= in_shape[1] <= MAX_FILE_DIM:
+            raise DataFormatError(
+                f"{path}: dataset 'inputs' has shape {in_shape}, expected (n, d) with "
+                f"1 <= d <= {MAX_FILE_DIM}"
+            )
+        n, d = in_shape
+        if len(out_shape) != 2 or out_shape[0] != n or not 1 <= out_shape[1] <= MAX_FILE_DIM:
+            raise DataFormatError(
+                f"{path}: dataset 'outputs' has shape {out_shape}, expected ({n}, m) with "
+                f"1 <= m <= {MAX_FILE_DIM}"
+            )
+        m = out_shape[1]
+        limit = MAX_FILE_SAMPLES if n_max < 0 else n_max
+        if n > limit:
+            raise DataFormatError(
+                f"{path}: memory holds {n} samples, more than "
+                + (f"n_max = {n_max}" if n_max > 0 else f"the {MAX_FILE_SAMPLES} mbi reads")
+            )
+        next_id = attr_int(g, "next_id", path, n)
         try:
-            X = read_dataset(g, "inputs", path, (None, None))
-            n, d = X.shape
-            Y = read_dataset(g, "outputs", path, (n, None))
-            eps = read_dataset(g, "relevance", path, (n,))
-            ids = read_dataset(g, "ids", path, (n,))
-            n_max = int(read_attr(g, "n_max", path))
             model = cls(
                 n_inputs=d,
-                n_outputs=Y.shape[1],
-                k=int(read_attr(g, "k", path)),
-                weights=np.asarray(read_attr(g, "weights", path), dtype=float),
-                periodic=np.asarray(read_attr(g, "periodic", path), dtype=bool),
+                n_outputs=m,
+                k=k,
+                weights=attr_float_list(g, "weights", path, d),
+                periodic=attr_bool_list(g, "periodic", path, d),
                 n_max=None if n_max < 0 else n_max,
-                gamma=float(read_attr(g, "gamma", path)),
-                adjust=bool(read_attr(g, "adjust", path)),
-                guard=bool(read_attr(g, "guard", path)),
-                ridge=float(read_attr(g, "ridge", path)),
-                rcond=float(read_attr(g, "rcond", path)),
-                replace=str(read_attr(g, "replace", path)),
-                input_names=read_str_list(g, "input_names", path),
-                output_names=read_str_list(g, "output_names", path),
+                gamma=attr_float(g, "gamma", path, 0.0, 1.0, lo_open=True),
+                adjust=attr_bool(g, "adjust", path),
+                guard=attr_bool(g, "guard", path),
+                ridge=attr_float(g, "ridge", path, 0.0, 1.0),
+                rcond=attr_float(g, "rcond", path, 0.0, 1.0),
+                replace=attr_str(g, "replace", path),
+                input_names=read_str_list(g, "input_names", path, d),
+                output_names=read_str_list(g, "output_names", path, m),
             )
         except InputError as exc:
             raise DataFormatError(f"{path}: invalid LLR memory: {exc}") from None
-        if model.n_max is not None and n > model.n_max:
-            raise DataFormatError(f"{path}: memory holds {n} samples, more than n_max")
+        X = read_dataset(g, "inputs", path, (n, d))
+        Y = read_dataset(g, "outputs", path, (n, m))
+        eps = read_dataset(g, "relevance", path, (n,))
+        ids = read_dataset(g, "ids", path, (n,), np.int64, integral=True)
         for name, arr in (("inputs", X), ("outputs", Y), ("relevance", eps)):
             if not np.all(np.isfinite(arr)):
                 raise DataFormatError(f"{path}: dataset '{name}' contains NaN or inf")
+        if (eps < 0).any():
+            raise DataFormatError(f"{path}: dataset 'relevance' holds negative values")
+        if n and (ids.min() < 0 or ids.max() >= next_id or np.unique(ids).size != n):
+            raise DataFormatError(
+                f"{path}: dataset 'ids' must hold {n} distinct sample numbers in "
+                f"[0, next_id = {next_id})"
+            )
+        if model.periodic.any() and n:
+            angles = X[:, model.periodic]
+            if (np.abs(angles) > np.pi + _PERIODIC_TOL).any():
+                raise DataFormatError(
+                    f"{path}: dataset 'inputs' holds periodic values outside [-pi, pi]"
+                )
         model._grow(n + 1)
         model._X[:, :n] = X.T
         model._Y[:n] = Y
         model._eps[:n] = eps
-        model._ids[:n] = ids.astype(np.int64)
+        model._ids[:n] = ids
         model._n = n
-        model._next_id = int(read_attr(g, "next_id", path))
+        model._next_id = next_id
         return model
 
     def save(self, path: str | os.PathLike, kind: str = "llr", config_yaml: str = "") -> None:
@@ -531,7 +605,7 @@ class LLR:
         inconsistent; the message names the file and what was wrong.
         """
         with open_mbi(path, kinds) as f:
-            if "memory" not in f:
+            if "memory" not in f or not isinstance(f["memory"], h5py.Group):
                 raise DataFormatError(f"{path}: missing group '/memory'")
             return cls.read_group(f["memory"], path)
 
