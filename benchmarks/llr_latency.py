@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/llr_latency.py            # full run (~2-3 min on 2 cores)
+    python benchmarks/llr_latency.py            # full run (under a minute on 2 cores)
     python benchmarks/llr_latency.py --quick    # fewer steps, the 1e5 memory left out
 
 Every scenario runs a config's real settings (``configs/pendulum.yaml``, ``configs/edro.yaml``:
