@@ -23,7 +23,7 @@ app = typer.Typer(
     add_completion=False,
 )
 console = Console()
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=True)  # an error stays one line in logs
 _state = {"debug": False}
 
 
@@ -402,8 +402,29 @@ def inspect(
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``mbi`` console script (``argv``: arguments, default sys.argv)."""
+    from mbi_cli import signals
+
+    signals.install()  # idempotent; mbi_cli.launch already did it before these imports
+    with signals.on_exit(_show_cursor):
+        _main(argv)
+
+
+def _is_usage_error(exc: Exception) -> bool:
+    # click's ClickException, or the copy of it that newer Typer vendors (no click import)
+    return any(c.__name__ == "ClickException" for c in type(exc).__mro__) and hasattr(exc, "show")
+
+
+def _show_cursor() -> None:
+    # a progress bar hides the cursor; a signal that ends mbi must not leave it hidden
+    if sys.stdout.isatty():
+        sys.stdout.write("\x1b[?25h")
+        sys.stdout.flush()
+
+
+def _main(argv: list[str] | None) -> None:
     try:
-        rc = app(args=argv, standalone_mode=False)  # click returns typer.Exit's code here
+        # standalone_mode=False: click returns typer.Exit's code here instead of exiting
+        rc = app(args=argv, prog_name="mbi", standalone_mode=False)
         if isinstance(rc, int) and rc:
             sys.exit(rc)
     except MbiError as exc:
@@ -415,4 +436,14 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(exc.exit_code)
     except typer.Abort:
         err_console.print("aborted")
+        sys.exit(130)
+    except Exception as exc:
+        if _state["debug"] or not _is_usage_error(exc):
+            raise
+        exc.show()  # a usage mistake: click's own usage line, the error, a --help hint
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:  # raised where a loop saves; it did before re-raising
+        if _state["debug"]:
+            raise
+        err_console.print("[yellow]interrupted[/]: files already written are complete")
         sys.exit(130)

@@ -27,3 +27,7 @@ class NotFittedError(MbiError):
 
 class PlantError(MbiError):
     """A plant (simulator or hardware) failed or was used wrongly."""
+
+
+class OutputError(MbiError):
+    """An output file cannot be written (location, permissions, disk space, another writer)."""

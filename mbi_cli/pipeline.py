@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from mbi_cli import signals
 from mbi_cli.config import Config
 from mbi_cli.errors import ConfigError, DataFormatError, InputError, PlantError
+from mbi_cli.imitation.log import NOT_LEARNED
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
     check_demos_fit_config,
@@ -29,59 +31,13 @@ from mbi_cli.imitation.models import (
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
+from mbi_cli.io.outputs import check_folder, claim_outputs
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
-from mbi_cli.llr import LLR
+from mbi_cli.llr import LLR, warm_up
 from mbi_cli.plants import make_plant
 from mbi_cli.teachers import record_demos
 
 PathLike = str | os.PathLike
-
-
-@contextlib.contextmanager
-def interrupts_as_keyboard_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM (like SIGINT) raises KeyboardInterrupt, so that the control
-    loop stops cleanly and saves what it has (only in the main thread; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
-@contextlib.contextmanager
-def deferred_interrupts() -> Iterator[list[int]]:
-    """Hold SIGINT and SIGTERM while files are saved; the yielded list collects the signals
-    that arrived (only in the main thread; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield []
-        return
-    pending: list[int] = []
-
-    def handler(signum, frame):
-        pending.append(signum)
-
-    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield pending
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-
-def _check_out(path: PathLike, what: str) -> Path:
-    p = Path(path)
-    if p.exists() and p.is_dir():
-        raise DataFormatError(f"{p}: {what} output is a folder, expected a file path")
-    if not p.parent.exists():
-        p.parent.mkdir(parents=True, exist_ok=True)
-    return p
 
 
 @contextlib.contextmanager
@@ -98,7 +54,8 @@ def open_plant(config: Config, plant_spec: str | None = None) -> Iterator:
 
     plant = open_serial_plant(config, plant_spec)
     try:
-        yield plant
+        with signals.on_exit(plant.close):  # a signal that ends mbi still sends zero
+            yield plant
     finally:
         plant.close()
 
@@ -121,20 +78,23 @@ def record_hand(
     from mbi_cli.hardware.recording import record_hand_demo
     from mbi_cli.io.demos import append_demo
 
-    out = _check_out(out, "demonstrations")
     if duration_s is None and stop_factory is None:
         raise InputError("record_hand: give duration_s or a stop_factory")
+    out = Path(out)
     header = DemoSet.from_config([], config, source=str(out))
     saved = None
-    with open_plant(config, plant_spec) as plant, interrupts_as_keyboard_interrupt():
+    with (
+        claim_outputs({"demonstrations": out}),
+        open_plant(config, plant_spec) as plant,
+        signals.interruptible(),
+    ):
         i = 0
         while n_demos is None or i < n_demos:
             stop = stop_factory(i) if stop_factory is not None else None
             rec = record_hand_demo(plant, duration_s=duration_s, stop=stop, on_sample=on_sample,
                                    source=f"hand:{plant_spec}")  # fmt: skip
             if rec.demo is not None:
-                with deferred_interrupts():
-                    saved = append_demo(out, rec.demo, header if saved is None else None)
+                saved = append_demo(out, rec.demo, header if saved is None else None)
             if on_demo is not None:
                 on_demo(i, rec, saved)
             if rec.interrupted:
@@ -145,10 +105,10 @@ def record_hand(
 
 def record(config: Config, out: PathLike) -> DemoSet:
     """Record the simulated teacher's demonstrations (states only) into ``out``."""
-    out = _check_out(out, "demonstrations")
-    demos = record_demos(config)
-    demo_set = DemoSet.from_config(demos, config, source=str(out))
-    write_demos(out, demo_set)
+    with claim_outputs({"demonstrations": out}):
+        demos = record_demos(config)
+        demo_set = DemoSet.from_config(demos, config, source=str(out))
+        write_demos(out, demo_set)
     return demo_set
 
 
@@ -170,7 +130,11 @@ def fit_reference(demos_path: PathLike, config: Config, out: PathLike) -> Refere
     to the config's, at least ``reference.k`` samples in all); the model's quality is the
     leave-one-demo-out one-step prediction error of the wrapped state change.
     """
-    out = _check_out(out, "reference")
+    with claim_outputs({"reference model": out}):
+        return _fit_reference(demos_path, config, Path(out))
+
+
+def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> ReferenceReport:
     ds = read_demos(demos_path)
     check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
     n = sum(len(d.state) - 1 for d in ds.demos)
@@ -252,8 +216,17 @@ def imitate_files(
         raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
     if plant_spec is None and config.serial.port:
         plant_spec = f"serial:{config.serial.port}"
-    inverse_out = _check_out(inverse_out, "inverse model")
-    run_out = _check_out(run_out, "run log")
+    with claim_outputs({"inverse model": inverse_out, "run log": run_out}):
+        return _imitate_files(
+            config, reference_path, Path(inverse_out), Path(run_out), inverse_path, episodes,
+            seed, on_step, on_episode, controller, demos_path, plant_spec,
+        )  # fmt: skip
+
+
+def _imitate_files(
+    config, reference_path, inverse_out, run_out, inverse_path, episodes, seed, on_step,
+    on_episode, controller, demos_path, plant_spec,
+) -> ImitationOutcome:  # fmt: skip
     reference = load_reference(reference_path, config)
     inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
     tracker = None
@@ -261,12 +234,29 @@ def imitate_files(
         tracker = _tracker(config, demos_path)
     elif demos_path is not None:
         read_demos(demos_path)  # validated now rather than found broken at evaluation
-    with open_plant(config, plant_spec) as plant, interrupts_as_keyboard_interrupt():
+    with signals.no_raise():  # compile before a rig is opened: its watchdog would trip
+        warm_up()
+    inserted_before = inverse.n_inserted
+    with open_plant(config, plant_spec) as plant:
         result = imitate(
             plant, reference, inverse, config, episodes=episodes, seed=seed,
             on_step=on_step, on_episode=on_episode, tracker=tracker,
         )  # fmt: skip
         totals = dict(getattr(plant, "totals", {}) or {})
+    n_steps = sum(e.n_steps for e in result.episodes)
+    nothing_learned = (
+        controller == "mbi"
+        and n_steps > 0
+        and inverse.n_inserted == inserted_before
+        and not result.plant_error
+        and not result.interrupted
+    )
+    if nothing_learned:
+        skipped = sum(int(np.count_nonzero(e.flags & NOT_LEARNED)) for e in result.episodes)
+        result.message += (
+            f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
+            "from (lost, corrupt or late frames)"
+        )
     meta = {
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
@@ -281,17 +271,20 @@ def imitate_files(
     }
     run = RunLog.from_config(config, result.episodes, meta)
     yaml_text = config.to_yaml()
-    with deferred_interrupts() as pending:  # a second Ctrl-C must not cut the saving short
+    # a second Ctrl-C must not cut the saving short; it marks the run interrupted
+    with signals.held(redeliver=False) as pending:
         inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
         write_run(run_out, run)
-        if pending:
-            result.interrupted = True
+    if pending:
+        result.interrupted = True
+    saved = (
+        f"saved the inverse model ({len(inverse)} samples) to {inverse_out} and the run log "
+        f"to {run_out}"
+    )
     if result.plant_error:
-        raise PlantError(
-            f"{result.plant_error} -- stopped after {sum(e.n_steps for e in result.episodes)} "
-            f"steps; saved the inverse model ({len(inverse)} samples) to {inverse_out} and the "
-            f"run log to {run_out}"
-        )
+        raise PlantError(f"{result.plant_error} -- stopped after {n_steps} steps; {saved}")
+    if nothing_learned:
+        raise PlantError(f"{result.message}; check the link (mbi evaluate {run_out}); {saved}")
     return ImitationOutcome(result, run, inverse_out, run_out)
 
 
@@ -405,10 +398,15 @@ def run_all(
     on_step: StepCallback | None = None,
 ) -> RunAllOutcome:
     """record -> fit-reference -> imitate -> evaluate, all files in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_folder(out_dir, "run folder")
     stage = on_stage or (lambda s: None)
     paths = {k: out / f"{k}.h5" for k in ("demos", "reference", "inverse", "run")}
+    check_folder(out / "plots", "plots folder")
+    with claim_outputs({f"{k} file": p for k, p in paths.items()}):  # all, before starting
+        return _run_all(config, out, paths, stage, on_step)
+
+
+def _run_all(config, out, paths, stage, on_step) -> RunAllOutcome:
     stage("record")
     record(config, paths["demos"])
     stage("fit-reference")

@@ -9,6 +9,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from mbi_cli.evaluate.arm import run_config
+from mbi_cli.evaluate.plots import save_figure
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.runs import RunLog
 from mbi_cli.plants.edro import end_effector
@@ -41,7 +42,7 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
     axes[-1, 0].set_xlabel("time [s]")
     axes[-1, 1].set_xlabel("time [s]")
     p = out / "arm_joints.png"
-    fig.savefig(p, dpi=110)
+    save_figure(fig, p, dpi=110)
     paths.append(p)
 
     fig = Figure(figsize=(8, 7), layout="constrained")
@@ -70,6 +71,6 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
     ax.set_title("End-effector paths")
     ax.legend(loc="upper left")
     p = out / "arm_paths.png"
-    fig.savefig(p, dpi=110)
+    save_figure(fig, p, dpi=110)
     paths.append(p)
     return paths

@@ -14,6 +14,7 @@ no global matplotlib state is changed.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from pathlib import Path
@@ -30,6 +31,7 @@ from mbi_cli.errors import DataFormatError, InputError
 from mbi_cli.evaluate.metrics import angle_dimension, episode_metrics, evaluate_run
 from mbi_cli.imitation.log import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.io.demos import DemoSet
+from mbi_cli.io.outputs import write_atomic
 from mbi_cli.io.runs import RunLog
 from mbi_cli.plants.base import wrap_angle
 
@@ -61,10 +63,13 @@ def _break_wraps(x: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(np.insert(np.asarray(a, dtype=float), jumps, np.nan) for a in (x, *others))
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path, dpi: int = _DPI) -> Path:
+    """Write ``fig`` as a PNG atomically (a failure leaves the previous plot, and says so)."""
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=_DPI)
-    return path
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    write_atomic(path, buf.getvalue(), "plot")
+    return Path(path)
 
 
 def _phase_dims(run: RunLog) -> tuple[int, int]:
@@ -143,7 +148,7 @@ def plot_phase_plane(run: RunLog, path: str | os.PathLike, demos: DemoSet | None
     )
     ax.grid(True, alpha=0.3)
     ax.legend(handles=handles, loc="best", fontsize="small", framealpha=0.9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _input_limits(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
@@ -294,7 +299,7 @@ def plot_episode(
         + (f"\ntracking RMSE: {rmse}" if rmse else ""),
         fontsize="medium",
     )
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | None = None) -> Path:
@@ -366,7 +371,7 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
     fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}", fontsize="medium")
     if len(rows) and idx.max() - idx.min() < 20:
         axes[-1].set_xticks(idx)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _pick_episode(run: RunLog, episode: int | None) -> EpisodeLog:

@@ -301,12 +301,12 @@ class Emulator:
         self.pty_path = os.ttyname(self._slave)
         self._wake_r, self._wake_w = os.pipe()
         if link is not None:
-            if os.path.islink(link):
-                os.remove(link)
-            elif os.path.exists(link):
+            try:
+                _make_link(self.pty_path, link)
+            except InputError:
+                self._link = None  # not ours: never removed
                 self._close_fds()
-                raise InputError(f"--link {link!r} exists and is not a symlink; choose a new path")
-            os.symlink(self.pty_path, link)
+                raise
         self.path = link if link is not None else self.pty_path
 
         # device state
@@ -428,11 +428,9 @@ class Emulator:
                     except OSError:
                         pass
                     setattr(self, name, None)
-            if self._link is not None and os.path.islink(self._link):
-                try:
-                    os.remove(self._link)
-                except OSError:
-                    pass
+            if self._link is not None:
+                _remove_link(self._link, self.pty_path)
+                self._link = None
 
     def _disconnect(self) -> None:
         self.counters.disconnected = True
@@ -744,6 +742,34 @@ class Emulator:
         q = self._state[0::2]
         reply = legacy.encode_sensors(self.calibration.raw_from_positions(q))
         self._inject(reply, None, now)
+
+
+def _make_link(pty_path: str, link: str) -> None:
+    """Make ``link`` a symlink to ``pty_path``; only a dangling symlink (left by an emulator
+    that was killed) is replaced: a live one belongs to another emulator, anything else to
+    the user."""
+    if os.path.islink(link):
+        if os.path.exists(link):
+            raise InputError(
+                f"--link {link!r} already points to {os.readlink(link)!r}, which exists (another "
+                "emulator?); choose a new path or stop that one"
+            )
+        os.remove(link)
+    elif os.path.lexists(link):
+        raise InputError(f"--link {link!r} exists and is not a symlink; choose a new path")
+    try:
+        os.symlink(pty_path, link)
+    except OSError as exc:
+        raise InputError(f"--link {link!r}: cannot make the symlink: {exc.strerror}") from None
+
+
+def _remove_link(link: str, pty_path: str) -> None:
+    """Remove ``link`` only if it is still our symlink (another emulator may own it now)."""
+    try:
+        if os.path.islink(link) and os.readlink(link) == pty_path:
+            os.remove(link)
+    except OSError:
+        pass
 
 
 def serve(

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mbi_cli import signals
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.log import (
@@ -162,6 +163,22 @@ class _TrackerAdapter:
         self.tracker.reset()
 
 
+#: Extras that count events: a step without a report counted none. The others are
+#: measurements, NaN at steps where the plant reported none (an unknown round trip is not 0 s).
+_COUNT_EXTRAS = frozenset({"lost", "corrupt"})
+
+
+def _as_number(value, key: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise PlantError(f"the plant reported {key}={value!r}, expected a number") from None
+
+
+def _finish_extra(key: str, values: np.ndarray) -> np.ndarray:
+    return np.nan_to_num(values, nan=0.0) if key in _COUNT_EXTRAS else values.copy()
+
+
 def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
     return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)
 
@@ -187,14 +204,16 @@ def run_episode(
     extras: dict[str, np.ndarray] = {}
     ep_info: dict = {}
     controller.start_episode()
-    s, _ = plant.reset(state=initial_state)
-    state[0] = s
     prev_s = prev_u = None
     done = 0
-    interrupted = False
+    interrupted = measured = False
     pc = time.perf_counter
     try:
+        s, _ = plant.reset(state=initial_state)  # a link can die here too
+        state[0] = s
+        measured = True
         for t in range(n_steps):
+            signals.check()  # Ctrl-C stops here, between steps, never inside the models
             t0 = pc()
             des, u, fl = controller.act(s, prev_s, prev_u)
             step_time[t] = elapsed = pc() - t0
@@ -206,10 +225,11 @@ def run_episode(
             if info.get("saturated", False):
                 fl |= SATURATED
             for key in EXTRA_KEYS:
-                if key in info:
+                value = info.get(key)
+                if value is not None:  # None: the plant measured nothing (e.g. no round trip)
                     if key not in extras:
                         extras[key] = np.full(n_steps, np.nan)
-                    extras[key][t] = float(info[key])
+                    extras[key][t] = _as_number(value, key)
             desired[t], u_log[t], mem[t] = des, u, len(controller.inverse)
             state[t + 1] = s_next
             if info.get("not_learned", False):
@@ -233,6 +253,9 @@ def run_episode(
     except PlantError as exc:  # a dead link: keep what was done, the caller saves and says so
         interrupted = True
         ep_info["plant_error"] = str(exc)
+    if not measured:  # the reset itself failed or was interrupted: no state to log
+        state[0] = np.nan
+        ep_info["no_state"] = True
     return EpisodeLog(
         index=index,
         t=np.arange(done) * Ts,
@@ -243,7 +266,7 @@ def run_episode(
         flags=flags[:done].copy(),
         memory_size=mem[:done].copy(),
         interrupted=interrupted,
-        extras={k: np.nan_to_num(v[:done], nan=0.0) for k, v in extras.items()},
+        extras={k: _finish_extra(k, v[:done]) for k, v in extras.items()},
         info=ep_info,
     )
 
@@ -306,35 +329,35 @@ def imitate(
             f"plant: {plant.n_state} states and {plant.n_input} inputs, the config's system "
             f"has {config.system.n_state} and {config.system.n_input}"
         )
-    warm_up()  # no step should pay for JIT loading
+    with signals.no_raise() as pending:  # numba's JIT would swallow a KeyboardInterrupt
+        warm_up()  # no step should pay for JIT loading
     if tracker is None:
         controller = _Controller(reference, inverse, config, rng)
     else:
         controller = _TrackerAdapter(tracker, inverse, config.system.periodic_mask)
     n_steps = episode_steps(config)
     result = ImitationResult(inverse=inverse)
-    plant.reset(seed=seed)
-    try:
-        for i in range(episodes):
-            log = run_episode(
-                plant, controller, index=i, n_steps=n_steps, initial_state=initial[i],
-                on_step=on_step,
-            )  # fmt: skip
-            result.episodes.append(log)
-            if on_episode is not None:
-                on_episode(log)
-            if log.interrupted:
-                result.interrupted = True
-                result.plant_error = log.info.get("plant_error")
-                break
-    except KeyboardInterrupt:  # between two episodes
+    if pending:  # library use: a signal held during the warm-up stops the run here
+        result.interrupted = True
+        result.message = "interrupted before the first step: kept 0 episode(s)"
+        return result
+    with signals.checkpointed() as stop:
+        try:
+            plant.reset(seed=seed)
+            _run_episodes(plant, controller, result, episodes, n_steps, initial, on_step,
+                          on_episode)  # fmt: skip
+        except KeyboardInterrupt:  # between two episodes
+            result.interrupted = True
+        except PlantError as exc:  # the first reset: the link was dead from the start
+            result.interrupted = True
+            result.plant_error = str(exc)
+    if stop:  # also a signal after the last step's check
         result.interrupted = True
     done = len(result.episodes)
     if result.plant_error:
-        result.message = (
-            f"stopped by the plant: {result.plant_error}; kept {done} episode(s), the last "
-            f"one partial ({result.episodes[-1].n_steps} steps)"
-        )
+        result.message = f"stopped by the plant: {result.plant_error}; kept {done} episode(s)"
+        if done:
+            result.message += f", the last one partial ({result.episodes[-1].n_steps} steps)"
     elif result.interrupted:
         last = result.episodes[-1] if done else None
         result.message = f"interrupted: kept {done} episode(s)" + (
@@ -343,3 +366,20 @@ def imitate(
     else:
         result.message = f"completed {done} episode(s) of {n_steps} steps"
     return result
+
+
+def _run_episodes(plant, controller, result, episodes, n_steps, initial, on_step, on_episode):
+    for i in range(episodes):
+        signals.check()
+        log = run_episode(
+            plant, controller, index=i, n_steps=n_steps, initial_state=initial[i],
+            on_step=on_step,
+        )  # fmt: skip
+        if not log.info.get("no_state"):  # an episode that never started is not logged
+            result.episodes.append(log)
+            if on_episode is not None:
+                on_episode(log)
+        if log.interrupted:
+            result.interrupted = True
+            result.plant_error = log.info.get("plant_error")
+            break

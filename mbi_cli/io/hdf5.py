@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import itertools
 import os
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -51,9 +51,17 @@ FORMAT_VERSIONS: dict[str, int] = {
 }
 
 
+_MEMORY_FILES = itertools.count()
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iterator[h5py.File]:
     """Open a new HDF5 file for writing that replaces ``path`` only when the block succeeds.
+
+    The file is built in memory (HDF5's core driver) and its bytes are then written with
+    :func:`mbi_cli.io.outputs.write_atomic`: HDF5 itself never writes to disk, so a full disk
+    is a clean error (never a crash inside HDF5), and the previous file is replaced only by a
+    complete, flushed new one (mode, owner and symlinks kept; the output locked meanwhile).
 
     Parameters
     ----------
@@ -64,31 +72,27 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
     Yields
     ------
     h5py.File
-        The temporary file, with the root attributes already set.
+        The in-memory file, with the root attributes already set.
+
+    Raises
+    ------
+    OutputError
+        The file cannot be written (see ``write_atomic``); nothing on disk changed.
     """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise DataFormatError(f"{path}: cannot write, folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["mbi_format"] = f"{kind}/{FORMAT_VERSIONS[kind]}"
-            f.attrs["mbi_version"] = __version__
-            f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-            f.attrs["config"] = config_yaml or ""
-            yield f
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    from mbi_cli.io.outputs import check_output, write_atomic
+
+    target = check_output(path, f"'{kind}' file")  # before the caller builds anything
+    name = f"mbi-memory-{next(_MEMORY_FILES)}-{target.name}"  # unique among open files
+    # libver v108+: object headers carry checksums, so flipped metadata bytes are found too
+    with h5py.File(name, "w", driver="core", backing_store=False, libver=("v108", "v110")) as f:
+        f.attrs["mbi_format"] = f"{kind}/{FORMAT_VERSIONS[kind]}"
+        f.attrs["mbi_version"] = __version__
+        f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        f.attrs["config"] = config_yaml or ""
+        yield f
+        f.flush()
+        image = f.id.get_file_image()
+    write_atomic(path, image, f"'{kind}' file")
 
 
 def file_kind(f: h5py.File, path: str | os.PathLike) -> tuple[str, int]:
