@@ -225,6 +225,51 @@ def fit_reference(
     console.print(f"leave-one-demo-out one-step RMSE: {_fmt_map(rep.loo_rmse)}")
 
 
+@app.command("import")
+def import_demos(
+    files: list[Path] = typer.Argument(
+        ..., help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap)."
+    ),
+    config: Path = typer.Option(..., "--config", "-c", help="YAML config (states, Ts, importer)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
+    fmt: str = typer.Option(None, "--format", help="csv, npz or ros (default: from the suffix)."),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """Import demonstrations logged by anything else, checked like recorded ones.
+
+    CSV: a header row with t and the config's state names (optional demo, direction
+    columns). NPZ: arrays t, state (optional demo, direction, state_names). ROS 1/2 bags:
+    the config's importer.ros maps topics and message fields to states; resampled to Ts.
+    Layouts: docs/formats.md.
+    """
+    from rich.markup import escape
+
+    from mbi_cli import pipeline
+
+    cfg = _config(config, overrides)
+    rep = pipeline.import_demos_file(files, cfg, out, fmt=fmt)
+    for note in rep.notes:
+        console.print(f"note: {escape(note)}")
+    ds = rep.demo_set
+    console.print(
+        f"[green]wrote[/] {escape(str(out))}: {len(ds.demos)} demonstrations, {ds.n_samples} "
+        f"states at Ts={ds.Ts:g} s"
+    )
+
+
+@app.command("export")
+def export_demos(
+    demos: Path = typer.Argument(..., help="Demonstrations file (from 'mbi record' or import)."),
+    out: Path = typer.Option(..., "--out", "-o", help="File to write: .csv or .npz."),
+    fmt: str = typer.Option(None, "--format", help="csv or npz (default: from the suffix)."),
+) -> None:
+    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads."""
+    from mbi_cli import pipeline
+
+    path = pipeline.export_demos_file(demos, out, fmt=fmt)
+    console.print(f"[green]wrote[/] {path}")
+
+
 def _progress_imitate(cfg, episodes: int | None):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 

@@ -865,6 +865,34 @@ class TrackingConfig:
     )
 
 
+def _ros_mapping(value: Any) -> dict | None:
+    """``importer.ros``: checked by :func:`mbi_cli.io.importers.check_ros_mapping`."""
+    if value is None:
+        return None
+    from mbi_cli.io.importers import check_ros_mapping  # the mapping's schema lives there
+
+    try:
+        return check_ros_mapping(value)
+    except InputError as exc:
+        raise _Invalid(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class ImportConfig:
+    """How ``mbi import`` reads other loggers' files (see :mod:`mbi_cli.io.importers`).
+
+    Attributes
+    ----------
+    ros : dict or None
+        ROS bags: the topic and message field of each state, e.g. ``{topics: [{topic:
+        /joint_states, fields: {alpha: "position[0]", alpha_dot: "velocity[0]"}}]}``, and
+        optionally ``stamp``, ``gap_s``, ``typestore``. None: bags cannot be imported.
+    """
+
+    # a plain mapping (as YAML writes it back); not hashed, so Config stays hashable
+    ros: dict | None = field(default=None, hash=False, metadata={"check": _ros_mapping})
+
+
 @dataclass(frozen=True)
 class Config:
     """The whole configuration. Build it with :func:`load_config`; ``Config()`` = defaults.
@@ -882,6 +910,7 @@ class Config:
     tracking: TrackingConfig = _section(TrackingConfig)
     serial: SerialConfig = _section(SerialConfig)
     emulator: EmulatorConfig = _section(EmulatorConfig)
+    importer: ImportConfig = _section(ImportConfig)
     source: str = field(default="<defaults>", compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:

@@ -419,3 +419,45 @@ def _run_all(config, out, paths, stage, on_step) -> RunAllOutcome:
         paths["demos"], paths["reference"], paths["inverse"], paths["run"], rep, imi,
         evaluation, plots,
     )  # fmt: skip
+
+
+@dataclass
+class ImportReport:
+    """What :func:`import_demos_file` did: the demonstrations written, notes, the file."""
+
+    demo_set: DemoSet
+    notes: list[str]
+    path: Path
+
+
+def import_demos_file(
+    paths: PathLike | list[PathLike] | tuple[PathLike, ...],
+    config: Config,
+    out: PathLike,
+    *,
+    fmt: str | None = None,
+) -> ImportReport:
+    """Import demonstrations logged by any program (CSV, NPZ, ROS bags: see
+    :mod:`mbi_cli.io.importers`) into one demonstrations file ``out``, the demos of each
+    input in order. Every input is read and checked before ``out`` is written (atomically)."""
+    from mbi_cli.io.importers import import_demos
+
+    sources = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
+    if not sources:
+        raise InputError("import_demos_file: expected at least one file to import")
+    notes: list[str] = []
+    with claim_outputs({"demonstrations": out}):
+        demos = []
+        for path in sources:
+            demos += import_demos(path, config, fmt=fmt, notes=notes).demos
+        demo_set = DemoSet.from_config(demos, config, source=str(out))
+        write_demos(out, demo_set)
+    return ImportReport(demo_set, notes, Path(out))
+
+
+def export_demos_file(demos_path: PathLike, out: PathLike, *, fmt: str | None = None) -> Path:
+    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads)."""
+    from mbi_cli.io.importers import export_demos
+
+    with claim_outputs({"exported demonstrations": out}):
+        return export_demos(read_demos(demos_path), out, fmt=fmt)
