@@ -102,7 +102,7 @@ def _replay(config: str, ref: LLR, inv: LLR, steps: int, seed: int) -> list[Step
     copy; pendulum: uniform initial states, so the run covers the state space)."""
     cfg = load_config(config)
     if cfg.plant.type == "pendulum":
-        cfg = load_config(config, ["episode.initial.kind=uniform"])
+        cfg = load_config(config, ["episode.initial.kind=box"])
     n_ep = -(-steps // episode_steps(cfg))
     res = imitate(make_plant(cfg), ref, _copy(inv), cfg, episodes=n_ep, seed=seed)
     out: list[Step] = []

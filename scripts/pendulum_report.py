@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", type=int, default=3, help="independent repetitions")
     args = p.parse_args(argv)
     cfg = load_config(args.config)
-    uni = load_config(args.config, ["episode.initial.kind=uniform"])
+    uni = load_config(args.config, ["episode.initial.kind=box"])
     Ts = cfg.system.Ts
     first, rates, t_learn, t_after = [], [], [], []
     for seed in range(args.seeds):

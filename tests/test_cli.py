@@ -49,14 +49,14 @@ def test_mbi_run_end_to_end_and_evaluate_json(tmp_path):
         assert (tmp_path / f"{name}.h5").stat().st_size > 0
     for png in ("phase_plane.png", "episode_000.png", "learning_curve.png"):
         assert (tmp_path / "plots" / png).stat().st_size > 10_000
-    assert "episodes upright" in res.output
+    assert "episodes successful" in res.output
 
     res = runner.invoke(app, ["evaluate", str(tmp_path / "run.h5"), "--json"])
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)["summary"]
     assert summary["episodes"] == 2
     assert summary["success_rate"] == 1.0
-    assert 0.3 < summary["median_time_to_upright_s"] < 2.5
+    assert 0.3 < summary["median_time_to_success_s"] < 2.5
     assert set(summary["tracking_rmse"]) == {"alpha", "alpha_dot"}
     assert summary["tracking_rmse"]["alpha"] < 0.1
 

@@ -101,12 +101,17 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
         ("plant:\n  sensor:\n    noise_std: [0.1]\n", "plant.sensor.noise_std: expected 2 values"),
         (
             "plant:\n  type: cartpole\n",
-            "plant.type: expected one of pendulum, edro, got 'cartpole'",
+            "plant.type: unknown plant type 'cartpole' (expected one of: edro, gymnasium, "
+            "pendulum",
         ),
-        ("plant:\n  type: edro\n", "plant.type: the EdRo arm has 6 states"),
         (
-            "episode:\n  initial:\n    kind: demo_start\n",
-            "episode.initial.kind: expected hanging or uniform for the pendulum",
+            "plant:\n  type: edro\nsystem:\n  state_names: [a, b]\n  units: [r, r]\n"
+            "  periodic: [false, false]\n",
+            "plant.type: the EdRo arm has 6 states",
+        ),
+        (
+            "episode:\n  initial:\n    kind: list\n",
+            "episode.initial.states: expected a list of states for kind: list",
         ),
         ("plant:\n  params:\n    J: -1\n", "plant.params.J: expected a number > 0"),
         ("inverse:\n  n_max: 10\n", "inverse.n_max: expected n_max >= k = 15"),
@@ -115,13 +120,18 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
             "inverse.bootstrap.rule: expected one of random",
         ),
         (
-            "episode:\n  initial:\n    alpha: [1, -1]\n",
-            "episode.initial.alpha: expected [low, high]",
+            "episode:\n  initial:\n    box: {alpha: [1, -1]}\n",
+            "episode.initial.box: alpha: expected [low, high]",
         ),
         (
-            "episode:\n  initial:\n    kind: box\n",
-            "episode.initial.kind: expected one of hanging, uniform",
+            "episode:\n  initial:\n    kind: hanging\n",
+            "episode.initial.kind: expected one of state, box, list, demo_start",
         ),
+        (
+            "episode:\n  initial:\n    box: {beta: [0, 1]}\n    kind: box\n",
+            "episode.initial.box: 'beta' is not a state",
+        ),
+        ("success:\n  bands: {gamma: [0, 1]}\n", "success.bands: 'gamma' is not a state"),
         ("inverse:\n  adjust: 1\n", "inverse.adjust: expected true or false, got 1"),
         ("inverse: 3\n", "inverse: expected a mapping of keys, got 3"),
         ("- 1\n- 2\n", "top level: expected a mapping of sections"),
@@ -186,7 +196,7 @@ def test_overrides_are_applied_and_validated_like_the_file():
 
 
 def test_make_plant_from_config():
-    cfg = load_config(CONFIG, ["plant.substeps=10", "episode.initial.kind=uniform"])
+    cfg = load_config(CONFIG, ["plant.substeps=10", "episode.initial.kind=box"])
     plant = make_plant(cfg)
     assert isinstance(plant, Pendulum)
     assert plant.substeps == 10 and plant.Ts == 0.03
@@ -264,11 +274,14 @@ def test_edro_obstacle_config_round_trips():
         ("plant.joint_limits.phi=[1.0, -1.0]", "plant.joint_limits.phi: expected [low, high]"),
         ("plant.joint_limits.phi=[1.0, 1.0]", "plant.joint_limits: JointLimits.phi"),
         ("system.periodic=[true, false, false, false, false, false]", "system.periodic: the EdRo"),
-        ("system.name=pendulum", "system.name: expected edro for plant.type edro"),
+        ("system.state_names=[a, b, c, d, e]", "system.units: expected 5 values"),
         ("reference.weights=[1, 1, 1]", "reference.weights: expected 6 values"),
         ("inverse.weights=[1, 1, 1, 1, 1, 1]", "inverse.weights: expected 12 values"),
-        ("episode.initial.kind=hanging", "episode.initial.kind: expected demo_start or state"),
-        ("episode.initial.kind=state", "episode.initial.state: expected 6 numbers"),
+        (
+            "episode.initial.kind=hanging",
+            "episode.initial.kind: expected one of state, box, list, demo_start",
+        ),
+        ("episode.initial.state=[0.1, 0.2]", "episode.initial.state: expected 6 values"),
         ("episode.initial.spread=[0.1, 0.1]", "episode.initial.spread: expected 6 values"),
         ("teacher.path.kind=bow", "teacher.path.kind: expected one of tilted_loop, circle"),
         (

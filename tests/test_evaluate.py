@@ -69,7 +69,7 @@ def test_success_and_time_to_upright_exactly():
     res = evaluate_run(_run(_episode(_swing(30, 12))))
     row = res["episodes"][0]
     assert row["success"] is True
-    assert row["time_to_upright_s"] == pytest.approx(1.2, abs=1e-12)
+    assert row["time_to_success_s"] == pytest.approx(1.2, abs=1e-12)
     assert row["n_steps"] == 30 and row["duration_s"] == pytest.approx(3.0)
 
     # Upright only from s_20 (t = 2.0 s): still a full second upright.
@@ -141,12 +141,13 @@ def test_step_quantities_and_pooled_summary():
 
     s = res["summary"]
     assert s["episodes"] == 2 and s["n_success"] == 1 and s["success_rate"] == 0.5
-    assert s["median_time_to_upright_s"] == pytest.approx(1.2)
+    assert s["median_time_to_success_s"] == pytest.approx(1.2)
     assert s["tracking_rmse"]["alpha"] == pytest.approx(math.sqrt(4 / 34))  # pooled steps
     assert s["rms_input"] == pytest.approx(math.sqrt(36 / 34))
     assert s["saturated_fraction"] == pytest.approx(2 / 34)
     assert s["deadline_misses"] == 1 and s["n_steps"] == 34
-    assert s["angle"] == "alpha" and s["state_units"] == {"alpha": "rad", "alpha_dot": "rad/s"}
+    assert s["success_criterion"] == {"bands": {"alpha": [-0.1, 0.1]}, "hold_s": 1.0}
+    assert s["state_units"] == {"alpha": "rad", "alpha_dot": "rad/s"}
 
 
 def test_result_is_json_without_nan():
@@ -157,11 +158,11 @@ def test_result_is_json_without_nan():
     back = json.loads(text)
     row = back["episodes"][1]
     assert row["n_steps"] == 0 and row["tracking_rmse"]["alpha"] is None
-    assert row["success"] is False and row["time_to_upright_s"] is None
+    assert row["success"] is False and row["time_to_success_s"] is None
     assert back["summary"]["interrupted"] is True
     # nothing succeeds: median is None, not NaN
     res = evaluate_run(_run(_episode(np.full(31, 3.0))))
-    assert res["summary"]["median_time_to_upright_s"] is None
+    assert res["summary"]["median_time_to_success_s"] is None
     assert res["summary"]["success_rate"] == 0.0
     json.dumps(evaluate_run(_run()), allow_nan=False)  # no episodes at all
 

@@ -48,7 +48,7 @@ def test_after_ten_episodes_random_states_succeed(setup, tmp_path):
     assert len(inv) == cfg.inverse.n_max
     inv.save(tmp_path / "inverse.h5", kind="inverse")
 
-    uni = load_config(CONFIG, ["episode.initial.kind=uniform"])
+    uni = load_config(CONFIG, ["episode.initial.kind=box"])
     res = imitate(plant, ref, inv, uni, episodes=200, seed=123)
     starts = np.array([e.state[0] for e in res.episodes])
     assert starts[:, 0].min() < -2.5 and starts[:, 0].max() > 2.5

@@ -6,15 +6,19 @@ desired next states ``R(s_t)`` (``desired``, shape (T, d)) and inputs ``u`` (T, 
 - **tracking error** of step t: ``wrap(s_{t+1} - R(s_t))``, the difference wrapped into
   [-pi, pi) in periodic dimensions; ``tracking_rmse`` is its root mean square over the
   steps, per state dimension (a mapping state name -> value);
-- **alpha** is the first periodic state dimension (or ``angle_dim``); the state ``s_j`` is
-  measured at time ``tau_j = t_j`` for j < T and ``tau_T = t_{T-1} + Ts``;
-- an episode **succeeds** when ``|alpha| <= success_angle`` at every measured state
+- the state ``s_j`` is measured at time ``tau_j = t_j`` for j < T and
+  ``tau_T = t_{T-1} + Ts``;
+- the **success criterion** is a set of bands, state -> [low, high] (periodic states
+  wrapped into [-pi, pi) first), and a time ``hold_s``: the config's ``success`` section
+  (the plant's default, e.g. the pendulum's |alpha| <= 0.1 rad over the last 1 s). An
+  episode **succeeds** when every banded state is in its band at every measured state
   ``s_1 .. s_T`` whose time lies in its last ``hold_s`` seconds
-  (``tau_j >= tau_T - hold_s``, 1e-6 Ts tolerance), and the episode lasted at least
-  ``hold_s``;
-- ``time_to_upright_s`` is ``tau_j - tau_0`` for the first j from which
-  ``|alpha| <= success_angle`` holds to the end (j may be 0 when the episode starts
-  upright and stays so); None when the episode fails;
+  (``tau_j >= tau_T - hold_s``, 1e-6 Ts tolerance), the episode lasted at least ``hold_s``
+  and it was not cut short (an interrupted episode is not a success);
+- ``time_to_success_s`` is ``tau_j - tau_0`` for the first j from which the bands hold to
+  the end (j may be 0); None when the episode fails;
+- a plant's own metrics (its ``PlantSpec.metrics``, e.g. the arm's path error) may judge
+  success instead, per episode;
 - ``rms_input``: root mean square of all input entries; ``saturated_fraction``,
   ``guard_fraction``, ``bootstrap_fraction``, ``not_learned_fraction``: fraction of steps
   with that flag; ``deadline_misses``: steps flagged DEADLINE_MISS or whose compute time
@@ -22,14 +26,16 @@ desired next states ``R(s_t)`` (``desired``, shape (T, d)) and inputs ``u`` (T, 
   (linear interpolation) of the compute time per step, ms.
 
 The summary pools all steps of all episodes for the step-wise quantities and takes the
-median of ``time_to_upright_s`` over successful episodes. Everything is plain Python
+median of ``time_to_success_s`` over successful episodes. Everything is plain Python
 (float, int, bool, str, None; never NaN), ready for ``json.dumps``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -50,7 +56,10 @@ if TYPE_CHECKING:
     from rich.table import Table
 
 __all__ = [
+    "SuccessBands",
     "angle_dimension",
+    "band_analysis",
+    "criterion_of_run",
     "episode_metrics",
     "evaluate_run",
     "summary_table",
@@ -70,7 +79,7 @@ def _f(x: float | np.floating | None) -> float | None:
 def angle_dimension(
     state_names: Sequence[str], periodic: np.ndarray, angle_dim: int | str | None = None
 ) -> int | None:
-    """Index of the angle whose uprightness decides success.
+    """Index of a periodic state dimension (the legacy default success criterion's).
 
     Parameters
     ----------
@@ -129,6 +138,87 @@ def _state_times(ep: EpisodeLog, Ts: float) -> np.ndarray:
     return np.append(t, t[-1] + Ts)
 
 
+@dataclass(frozen=True)
+class SuccessBands:
+    """A success criterion: state index -> (low, high) bands that must hold for ``hold_s``.
+
+    Attributes
+    ----------
+    bands : tuple of (int, float, float)
+        (state index, low, high) per banded state.
+    hold_s : float
+        s (> 0).
+    names : tuple of str
+        The banded states' names (for messages and the summary).
+    """
+
+    bands: tuple[tuple[int, float, float], ...]
+    hold_s: float = 1.0
+    names: tuple[str, ...] = ()
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready form: ``{"bands": {name: [low, high]}, "hold_s": s}``."""
+        names = self.names or tuple(str(j) for j, _, _ in self.bands)
+        return {
+            "bands": {n: [lo, hi] for n, (_, lo, hi) in zip(names, self.bands, strict=True)},
+            "hold_s": self.hold_s,
+        }
+
+    @classmethod
+    def from_config(cls, success: Any, state_names: Sequence[str]) -> SuccessBands | None:
+        """From a config's ``success`` section (None for ``kind: none``)."""
+        if success is None or success.kind != "bands" or not success.bands:
+            return None
+        names = list(state_names)
+        bands = []
+        for name, (lo, hi) in success.bands:
+            if name not in names:
+                raise InputError(f"success.bands: {name!r} is not a state ({names})")
+            bands.append((names.index(name), float(lo), float(hi)))
+        return cls(tuple(bands), float(success.hold_s), tuple(n for n, _ in success.bands))
+
+
+def band_analysis(
+    ep: EpisodeLog, Ts: float, criterion: SuccessBands, periodic: np.ndarray | None = None
+) -> tuple[bool, float | None]:
+    """Success and time to success of one episode (definitions in the module docstring).
+
+    Parameters
+    ----------
+    ep : the episode; ``state`` (T+1, d), ``t`` (T,)
+    Ts : sampling period, s
+    criterion : the bands and hold time
+    periodic : (d,) bool; periodic states are wrapped before the comparison
+
+    Returns
+    -------
+    (success, time_to_success_s)
+        ``time_to_success_s`` is None when the episode fails.
+    """
+    T = ep.n_steps
+    hold_s = criterion.hold_s
+    if T == 0 or ep.interrupted:
+        return False, None
+    tau = _state_times(ep, Ts)
+    tol = 1e-6 * Ts
+    if tau[T] - tau[0] < hold_s - tol:
+        return False, None
+    state = np.asarray(ep.state, dtype=float)
+    ok = np.ones(state.shape[0], dtype=bool)
+    for j, lo, hi in criterion.bands:
+        x = state[:, j]
+        if periodic is None or periodic[j]:
+            x = np.asarray(wrap_angle(x))
+        ok &= (x >= lo) & (x <= hi)
+    window = np.flatnonzero(tau >= tau[T] - hold_s - tol)
+    window = window[window >= 1]
+    if not ok[window].all():
+        return False, None
+    out = np.flatnonzero(~ok)
+    first = int(out[-1]) + 1 if out.size else 0
+    return True, float(tau[first] - tau[0])
+
+
 def upright_analysis(
     ep: EpisodeLog,
     Ts: float,
@@ -136,37 +226,29 @@ def upright_analysis(
     success_angle: float = 0.1,
     hold_s: float = 1.0,
 ) -> tuple[bool, float | None]:
-    """Success and time to upright of one episode (definitions in the module docstring).
+    """:func:`band_analysis` with one band, ``|wrap(state[angle])| <= success_angle``."""
+    crit = SuccessBands(((angle, -success_angle, success_angle),), hold_s)
+    return band_analysis(ep, Ts, crit)
 
-    Parameters
-    ----------
-    ep : the episode; ``state`` (T+1, d), ``t`` (T,)
-    Ts : sampling period, s
-    angle : index of alpha in the state
-    success_angle : rad
-    hold_s : s
 
-    Returns
-    -------
-    (success, time_to_upright_s)
-        ``time_to_upright_s`` is None when the episode fails.
-    """
-    T = ep.n_steps
-    if T == 0:
-        return False, None
-    tau = _state_times(ep, Ts)
-    tol = 1e-6 * Ts
-    if tau[T] - tau[0] < hold_s - tol:
-        return False, None
-    alpha = np.asarray(wrap_angle(np.asarray(ep.state, dtype=float)[:, angle]))
-    up = np.abs(alpha) <= success_angle
-    window = np.flatnonzero(tau >= tau[T] - hold_s - tol)
-    window = window[window >= 1]
-    if not up[window].all():
-        return False, None
-    down = np.flatnonzero(~up)
-    first = int(down[-1]) + 1 if down.size else 0
-    return True, float(tau[first] - tau[0])
+def criterion_of_run(run: RunLog) -> SuccessBands | None:
+    """The success criterion a run was made with (its config's ``success``), or, for a run
+    log without a readable config, the first periodic state within +-0.1 over 1 s."""
+    from mbi_cli.errors import MbiError
+
+    if run.config_yaml:
+        try:
+            from mbi_cli.config import config_from_yaml_text
+
+            cfg = config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
+        except MbiError:
+            cfg = None
+        if cfg is not None:
+            return SuccessBands.from_config(cfg.success, run.state_names)
+    angle = angle_dimension(run.state_names, run.periodic)
+    if angle is None:
+        return None
+    return SuccessBands(((angle, -0.1, 0.1),), 1.0, (run.state_names[angle],))
 
 
 def _frac(mask: np.ndarray) -> float | None:
@@ -202,14 +284,9 @@ def _named(values: np.ndarray | None, names: Sequence[str]) -> dict[str, float |
 
 
 def episode_metrics(
-    ep: EpisodeLog,
-    run: RunLog,
-    success_angle: float = 0.1,
-    hold_s: float = 1.0,
-    angle_dim: int | str | None = None,
+    ep: EpisodeLog, run: RunLog, criterion: SuccessBands | None = None
 ) -> dict[str, Any]:
     """The metrics of one episode as a JSON-ready dict (one row of ``evaluate_run``)."""
-    angle = angle_dimension(run.state_names, run.periodic, angle_dim)
     errors = tracking_errors(ep, run.periodic)
     stats = _step_stats(
         errors,
@@ -218,15 +295,15 @@ def episode_metrics(
         np.asarray(ep.flags),
         run.Ts,
     )
-    if angle is None:
+    if criterion is None:
         success, t_up = None, None
     else:
-        success, t_up = upright_analysis(ep, run.Ts, angle, success_angle, hold_s)
+        success, t_up = band_analysis(ep, run.Ts, criterion, run.periodic)
     memory = np.asarray(ep.memory_size)
     return {
         "index": int(ep.index),
         "success": success,
-        "time_to_upright_s": _f(t_up),
+        "time_to_success_s": _f(t_up),
         "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
         "rms_input": stats.pop("rms_input"),
         "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
@@ -239,8 +316,10 @@ def episode_metrics(
 
 def evaluate_run(
     run: RunLog,
-    success_angle: float = 0.1,
-    hold_s: float = 1.0,
+    criterion: SuccessBands | None | str = "config",
+    *,
+    success_angle: float | None = None,
+    hold_s: float | None = None,
     angle_dim: int | str | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run log: one row per episode and a summary.
@@ -248,26 +327,27 @@ def evaluate_run(
     Parameters
     ----------
     run : RunLog
-    success_angle : float
-        |alpha| bound of "upright", rad (> 0).
-    hold_s : float
-        How long alpha must stay upright at the end of an episode, s (> 0).
-    angle_dim : int or str, optional
-        The angle that decides success; default: the first periodic state dimension. With
-        no periodic dimension, ``success``/``time_to_upright_s``/``success_rate`` are None.
+    criterion : SuccessBands, None or "config"
+        The success criterion; ``"config"`` (default): the one of the run's config (see
+        :func:`criterion_of_run`); None: none (``success`` and the rates are None).
+    success_angle, angle_dim : optional
+        Shorthand for one band ``|wrap(angle)| <= success_angle`` (default 0.1) on the state
+        ``angle_dim`` (default the first periodic one); overrides ``criterion``.
+    hold_s : optional
+        Overrides the criterion's hold time, s (> 0).
 
     Returns
     -------
     dict
         ``{"summary": {...}, "episodes": [{...}, ...]}``, JSON-serialisable. Summary keys:
-        ``episodes``, ``n_success``, ``success_rate``, ``median_time_to_upright_s``,
+        ``episodes``, ``n_success``, ``success_rate``, ``median_time_to_success_s``,
         ``tracking_rmse`` (name -> value, pooled over all steps), ``rms_input``,
         ``rms_input_by_name``, ``saturated_fraction``, ``guard_fraction``,
         ``bootstrap_fraction``, ``not_learned_fraction``, ``step_time_median_ms``,
         ``step_time_p99_ms``, ``deadline_misses``, ``n_steps``, ``interrupted``,
-        ``final_memory_size``, ``success_angle``, ``hold_s``, ``angle``, ``state_units``,
-        ``input_units``, ``Ts``, ``source``, ``meta``. Episode keys: ``index``, ``success``,
-        ``time_to_upright_s``, ``tracking_rmse``, ``rms_input``, ``rms_input_by_name``,
+        ``final_memory_size``, ``success_criterion``, ``state_units``, ``input_units``,
+        ``Ts``, ``source``, ``meta``. Episode keys: ``index``, ``success``,
+        ``time_to_success_s``, ``tracking_rmse``, ``rms_input``, ``rms_input_by_name``,
         ``saturated_fraction``, ``guard_fraction``, ``bootstrap_fraction``,
         ``not_learned_fraction``, ``deadline_misses``, ``step_time_median_ms``,
         ``step_time_p99_ms``, ``n_steps``, ``duration_s``, ``final_memory_size``,
@@ -276,10 +356,25 @@ def evaluate_run(
     if not isinstance(run, RunLog):
         raise InputError(f"run: expected a RunLog, got {type(run).__name__}")
     for name, value in (("success_angle", success_angle), ("hold_s", hold_s)):
+        if value is None:
+            continue
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
             raise InputError(f"{name}: expected a number > 0, got {value!r}")
-    angle = angle_dimension(run.state_names, run.periodic, angle_dim)
-    rows = [episode_metrics(ep, run, success_angle, hold_s, angle_dim) for ep in run.episodes]
+    if success_angle is not None or angle_dim is not None:
+        angle = angle_dimension(run.state_names, run.periodic, angle_dim)
+        a = 0.1 if success_angle is None else float(success_angle)
+        criterion = (
+            None
+            if angle is None
+            else SuccessBands(((angle, -a, a),), 1.0, (run.state_names[angle],))
+        )
+    elif isinstance(criterion, str):
+        if criterion != "config":
+            raise InputError(f"criterion: expected SuccessBands, None or 'config': {criterion!r}")
+        criterion = criterion_of_run(run)
+    if criterion is not None and hold_s is not None:
+        criterion = dataclasses.replace(criterion, hold_s=float(hold_s))
+    rows = [episode_metrics(ep, run, criterion) for ep in run.episodes]
 
     def cat(parts: list[np.ndarray], width: int) -> np.ndarray:
         return np.concatenate(parts) if parts else np.zeros((0, width))
@@ -297,16 +392,16 @@ def evaluate_run(
     stats = _step_stats(errors, u, step_time, flags, run.Ts)
 
     n_success = sum(1 for r in rows if r["success"])
-    times = [r["time_to_upright_s"] for r in rows if r["success"]]
+    times = [r["time_to_success_s"] for r in rows if r["success"]]
     final_memory = next(
         (r["final_memory_size"] for r in reversed(rows) if r["final_memory_size"] is not None),
         None,
     )
     summary = {
         "episodes": len(rows),
-        "n_success": n_success if angle is not None else None,
-        "success_rate": _f(n_success / len(rows)) if rows and angle is not None else None,
-        "median_time_to_upright_s": _f(np.median(times)) if times else None,
+        "n_success": n_success if criterion is not None else None,
+        "success_rate": _f(n_success / len(rows)) if rows and criterion is not None else None,
+        "median_time_to_success_s": _f(np.median(times)) if times else None,
         "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
         "rms_input": stats.pop("rms_input"),
         "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
@@ -316,9 +411,7 @@ def evaluate_run(
         "frames_lost": int(sum(np.sum(e.extras.get("lost", 0)) for e in run.episodes)),
         "frames_corrupt": int(sum(np.sum(e.extras.get("corrupt", 0)) for e in run.episodes)),
         "final_memory_size": final_memory,
-        "success_angle": float(success_angle),
-        "hold_s": float(hold_s),
-        "angle": run.state_names[angle] if angle is not None else None,
+        "success_criterion": None if criterion is None else criterion.describe(),
         "state_units": dict(zip(run.state_names, run.units, strict=True)),
         "input_units": dict(zip(run.input_names, run.input_units, strict=True)),
         "Ts": float(run.Ts),
@@ -356,10 +449,10 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     Returns
     -------
     rich.table.Table
-        Columns: episode (``*`` = interrupted), upright (yes/no), time to upright, tracking
+        Columns: episode (``*`` = interrupted), success (yes/no), time to success, tracking
         RMSE per state, RMS input, saturated and bootstrap share, compute time per step
         (median/p99), steps, inverse memory size at the end ("mem"); the "all" row holds the
-        summary (success rate, median time to upright over successes, pooled values).
+        summary (success rate, median time to success over successes, pooled values).
     """
     from rich import box
     from rich.markup import escape
@@ -383,11 +476,11 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     def unit(u: str) -> str:
         return f"\\[{escape(u)}]" if u else ""
 
-    upright_cols = s["success_rate"] is not None  # no success criterion: no such columns
+    success_cols = s["success_rate"] is not None  # no success criterion: no such columns
     table.add_column("ep", justify="right")
-    if upright_cols:
-        table.add_column("up", justify="center")
-        table.add_column(f"t up\n{unit('s')}", justify="right")
+    if success_cols:
+        table.add_column("ok", justify="center")
+        table.add_column(f"t ok\n{unit('s')}", justify="right")
     for name in names:
         table.add_column(f"RMSE\n{escape(name)}\n{unit(units.get(name, ''))}", justify="right")
     table.add_column(
@@ -400,7 +493,7 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     table.add_column("mem", justify="right")
 
     def cells(r: dict, up: str) -> list[str]:
-        first = [up, _num(r["time_to_upright_s"], ".2f")] if upright_cols else []
+        first = [up, _num(r["time_to_success_s"], ".2f")] if success_cols else []
         return [
             *first,
             *(_num(r["tracking_rmse"][n]) for n in names),
@@ -427,25 +520,31 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
         label = f"{r['index']}" + ("*" if r["interrupted"] else "")
         table.add_row(label, *cells(r, _ok(r["success"])), end_section=last)
 
-    upright = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f}%"
-    all_row = dict(s, time_to_upright_s=s["median_time_to_upright_s"])
-    table.add_row("all", *cells(all_row, upright), style="bold")
+    rate = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f}%"
+    all_row = dict(s, time_to_success_s=s["median_time_to_success_s"])
+    table.add_row("all", *cells(all_row, rate), style="bold")
 
+    crit = s.get("success_criterion")
     if s["success_rate"] is None:
-        verdict = "no success criterion (no periodic state dimension)"
+        verdict = "no success criterion (the config's success.kind is none)"
+    elif crit is None:  # judged by the plant's own metrics
+        verdict = f"{s['n_success']}/{s['episodes']} episodes successful ({s.get('success_by')})"
     else:
+        bands = ", ".join(
+            f"{escape(n)} in [{lo:g}, {hi:g}] {escape(units.get(n, ''))}".rstrip()
+            for n, (lo, hi) in crit["bands"].items()
+        )
         verdict = (
-            f"{s['n_success']}/{s['episodes']} episodes upright: "
-            f"|{escape(str(s.get('angle')))}| <= {s['success_angle']:g} rad over the last "
-            f"{s['hold_s']:g} s"
+            f"{s['n_success']}/{s['episodes']} episodes successful: {bands} over the last "
+            f"{crit['hold_s']:g} s"
         )
     notes = [verdict]
     if hidden:
         notes.append(f"... {hidden} episodes not shown (--json lists all)")
     notes += [
         *(
-            ["t up: time to upright; in the 'all' row the median over successful episodes"]
-            if upright_cols
+            ["t ok: time to success; in the 'all' row the median over successful episodes"]
+            if success_cols
             else []
         ),
         f"sat/boot: share of saturated/bootstrap steps; mem: inverse memory size at the end; "
@@ -460,46 +559,4 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     if s["interrupted"]:
         notes.append("the run was interrupted; * marks an episode cut short")
     table.caption = "\n".join(notes)
-    return table
-
-
-def arm_table(arm: dict) -> Table:
-    """A ``rich`` table of :func:`mbi_cli.evaluate.arm.arm_metrics`: one row per episode."""
-    from rich import box
-    from rich.table import Table
-
-    rows = arm["episodes"]
-    contact = any(r.get("contact_peak_n") for r in rows)  # only when something was touched
-    table = Table(
-        title="End-effector path (after the first demonstration period)",
-        title_justify="left",
-        box=box.SIMPLE_HEAD,
-        show_edge=False,
-        collapse_padding=True,
-        caption_justify="left",
-    )
-    cols = ["ep", "mean\n\\[mm]", "p95\n\\[mm]", "period\nratio", "max state\ndistance",
-            "extent\nratio"]  # fmt: skip
-    if contact:
-        cols += ["contact\npeak [N]", "contact\nmean [N]", "contact\n\\[s]", "travel\n\\[m]"]
-    for c in cols:
-        table.add_column(c, justify="right")
-
-    def mm(v):
-        return _num(None if v is None else 1000 * v, ".1f")
-
-    for r in rows:
-        cells = [str(r["index"]), mm(r["ee_path_mean_m"]), mm(r["ee_path_p95_m"]),
-                 _num(r["period_ratio"], ".2f"), _num(r["max_state_distance"], ".3f"),
-                 _num(r["ee_extent_ratio"], ".2f")]  # fmt: skip
-        if contact:
-            cells += [_num(r.get("contact_peak_n"), ".2f"), _num(r.get("contact_mean_n"), ".2f"),
-                      _num(r.get("contact_time_s"), ".2f"),
-                      _num(r.get("travel_after_contact_m"), ".3f")]  # fmt: skip
-        table.add_row(*cells)
-    s = arm["summary"]
-    table.caption = (
-        f"summary = episode {s.get('evaluated_episode')} (the last); demonstration period "
-        f"{_num(s.get('demo_period_s'), '.2f')} s; distances to the demonstrated path"
-    )
     return table

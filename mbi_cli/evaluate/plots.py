@@ -5,8 +5,8 @@
   at +/-pi instead of crossing the plot.
 - ``episode_XXX.png``: desired ``R(s_t)`` and reached ``s_{t+1}`` per state dimension and
   the input over time for one episode (the paper's Fig. 6).
-- ``learning_curve.png``: tracking RMSE per state dimension and time to upright against
-  the episode number.
+- ``learning_curve.png``: tracking RMSE per state dimension and time to success against
+  the episode number (successes as the run's criterion, or the plant's metrics, judge).
 
 Figures are drawn on matplotlib's Agg canvas without pyplot: no display is needed and
 no global matplotlib state is changed.
@@ -28,7 +28,13 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from mbi_cli.errors import DataFormatError, InputError
-from mbi_cli.evaluate.metrics import angle_dimension, episode_metrics, evaluate_run
+from mbi_cli.evaluate.metrics import (
+    SuccessBands,
+    angle_dimension,
+    criterion_of_run,
+    episode_metrics,
+    evaluate_run,
+)
 from mbi_cli.imitation.log import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.outputs import write_atomic
@@ -133,10 +139,16 @@ def plot_phase_plane(run: RunLog, path: str | os.PathLike, demos: DemoSet | None
         handles.append(Line2D([], [], color=cmap(0.7), lw=1.5, label="imitated (colour = episode)"))
     if n:
         handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="start of episode"))
-    ax.plot(0.0, 0.0, marker="*", color="crimson", ms=14, ls="", zorder=4)
-    handles.append(
-        Line2D([], [], color="crimson", marker="*", ms=12, ls="", label="goal (upright)")
-    )
+    goal = _goal_box(criterion_of_run(run), xd, yd)
+    if goal is not None:  # where success requires the state to stay, when it bands x or y
+        from matplotlib.patches import Rectangle
+
+        (x0, x1), (y0, y1) = goal
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="tab:green", alpha=0.2, lw=0))
+        ax.autoscale_view()
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="tab:green", alpha=0.3, label="success band"))
     if run.periodic[xd]:
         ax.set_xlim(-math.pi, math.pi)
         ax.set_xticks(*_PI_TICKS)
@@ -174,12 +186,21 @@ def _shade(ax, t: np.ndarray, mask: np.ndarray, Ts: float, color: str) -> None:
         ax.axvspan(t[a], t[b - 1] + Ts, color=color, alpha=0.15, lw=0)
 
 
+def _goal_box(crit: SuccessBands | None, xd: int, yd: int):
+    if crit is None:
+        return None
+    bands = {j: (lo, hi) for j, lo, hi in crit.bands}
+    if xd not in bands and yd not in bands:
+        return None
+    inf = (-1e300, 1e300)
+    return bands.get(xd, inf), bands.get(yd, inf)
+
+
 def plot_episode(
     run: RunLog,
     ep: EpisodeLog,
     path: str | os.PathLike,
-    success_angle: float = 0.1,
-    hold_s: float = 1.0,
+    criterion: SuccessBands | None | str = "config",
 ) -> Path:
     """Write desired vs reached state per dimension and the input over time for one episode.
 
@@ -188,8 +209,7 @@ def plot_episode(
     run : the RunLog holding ``ep`` (names, units, Ts)
     ep : the episode; ``state`` (T+1, d), ``desired`` (T, d), ``u`` (T, n_u)
     path : PNG file to write
-    success_angle, hold_s : success criterion (see ``evaluate_run``); the band drawn
-        around the angle's upright value is +/- ``success_angle``
+    criterion : success criterion (see ``evaluate_run``); its bands are drawn
 
     Returns
     -------
@@ -204,8 +224,9 @@ def plot_episode(
     desired = np.asarray(ep.desired, dtype=float)
     u = np.asarray(ep.u, dtype=float).reshape(T, n_u)
     flags = np.asarray(ep.flags, dtype=np.uint8)
-    m = episode_metrics(ep, run, success_angle, hold_s)
-    angle = angle_dimension(run.state_names, run.periodic)
+    crit = criterion_of_run(run) if isinstance(criterion, str) else criterion
+    m = episode_metrics(ep, run, crit)
+    bands = {} if crit is None else {j: (lo, hi) for j, lo, hi in crit.bands}
 
     fig = Figure(figsize=(8.5, 2.3 * (d + n_u) + 0.6), layout="constrained")
     axes = fig.subplots(d + n_u, 1, sharex=True, squeeze=False)[:, 0]
@@ -222,26 +243,17 @@ def plot_episode(
             ax.set_yticks(*_PI_TICKS)
         else:
             tr, r, tw, w = t_next, reached, t_next, want
-        ax.plot(tw, w, color="tab:orange", lw=1.6, ls="--", label="desired R(s_t)")
-        ax.plot(tr, r, color="tab:blue", lw=1.2, label="reached s_{t+1}")
-        if j == angle:
-            band = m["success"] is not None
-            if band:
-                ax.axhspan(
-                    -success_angle,
-                    success_angle,
-                    color="tab:green",
-                    alpha=0.12,
-                    lw=0,
-                    label="upright band",
-                )
-            if m["time_to_upright_s"] is not None:
+        ax.plot(tw, w, color="tab:orange", lw=1.6, ls="--", label=r"desired $R(s_t)$")
+        ax.plot(tr, r, color="tab:blue", lw=1.2, label=r"reached $s_{t+1}$")
+        if j in bands:
+            ax.axhspan(*bands[j], color="tab:green", alpha=0.12, lw=0, label="success band")
+            if m["time_to_success_s"] is not None:
                 ax.axvline(
-                    t[0] + m["time_to_upright_s"] if T else 0.0,
+                    t[0] + m["time_to_success_s"] if T else 0.0,
                     color="tab:green",
                     lw=1,
                     ls=":",
-                    label="upright from here",
+                    label="in the bands from here",
                 )
         _shade(ax, t, boot, run.Ts, "tab:purple")
         ax.set_ylabel(_label(run.state_names[j], run.units[j]))
@@ -282,12 +294,16 @@ def plot_episode(
             0.5, 0.5, "no steps recorded", transform=axes[0].transAxes, ha="center", va="center"
         )
     axes[-1].set_xlabel("time [s]")
-    if m["success"] is None:
+    if m["success"] is None or crit is None:
         verdict = ""
     elif m["success"]:
-        verdict = f": upright after {m['time_to_upright_s']:.2f} s"
+        verdict = f": successful after {m['time_to_success_s']:.2f} s"
     else:
-        verdict = f": not upright for the last {hold_s:g} s" if T else ": no steps recorded"
+        verdict = (
+            f": not in the success bands for the last {crit.hold_s:g} s"
+            if T
+            else ": no steps recorded"
+        )
     rmse = ", ".join(
         f"{n} {v:.3g} {run.units[i]}"
         for i, (n, v) in enumerate(m["tracking_rmse"].items())
@@ -303,7 +319,7 @@ def plot_episode(
 
 
 def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | None = None) -> Path:
-    """Write tracking RMSE (per state dimension) and time to upright against the episode.
+    """Write tracking RMSE (per state dimension) and time to success against the episode.
 
     Parameters
     ----------
@@ -335,32 +351,33 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
         ax.grid(True, which="both", alpha=0.3)
     ax = axes[d]
     y_top = None
+    judged = np.array([r["success"] is not None for r in rows], dtype=bool)
     ok = np.array([bool(r["success"]) for r in rows], dtype=bool)
     t_up = np.array(
-        [np.nan if r["time_to_upright_s"] is None else r["time_to_upright_s"] for r in rows]
+        [np.nan if r.get("time_to_success_s") is None else r["time_to_success_s"] for r in rows]
     )
-    ax.plot(idx[ok], t_up[ok], "o", ms=4, color="tab:green", label="succeeded: time to upright")
-    if (~ok).any():
+    t_up[ok & np.isnan(t_up)] = 0.0  # judged by a plant's metrics: no time to success
+    ax.plot(idx[ok], t_up[ok], "o", ms=4, color="tab:green", label="succeeded: time to success")
+    crit = result["summary"].get("success_criterion")
+    why = f"not in the bands for the last {crit['hold_s']:g} s" if crit else "the plant's metrics"
+    if (judged & ~ok).any():
         top = np.nanmax(t_up) if ok.any() else 1.0
         fail_y = top * 1.1 + 0.05
+        bad = judged & ~ok
         ax.plot(
-            idx[~ok],
-            np.full((~ok).sum(), fail_y),
-            "x",
-            ms=6,
-            color="tab:red",
-            label=f"failed (not upright for the last {result['summary']['hold_s']:g} s)",
-        )
+            idx[bad], np.full(bad.sum(), fail_y), "x", ms=6, color="tab:red",
+            label=f"failed ({why})",
+        )  # fmt: skip
         y_top = fail_y * 1.1
-    if result["summary"]["median_time_to_upright_s"] is not None:
+    if result["summary"]["median_time_to_success_s"] is not None:
         ax.axhline(
-            result["summary"]["median_time_to_upright_s"],
+            result["summary"]["median_time_to_success_s"],
             color="tab:green",
             lw=0.8,
             ls="--",
             label="median over successes",
         )
-    ax.set_ylabel("time to upright [s]")
+    ax.set_ylabel("time to success [s]")
     ax.set_xlabel("episode")
     ax.grid(True, alpha=0.3)
     if rows:
@@ -393,8 +410,7 @@ def plot_run(
     demos: DemoSet | None = None,
     episode: int | None = None,
     result: dict | None = None,
-    success_angle: float = 0.1,
-    hold_s: float = 1.0,
+    criterion: SuccessBands | None | str = "config",
 ) -> list[Path]:
     """Write the run's plots as PNG files into ``out_dir`` (created when missing).
 
@@ -407,7 +423,7 @@ def plot_run(
     episode : int, optional
         ``EpisodeLog.index`` of the episode for ``episode_XXX.png``; default the first.
     result : :func:`evaluate_run`'s result, to avoid computing it twice
-    success_angle, hold_s : success criterion, as given to :func:`evaluate_run`
+    criterion : success criterion, as given to :func:`evaluate_run`
 
     Returns
     -------
@@ -432,12 +448,8 @@ def plot_run(
     if run.n_state >= 2:
         paths.append(plot_phase_plane(run, out / "phase_plane.png", demos))
     if chosen is not None:
-        paths.append(
-            plot_episode(
-                run, chosen, out / f"episode_{chosen.index:03d}.png", success_angle, hold_s
-            )
-        )
+        paths.append(plot_episode(run, chosen, out / f"episode_{chosen.index:03d}.png", criterion))
         if result is None:
-            result = evaluate_run(run, success_angle, hold_s)
+            result = evaluate_run(run, criterion)
         paths.append(plot_learning_curve(run, out / "learning_curve.png", result))
     return paths

@@ -33,7 +33,7 @@ def calibration(config: Config) -> Calibration:
 
 def protocol(config: Config) -> str:
     """The serial protocol of the config (``serial.protocol``, ``auto`` resolved)."""
-    return config.serial.resolved_protocol(config.system.name)
+    return config.serial.resolved_protocol(config.plant.type)
 
 
 def open_serial_plant(config: Config, spec: str) -> SerialPlant:

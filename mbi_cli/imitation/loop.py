@@ -32,6 +32,7 @@ import numpy as np
 from mbi_cli import signals
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError, PlantError
+from mbi_cli.imitation.initial import InitialStates
 from mbi_cli.imitation.log import (
     BOOTSTRAP,
     DEADLINE_MISS,
@@ -83,26 +84,12 @@ def episode_steps(config: Config) -> int:
     return max(1, int(round(config.episode.duration_s / config.system.Ts)))
 
 
-def initial_states(config: Config, episodes: int, seed: int) -> np.ndarray | None:
-    """The true initial state of each episode, shape (episodes, n_state), or None.
-
-    ``hanging``: rest hanging down (alpha = -pi, the other states 0). ``uniform``: alpha and
-    alpha_dot uniform in the config's boxes (``episode.initial``), seeded by ``seed``.
-    Other kinds (the arm's ``demo_start``, ``state``): None, the plant's ``reset`` draws them.
-    """
-    init = config.episode.initial
-    if init.kind not in ("hanging", "uniform"):
-        return None
-    n = config.system.n_state
-    out = np.zeros((episodes, n))
-    if init.kind == "hanging":
-        out[:, 0] = -np.pi
-        return out
-    rng = np.random.default_rng(seed)
-    out[:, 0] = rng.uniform(*init.alpha, size=episodes)
-    if n > 1:
-        out[:, 1] = rng.uniform(*init.alpha_dot, size=episodes)
-    return out
+def initial_states(
+    config: Config, episodes: int, seed: int, demo_starts: np.ndarray | None = None
+) -> np.ndarray:
+    """The true initial state of each episode, shape (episodes, n_state), as the config's
+    ``episode.initial`` says (see :mod:`mbi_cli.imitation.initial`), seeded by ``seed``."""
+    return InitialStates(config, demo_starts).for_episodes(episodes, seed)
 
 
 class _Controller:
@@ -283,6 +270,7 @@ def imitate(
     on_step: StepCallback | None = None,
     on_episode: Callable[[EpisodeLog], None] | None = None,
     tracker: TrackingController | None = None,
+    demo_starts: np.ndarray | None = None,
 ) -> ImitationResult:
     """Algorithm 3 over several episodes, the inverse memory carried over between them.
 
@@ -298,6 +286,8 @@ def imitate(
     on_step, on_episode : progress callbacks
     tracker : a time-indexed trajectory tracker to run instead of imitation (a baseline; the
         inverse model is then neither used nor changed)
+    demo_starts : (k, n_state) first states of the demonstrations, for
+        ``episode.initial.kind: demo_start`` (default: the plant's teacher start)
 
     Returns
     -------
@@ -314,9 +304,7 @@ def imitate(
             f"reference: maps {reference.n_inputs} states, the plant has {plant.n_state}"
         )
     if initial is None:
-        initial = initial_states(config, episodes, seed)
-    if initial is None:
-        initial = [None] * episodes  # the plant draws each initial state on reset
+        initial = initial_states(config, episodes, seed, demo_starts)
     else:
         initial = np.asarray(initial, dtype=float)
         if initial.shape != (episodes, plant.n_state):

@@ -1,90 +1,49 @@
-"""Simulated demonstrators: they stand in for the human hand and record states only."""
+"""Simulated demonstrators: they stand in for the human hand and record states only.
+
+Each plant names its own teacher (``PlantSpec.record_demos``); :func:`record_demos` asks the
+registry. The plant-specific names below (``PendulumTeacher``, ``record_edro_demos``, ...)
+still work and import their module on first use, so importing this package imports no plant.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from mbi_cli.errors import ConfigError, InputError
+from mbi_cli.errors import ConfigError
 from mbi_cli.teachers.demo import Demo
-from mbi_cli.teachers.edro import (
-    EdroPath,
-    demo_end_effector_path,
-    edro_path_from_config,
-    edro_teacher_start,
-    record_edro_demos,
-)
-from mbi_cli.teachers.pendulum import (
-    BangBangResult,
-    PendulumTeacher,
-    bang_bang_min_time,
-    final_direction,
-    pendulum_lqr_gain,
-    record_pendulum_demos,
-    swing_up_time,
-)
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
 
-__all__ = [
-    "BangBangResult",
-    "Demo",
-    "EdroPath",
-    "PendulumTeacher",
-    "bang_bang_min_time",
-    "demo_end_effector_path",
-    "edro_path_from_config",
-    "edro_teacher_start",
-    "final_direction",
-    "pendulum_lqr_gain",
-    "record_demos",
-    "record_edro_demos",
-    "record_pendulum_demos",
-    "swing_up_time",
-]
+__all__ = ["Demo", "record_demos"]
+
+_LAZY = {
+    **dict.fromkeys(
+        ("EdroPath", "demo_end_effector_path", "edro_path_from_config", "edro_teacher_start",
+         "record_edro_demos"),
+        "mbi_cli.teachers.edro",
+    ),
+    **dict.fromkeys(
+        ("BangBangResult", "PendulumTeacher", "bang_bang_min_time", "final_direction",
+         "pendulum_lqr_gain", "record_pendulum_demos", "swing_up_time"),
+        "mbi_cli.teachers.pendulum",
+    ),
+}  # fmt: skip
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'mbi_cli.teachers' has no attribute {name!r}")
 
 
 def record_demos(config: Config) -> list[Demo]:
-    """Record the simulated teacher's demonstrations a config describes (``teacher``).
-
-    Pendulum: the teacher's voltage limit is the smaller of ``|u_low|`` and ``u_high``.
-    EdRo arm: one kinesthetic demonstration along ``teacher.path`` lasting
-    ``teacher.duration_s``, through the plant's sensor model (noise seeded by
-    ``teacher.seed``).
-    """
-    if config.plant.type == "pendulum":
-        t, s, p = config.teacher, config.system, config.plant
-        return record_pendulum_demos(
-            p.params,
-            s.Ts,
-            n_per_direction=t.n_per_direction,
-            duration=t.duration_s,
-            seed=t.seed,
-            alpha_spread=t.initial.alpha_spread,
-            alpha_dot_spread=t.initial.alpha_dot_spread,
-            substeps=p.substeps,
-            u_max=min(-s.u_low[0], s.u_high[0]),
-            noise_std=p.sensor.noise_std,
-            encoder_counts=p.sensor.encoder_counts,
+    """Record the simulated teacher's demonstrations of a config's plant (states only)."""
+    spec = config.plant_spec
+    if spec.record_demos is None:
+        raise ConfigError(
+            f"{config.source}: plant.type {spec.name!r} has no simulated teacher; record by "
+            "hand (mbi record --plant serial:PORT) or import demonstrations (mbi import)"
         )
-    if config.plant.type == "edro":
-        t, s, p = config.teacher, config.system, config.plant
-        try:
-            return record_edro_demos(
-                p.params,
-                s.Ts,
-                edro_path_from_config(config),
-                duration=t.duration_s,
-                loops=t.path.loops,
-                ramp_s=t.path.ramp_s,
-                elbow=t.path.elbow,  # type: ignore[arg-type]
-                joint_limits=p.joint_limits,
-                encoder_counts=p.sensor.encoder_counts,
-                noise_std=p.sensor.noise_std,
-                seed=t.seed,
-            )
-        except InputError as exc:
-            raise ConfigError(f"{config.source}: teacher.path: {exc}") from None
-    raise ConfigError(
-        f"{config.source}: plant.type: no simulated teacher for {config.plant.type!r}"
-    )
+    return spec.record_demos(config)

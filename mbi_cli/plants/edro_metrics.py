@@ -27,6 +27,7 @@ import numpy as np
 
 from mbi_cli.config import Config, config_from_yaml_text
 from mbi_cli.errors import DataFormatError
+from mbi_cli.evaluate.metrics import _num
 from mbi_cli.io.runs import RunLog
 
 CONTACT_THRESHOLD_N = 1e-6  #: a step is "in contact" when the force exceeds this
@@ -153,3 +154,45 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
     summary["demo_period_s"] = demo_period
     summary["evaluated_episode"] = last.get("index")
     return {"summary": summary, "episodes": episodes}
+
+
+def arm_table(arm: dict):
+    """A ``rich`` table of :func:`mbi_cli.plants.edro_metrics.arm_metrics`: one row per episode."""
+    from rich import box
+    from rich.table import Table
+
+    rows = arm["episodes"]
+    contact = any(r.get("contact_peak_n") for r in rows)  # only when something was touched
+    table = Table(
+        title="End-effector path (after the first demonstration period)",
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        collapse_padding=True,
+        caption_justify="left",
+    )
+    cols = ["ep", "mean\n\\[mm]", "p95\n\\[mm]", "period\nratio", "max state\ndistance",
+            "extent\nratio"]  # fmt: skip
+    if contact:
+        cols += ["contact\npeak [N]", "contact\nmean [N]", "contact\n\\[s]", "travel\n\\[m]"]
+    for c in cols:
+        table.add_column(c, justify="right")
+
+    def mm(v):
+        return _num(None if v is None else 1000 * v, ".1f")
+
+    for r in rows:
+        cells = [str(r["index"]), mm(r["ee_path_mean_m"]), mm(r["ee_path_p95_m"]),
+                 _num(r["period_ratio"], ".2f"), _num(r["max_state_distance"], ".3f"),
+                 _num(r["ee_extent_ratio"], ".2f")]  # fmt: skip
+        if contact:
+            cells += [_num(r.get("contact_peak_n"), ".2f"), _num(r.get("contact_mean_n"), ".2f"),
+                      _num(r.get("contact_time_s"), ".2f"),
+                      _num(r.get("travel_after_contact_m"), ".3f")]  # fmt: skip
+        table.add_row(*cells)
+    s = arm["summary"]
+    table.caption = (
+        f"summary = episode {s.get('evaluated_episode')} (the last); demonstration period "
+        f"{_num(s.get('demo_period_s'), '.2f')} s; distances to the demonstrated path"
+    )
+    return table

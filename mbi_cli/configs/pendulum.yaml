@@ -4,7 +4,7 @@
 # shown here. Override any key on the command line with --set dotted.key=value.
 
 system:
-  name: pendulum                    # the task: pendulum | edro
+  name: pendulum                    # a name for messages
   Ts: 0.03                          # sampling period, s (paper)
   state_names: [alpha, alpha_dot]   # angle (0 = upright) and angular velocity (paper)
   units: [rad, rad/s]               # unit of each state dimension
@@ -72,9 +72,20 @@ episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the
                                     # 1 s balance that success requires (assumed)
   initial:
-    kind: hanging                   # start at rest hanging down | uniform (the boxes below)
-    alpha: [-3.141592653589793, 3.141592653589793]   # range of alpha for uniform, rad
-    alpha_dot: [-10.0, 10.0]        # range of alpha_dot for uniform, rad/s
+    kind: state                     # state: `state` every episode | box: each state named in
+                                    # `box` uniform in its range | list | demo_start
+    state: [-3.141592653589793, 0.0]   # at rest hanging down (alpha = -pi, = pi on the circle)
+    box:                            # ranges for kind: box (random starts), rad and rad/s
+      alpha: [-3.141592653589793, 3.141592653589793]
+      alpha_dot: [-10.0, 10.0]
+    spread: null                    # half-widths of a uniform offset per state; null = none
+
+success:                            # when an episode counts as a success (mbi evaluate)
+  kind: bands                       # every state named in `bands` within its band, wrapped,
+                                    # at every step of the episode's last hold_s
+  bands:
+    alpha: [-0.1, 0.1]              # upright: |alpha| <= 0.1 rad (assumed)
+  hold_s: 1.0                       # s (assumed)
 
 run:
   episodes: 10                      # episodes of Algorithm 3; the inverse memory carries over

@@ -7,7 +7,7 @@
 # pendulum's, so they are all written out). Override any key with --set dotted.key=value.
 
 system:
-  name: edro                        # the task: pendulum | edro
+  name: edro                        # a name for messages
   Ts: 0.05                          # sampling period, s (paper)
   state_names: [alpha, alpha_dot, delta, delta_dot, phi, phi_dot]   # joint angle and velocity
                                     # of base, shoulder, elbow (paper)
@@ -115,7 +115,8 @@ episode:                            # one imitation episode (assumed)
   duration_s: 10.0                  # s: as long as the demonstration (three loops)
   initial:
     kind: demo_start                # start at rest at the first demonstrated joint angles
-                                    # (the path's start point) | state (the state below)
+                                    # (the path's start point) | state (the state below) |
+                                    # box | list
     state: null                     # [alpha, alpha_dot, delta, delta_dot, phi, phi_dot] for
                                     # kind: state
     spread: null                    # half-widths of a uniform offset per state; null = none

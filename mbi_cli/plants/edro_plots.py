@@ -8,11 +8,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from mbi_cli.evaluate.arm import run_config
 from mbi_cli.evaluate.plots import save_figure
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.runs import RunLog
 from mbi_cli.plants.edro import end_effector
+from mbi_cli.plants.edro_metrics import run_config
 
 
 def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Path]:

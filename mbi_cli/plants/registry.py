@@ -1,0 +1,194 @@
+"""The plant registry: ``plant.type`` -> :class:`PlantSpec`.
+
+A plant is one module that builds a :class:`PlantSpec` and registers it, the way Gymnasium
+environments register with ``register(id=...)`` and LeRobot robot configs with
+``RobotConfig.register_subclass(...)``. The spec owns everything plant-specific: the schema of
+the config's ``plant`` section (and ``teacher`` section), defaults for the rest of the config
+(state names, metric weights, initial states, success criterion...), the simulator or driver,
+an optional simulated teacher, and optional metrics and plots of its own. The core (LLR, the
+Algorithm 3 loop, files, generic metrics, the command line) only ever asks this registry.
+
+Where plants come from, looked up by name only when a config asks for one (so importing the
+core imports no plant):
+
+1. :func:`register` called by already imported code (e.g. a test, a user's script);
+2. the built-in plants of this package (:data:`BUILTIN`);
+3. other installed packages, through the Python entry-point group ``mbi.plants``: a
+   distribution declares ``[project.entry-points."mbi.plants"] myrobot =
+   "mypkg.myrobot:SPEC"`` and ``plant: {type: myrobot}`` then works.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import TYPE_CHECKING, Any
+
+from mbi_cli.errors import ConfigError, InputError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from mbi_cli.config import Config
+    from mbi_cli.io.demos import DemoSet
+    from mbi_cli.io.runs import RunLog
+    from mbi_cli.plants.base import Plant
+    from mbi_cli.schema import Context
+    from mbi_cli.teachers.demo import Demo
+
+__all__ = [
+    "BUILTIN",
+    "DEFAULT_PLANT",
+    "ENTRY_POINT_GROUP",
+    "PlantSpec",
+    "available",
+    "get",
+    "register",
+]
+
+#: Entry-point group through which other packages add plants.
+ENTRY_POINT_GROUP = "mbi.plants"
+
+#: Plants of this package: name -> "module:attribute" of their spec (imported on demand).
+BUILTIN: dict[str, str] = {
+    "pendulum": "mbi_cli.plants.pendulum_spec:SPEC",
+    "edro": "mbi_cli.plants.edro_spec:SPEC",
+    "gymnasium": "mbi_cli.plants.gym:SPEC",
+}
+
+#: ``plant.type`` of a config that names none (the paper's first experiment).
+DEFAULT_PLANT = "pendulum"
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Everything mbi needs to know about one kind of plant.
+
+    Attributes
+    ----------
+    name : str
+        The ``plant.type`` it registers under.
+    section : type
+        Schema of the config's ``plant`` section (a frozen dataclass of
+        :func:`mbi_cli.schema.setting` / :func:`~mbi_cli.schema.section` fields, with a
+        ``type`` setting).
+    make_plant : callable ``(config) -> Plant``
+        The simulator (or driver) of a validated config.
+    description : str
+        One line for listings.
+    defaults : mapping
+        Defaults for the rest of the config, as a partial YAML mapping (e.g.
+        ``{"system": {"state_names": [...]}, "reference": {"weights": [...]}}``); the file's
+        keys override them.
+    teacher_section : type, optional
+        Schema of the ``teacher`` section (keys of the simulated teacher); default the core
+        :class:`~mbi_cli.config.TeacherConfig` (``duration_s``, ``seed``).
+    record_demos : callable ``(config) -> list of Demo``, optional
+        The simulated teacher (``mbi record`` without hardware, ``mbi run``).
+    validate : callable ``(config, ctx) -> None``, optional
+        Checks across keys (raise ``ctx.error(path, message)``).
+    demo_start : callable ``(config) -> (n_state,) array``, optional
+        The start of the demonstrations, for ``episode.initial.kind: demo_start`` when no
+        demonstrations file is at hand.
+    check_demos : callable ``(demo_set, config, path) -> None``, optional
+        Plant-specific checks of demonstrations before a reference model is fitted.
+    metrics : callable ``(run, demos, config) -> dict or None``, optional
+        Extra evaluation of a run: a JSON-able dict with ``"episodes"`` (one dict per
+        episode; a ``"success"`` key there overrides the generic criterion) and
+        ``"summary"``, stored in the evaluation under ``metrics_key``.
+    metrics_key : str
+        Key of those metrics in the evaluation (e.g. ``"arm"``).
+    table : callable ``(metrics) -> rich renderable``, optional
+        How ``mbi evaluate`` prints them.
+    plots : callable ``(run, folder, demos, config) -> list of Path``, optional
+        Extra plots.
+    serial_protocol : str
+        The serial protocol of this kind of rig when ``serial.protocol: auto``.
+    """
+
+    name: str
+    section: type
+    make_plant: Callable[[Config], Plant]
+    description: str = ""
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    teacher_section: type | None = None
+    record_demos: Callable[[Config], list[Demo]] | None = None
+    validate: Callable[[Config, Context], None] | None = None
+    demo_start: Callable[[Config], Any] | None = None
+    check_demos: Callable[[DemoSet, Config, str], None] | None = None
+    metrics: Callable[[RunLog, DemoSet | None, Config], dict | None] | None = None
+    metrics_key: str = "plant"
+    table: Callable[[dict], Any] | None = None
+    plots: Callable[[RunLog, Path, DemoSet | None, Config], list[Path]] | None = None
+    serial_protocol: str = "mbi-line"
+
+    def __post_init__(self) -> None:
+        if not dataclasses.is_dataclass(self.section):
+            raise InputError(f"PlantSpec {self.name!r}: section must be a dataclass schema")
+        names = {f.name for f in dataclasses.fields(self.section)}
+        if "type" not in names:
+            raise InputError(f"PlantSpec {self.name!r}: its section needs a 'type' setting")
+
+
+_registered: dict[str, PlantSpec] = {}
+
+
+def register(spec: PlantSpec, *, replace: bool = False) -> PlantSpec:
+    """Make ``spec`` available as ``plant.type: spec.name``; returns it.
+
+    Raises InputError when the name is taken by another spec and ``replace`` is False.
+    """
+    if not isinstance(spec, PlantSpec):
+        raise InputError(f"register: expected a PlantSpec, got {type(spec).__name__}")
+    old = _registered.get(spec.name)
+    if old is not None and old is not spec and not replace:
+        raise InputError(f"plant type {spec.name!r} is already registered; pass replace=True")
+    _registered[spec.name] = spec
+    return spec
+
+
+def _entry_points() -> dict[str, metadata.EntryPoint]:
+    try:
+        return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    except Exception:  # noqa: BLE001 - a broken installed distribution must not break mbi
+        return {}
+
+
+def _load(target: str, name: str) -> PlantSpec:
+    module, _, attr = target.partition(":")
+    try:
+        obj = getattr(importlib.import_module(module), attr or "SPEC")
+    except ImportError as exc:
+        raise ConfigError(
+            f"plant.type {name!r}: cannot import {module} ({exc}); is its package installed "
+            "(with its optional extra, e.g. pip install 'mbi-cli[gym]')?"
+        ) from None
+    if not isinstance(obj, PlantSpec):
+        raise ConfigError(f"plant.type {name!r}: {target} is not a PlantSpec")
+    return _registered.setdefault(name, obj)
+
+
+def available() -> list[str]:
+    """Names of every plant type that can be looked up (registered, built in, installed)."""
+    return sorted({*_registered, *BUILTIN, *_entry_points()})
+
+
+def get(name: str) -> PlantSpec:
+    """The spec of ``plant.type: name``, importing its module on first use.
+
+    Raises
+    ------
+    ConfigError
+        No such plant type (the message lists the known ones) or its module failed to load.
+    """
+    if name in _registered:
+        return _registered[name]
+    if name in BUILTIN:
+        return _load(BUILTIN[name], name)
+    eps = _entry_points()
+    if name in eps:
+        return _load(eps[name].value, name)
+    raise ConfigError(f"unknown plant type {name!r} (expected one of: {', '.join(available())})")
