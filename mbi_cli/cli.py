@@ -44,7 +44,9 @@ def _root(
 
 
 ConfigArg = typer.Argument(
-    ..., help="YAML config (e.g. configs/pendulum.yaml).", show_default=False
+    ...,
+    help="YAML config file, or the name of a packaged one (pendulum, edro, ...: mbi configs).",
+    show_default=False,
 )
 SetOpt = typer.Option(
     [],
@@ -374,23 +376,36 @@ def evaluate(
     """Tracking error, task success and timing of a run, per episode and in summary.
 
     Tracking error of step t: wrapped difference between the reached state s_t+1 and the
-    desired state R(s_t). An episode succeeds when |alpha| <= 0.1 rad at every step of its
-    last 1.0 s; time to upright is the first step from which that holds to the end.
+    desired state R(s_t). An episode succeeds when the states named in the config's
+    success.bands stay within their bands at every step of its last success.hold_s seconds
+    (the pendulum: |alpha| <= 0.1 rad for 1 s); time to success is the first step from
+    which that holds to the end. A plant may judge success by its own metrics (the arm: its
+    path error and pace).
     """
     import json
 
     from mbi_cli import pipeline
-    from mbi_cli.evaluate.metrics import arm_table, summary_table
+    from mbi_cli.evaluate.metrics import summary_table
 
     result, paths = pipeline.evaluate(run, plots, demos, follow_meta=use_run_paths)
     if json_out:
         typer.echo(json.dumps(result, indent=2))
     else:
         console.print(summary_table(result))
-        if "arm" in result:
-            console.print(arm_table(result["arm"]))
+        _print_plant_table(result)
     for p in paths:
         (err_console if json_out else console).print(f"plot: {p}")
+
+
+def _print_plant_table(result: dict) -> None:
+    """The plant's own metrics (e.g. the arm's path errors), as its spec prints them."""
+    if "plant" not in result:
+        return
+    from mbi_cli.plants import registry
+
+    spec = registry.get(result["plant"])
+    if spec.table is not None and spec.metrics_key in result:
+        console.print(spec.table(result[spec.metrics_key]))
 
 
 @app.command("run")
@@ -422,16 +437,51 @@ def run_cmd(
         f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_fmt_map(rep.loo_rmse)}"
     )
     console.print(summary_table(outcome.evaluation))
-    if "arm" in outcome.evaluation:
-        from mbi_cli.evaluate.metrics import arm_table
-
-        console.print(arm_table(outcome.evaluation["arm"]))
+    _print_plant_table(outcome.evaluation)
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")
     for p in outcome.plots:
         console.print(f"plot: {p}")
     if outcome.imitation.result.interrupted:
         raise typer.Exit(130)
+
+
+@app.command("configs")
+def configs_cmd() -> None:
+    """List the configs that ship with mbi (use a name wherever a config file goes)."""
+    from mbi_cli.config import packaged_configs
+
+    for name, path in packaged_configs().items():
+        first = next((ln for ln in path.read_text().splitlines() if ln.startswith("#")), "# ")
+        typer.echo(f"{name:16s} {first[1:].strip()}")
+    typer.echo("plant types: " + ", ".join(_plant_types()))
+
+
+def _plant_types() -> list[str]:
+    from mbi_cli.plants import registry
+
+    return registry.available()
+
+
+@app.command()
+def init(
+    folder: Path = typer.Argument(..., help="Folder to copy the packaged configs into."),
+    force: bool = typer.Option(False, "--force", help="Overwrite configs already there."),
+) -> None:
+    """Copy the packaged configs into FOLDER, to edit them."""
+    from mbi_cli.config import packaged_configs
+    from mbi_cli.io.outputs import check_folder, write_atomic
+
+    out = check_folder(folder, "config folder")
+    shipped = packaged_configs()
+    clash = [n for n in shipped if (out / f"{n}.yaml").exists()]
+    if clash and not force:
+        raise typer.BadParameter(
+            f"{', '.join(f'{n}.yaml' for n in clash)} already in {out}; --force overwrites"
+        )
+    for name, path in shipped.items():
+        write_atomic(out / f"{name}.yaml", path.read_bytes(), "config")
+        console.print(f"[green]wrote[/] {out / f'{name}.yaml'}")
 
 
 @app.command()

@@ -1,27 +1,32 @@
 """The configuration: YAML -> validated, typed, frozen dataclasses, one schema for every command.
 
-Every key is optional and defaults to the paper's pendulum setting (Section V-A); an
-unknown key, a value of the wrong type or out of range raises :class:`ConfigError` naming
-the file (or the ``--set`` override) and the key path, e.g.::
+Every key is optional: an omitted key takes the plant's default (its
+:class:`~mbi_cli.plants.registry.PlantSpec` ``defaults``) or the schema's. An unknown key, a
+value of the wrong type or out of range raises :class:`ConfigError` naming the file (or the
+``--set`` override) and the key path, e.g.::
 
     configs/pendulum.yaml: inverse.gamma: expected a number in (0, 1], got 'abc'
     --set inverse.kk=3: unknown key inverse.kk (expected one of: k, n_max, ...)
 
-Sections: ``system`` (what is controlled: state and input layout, sampling period),
-``plant`` (the simulator, chosen by ``plant.type``: ``pendulum`` or ``edro``, each with its
-own keys), ``teacher`` (simulated demos; ``teacher.path`` is the EdRo hand's path and is
-validated only for ``plant.type: edro``),
-``reference`` (the reference model R), ``inverse`` (the online inverse model P^-1 and its
-bootstrap), ``episode`` (length and initial states of imitation episodes), ``run``
-(episode count and seed).
+Sections: ``system`` (what is controlled: names, units, periodic flags and limits of the
+states and inputs, the sampling period), ``plant`` (chosen by ``plant.type``; its keys are the
+plant's own schema, found through :mod:`mbi_cli.plants.registry`), ``teacher`` (the plant's
+simulated demonstrator, also the plant's schema), ``reference`` (the reference model R),
+``inverse`` (the online inverse model P^-1 and its bootstrap), ``episode`` (length and initial
+states of imitation episodes), ``success`` (when an episode counts as a success), ``run``
+(episode count and seed), ``tracking`` (the PD baseline), ``serial`` and ``emulator``
+(hardware). This module names no plant: the validation primitives live in
+:mod:`mbi_cli.schema`, below both this module and every plant's section.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-import math
+import os
 import re
-from collections.abc import Callable, Iterable, Mapping
+import stat
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,267 +34,50 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants.edro import EdroParams, JointLimits, Obstacle, check_obstacle
-from mbi_cli.plants.pendulum import PendulumParams
+from mbi_cli.errors import ConfigError
+from mbi_cli.schema import (
+    MAX_CONFIG_CHARS,
+    MAX_DEPTH,
+    MAX_DURATION_S,
+    MAX_INPUT,
+    MAX_K,
+    MAX_MEMORY,
+    MAX_STEPS,
+    MAX_TOTAL_STEPS,
+    Context,
+    boolean,
+    build,
+    choice,
+    got,
+    integer,
+    interval,
+    list_of,
+    mapping_of,
+    number,
+    optional,
+    section,
+    setting,
+    to_plain,
+    unit,
+)
+from mbi_cli.schema import text as text_
 
 __all__ = [
-    "PLANT_TYPES",
     "BootstrapConfig",
-    "CirclePathConfig",
     "Config",
-    "EdroPathConfig",
-    "EdroPlantConfig",
-    "EdroSensorConfig",
     "EpisodeConfig",
     "EpisodeInitialConfig",
     "InverseConfig",
-    "PendulumPlantConfig",
     "ReferenceConfig",
     "RunConfig",
-    "SensorConfig",
+    "SuccessConfig",
     "SystemConfig",
     "TeacherConfig",
-    "TeacherInitialConfig",
     "TrackingConfig",
-    "TiltedLoopConfig",
     "config_from_yaml_text",
     "load_config",
     "parse_override",
 ]
-
-_PI = math.pi
-
-# -- bounds ----------------------------------------------------------------------------------
-# Values that are valid numbers but absurd would otherwise surface as MemoryError,
-# OverflowError or a run without end; each has a bound and a message instead.
-
-#: Largest magnitude of any number in a config unless a key has its own bounds.
-MAX_MAGNITUDE = 1e9
-#: Largest integer in a config unless a key has its own bounds (fits an int64).
-MAX_INTEGER = 2**63 - 1
-#: Most items in any list of a config.
-MAX_LIST_ITEMS = 1000
-#: Longest config text (file or stored in an mbi file), characters.
-MAX_CONFIG_CHARS = 1 << 20
-#: Deepest nesting of mappings and lists in a config document.
-MAX_DEPTH = 20
-#: Most samples in one demonstration or one imitation episode (duration_s / Ts).
-MAX_STEPS = 10_000_000
-#: Most control steps of a run over all episodes, and samples over all simulated demos.
-MAX_TOTAL_STEPS = 10_000_000
-#: Longest demonstration or episode, s (one day).
-MAX_DURATION_S = 86_400.0
-#: Largest inverse memory (inverse.n_max) and bootstrap length.
-MAX_MEMORY = 10_000_000
-#: Largest k of a model.
-MAX_K = 100_000
-#: Largest |input limit| (system.u_low, system.u_high).
-MAX_INPUT = 1e6
-
-# -- value checkers ------------------------------------------------------------------------
-# Each checker takes the raw YAML value and returns the typed value, or raises _Invalid
-# with the tail of the message ("expected ..., got ...").
-
-
-class _Invalid(Exception):
-    pass
-
-
-Checker = Callable[[Any], Any]
-
-
-def _got(value: Any) -> str:
-    if isinstance(value, dict | list):
-        return f"got {type(value).__name__}"
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
-        return f"got an integer of {len(str(abs(value)))} digits"
-    text = repr(value)
-    return f"got {text}" if len(text) <= 60 else f"got {text[:57]}..."
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _number(
-    lo: float | None = None,
-    hi: float | None = None,
-    *,
-    lo_open: bool = False,
-    hi_open: bool = False,
-) -> Checker:
-    if lo is not None and hi is not None:
-        desc = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    elif lo is not None:
-        desc = f"a number {'>' if lo_open else '>='} {lo:g}"
-    else:
-        desc = "a number"
-
-    def check(value: Any) -> float:
-        if not _is_number(value):
-            raise _Invalid(f"expected {desc}, {_got(value)}")
-        try:
-            v = float(value)  # a huge YAML integer does not fit a float
-        except OverflowError:
-            v = math.inf
-        if not math.isfinite(v):
-            raise _Invalid(f"expected {desc}, {_got(value)}")
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise _Invalid(f"expected {desc}, {_got(value)}")
-        if hi is not None and (v > hi or (hi_open and v == hi)):
-            raise _Invalid(f"expected {desc}, {_got(value)}")
-        if abs(v) > MAX_MAGNITUDE:
-            raise _Invalid(f"expected {desc} of magnitude at most {MAX_MAGNITUDE:g}, {_got(value)}")
-        return v
-
-    return check
-
-
-def _integer(lo: int, hi: int = MAX_INTEGER) -> Checker:
-    def check(value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-            raise _Invalid(f"expected an integer >= {lo}, {_got(value)}")
-        if value > hi:
-            raise _Invalid(f"expected an integer <= {hi}, {_got(value)}")
-        return int(value)
-
-    return check
-
-
-def _boolean(value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise _Invalid(f"expected true or false, {_got(value)}")
-    return value
-
-
-def _choice(*options: str) -> Checker:
-    def check(value: Any) -> str:
-        if value not in options:
-            raise _Invalid(f"expected one of {', '.join(options)}, {_got(value)}")
-        return value
-
-    return check
-
-
-def _text(value: Any) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise _Invalid(f"expected a non-empty string, {_got(value)}")
-    return value
-
-
-def _optional(check: Checker, meaning: str) -> Checker:
-    def opt(value: Any) -> Any:
-        if value is None:
-            return None
-        try:
-            return check(value)
-        except _Invalid as exc:
-            raise _Invalid(f"{exc} (or null for {meaning})") from None
-
-    return opt
-
-
-def _list_of(check: Checker, what: str, min_len: int = 1) -> Checker:
-    def check_list(value: Any) -> tuple:
-        if not isinstance(value, list) or len(value) < min_len:
-            raise _Invalid(f"expected a list of {what} (at least {min_len}), {_got(value)}")
-        if len(value) > MAX_LIST_ITEMS:
-            raise _Invalid(
-                f"expected a list of {what} (at most {MAX_LIST_ITEMS}), got {len(value)} items"
-            )
-        out = []
-        for i, item in enumerate(value):
-            try:
-                out.append(check(item))
-            except _Invalid as exc:
-                raise _Invalid(f"item {i}: {exc}") from None
-        return tuple(out)
-
-    return check_list
-
-
-def _interval(value: Any) -> tuple[float, float]:
-    if (
-        not isinstance(value, list)
-        or len(value) != 2
-        or not all(_is_number(v) and math.isfinite(v) for v in value)
-        or value[0] > value[1]
-    ):
-        raise _Invalid(f"expected [low, high], two numbers with low <= high, {_got(value)}")
-    return (float(value[0]), float(value[1]))
-
-
-def _vector(n: int, check: Checker, what: str) -> Checker:
-    """Exactly ``n`` items, each passed through ``check``."""
-
-    def check_vector(value: Any) -> tuple:
-        if not isinstance(value, list) or len(value) != n:
-            raise _Invalid(f"expected a list of {n} {what}, {_got(value)}")
-        out = []
-        for i, item in enumerate(value):
-            try:
-                out.append(check(item))
-            except _Invalid as exc:
-                raise _Invalid(f"item {i}: {exc}") from None
-        return tuple(out)
-
-    return check_vector
-
-
-_OBSTACLE_KEYS = ("center", "half_size", "appear_at_s")
-
-
-def _obstacles(value: Any) -> tuple[Obstacle, ...]:
-    """A list of boxes ``{center: [x, y, z], half_size: [hx, hy, hz], appear_at_s: t}``."""
-    if value is None:
-        return ()
-    if not isinstance(value, list):
-        raise _Invalid(
-            "expected a list of boxes {center: [x, y, z], half_size: [hx, hy, hz], "
-            f"appear_at_s: t}}, {_got(value)}"
-        )
-    center = _vector(3, _number(), "numbers (m)")
-    half = _vector(3, _number(0.0, lo_open=True), "numbers > 0 (m)")
-    when = _number(0.0)
-    out = []
-    for i, item in enumerate(value):
-        if not isinstance(item, dict):
-            raise _Invalid(f"item {i}: expected a mapping with keys {', '.join(_OBSTACLE_KEYS)}")
-        for key in item:
-            if key not in _OBSTACLE_KEYS:
-                raise _Invalid(
-                    f"item {i}: unknown key {key!r} (expected one of: {', '.join(_OBSTACLE_KEYS)})"
-                )
-        for key in ("center", "half_size"):
-            if key not in item:
-                raise _Invalid(f"item {i}: missing key {key!r}")
-        try:
-            c = center(item["center"])
-        except _Invalid as exc:
-            raise _Invalid(f"item {i}: center: {exc}") from None
-        try:
-            h = half(item["half_size"])
-        except _Invalid as exc:
-            raise _Invalid(f"item {i}: half_size: {exc}") from None
-        try:
-            t = when(item.get("appear_at_s", 0.0))
-        except _Invalid as exc:
-            raise _Invalid(f"item {i}: appear_at_s: {exc}") from None
-        out.append(Obstacle(center=c, half_size=h, appear_at_s=t))
-    return tuple(out)
-
-
-def _setting(default: Any, check: Checker) -> Any:
-    """A leaf setting with its default and checker."""
-    if isinstance(default, list | dict):
-        raise TypeError("use a tuple or a section for non-scalar defaults")
-    return field(default=default, metadata={"check": check})
-
-
-def _section(cls: type) -> Any:
-    """A nested section (a frozen dataclass) defaulting to its own defaults."""
-    return field(default_factory=cls, metadata={"section": cls})
 
 
 # -- schema --------------------------------------------------------------------------------
@@ -301,8 +89,8 @@ class SystemConfig:
 
     Attributes
     ----------
-    name : {"pendulum", "edro"}
-        The task.
+    name : str
+        A name for messages (e.g. the rig's).
     Ts : float
         Sampling period, s, in [1e-4, 10].
     state_names, units : tuple of str, length n_state
@@ -314,19 +102,17 @@ class SystemConfig:
         Input limits (u_low < u_high), each within [-1e6, 1e6].
     """
 
-    name: str = _setting("pendulum", _choice("pendulum", "edro"))
-    Ts: float = _setting(0.03, _number(1e-4, 10.0))
-    state_names: tuple[str, ...] = _setting(("alpha", "alpha_dot"), _list_of(_text, "names"))
-    units: tuple[str, ...] = _setting(("rad", "rad/s"), _list_of(_text, "units"))
-    periodic: tuple[bool, ...] = _setting((True, False), _list_of(_boolean, "true/false"))
-    input_names: tuple[str, ...] = _setting(("u",), _list_of(_text, "names"))
-    input_units: tuple[str, ...] = _setting(("V",), _list_of(_text, "units"))
-    u_low: tuple[float, ...] = _setting(
-        (-3.0,), _list_of(_number(-MAX_INPUT, MAX_INPUT), "numbers")
+    name: str = setting("system", text_)
+    Ts: float | None = setting(None, optional(number(1e-4, 10.0), "none (required)"))
+    state_names: tuple[str, ...] = setting((), list_of(text_, "names"))
+    units: tuple[str, ...] | None = setting(None, optional(list_of(unit, "units"), "none"))
+    periodic: tuple[bool, ...] | None = setting(
+        None, optional(list_of(boolean, "true/false"), "none periodic")
     )
-    u_high: tuple[float, ...] = _setting(
-        (3.0,), _list_of(_number(-MAX_INPUT, MAX_INPUT), "numbers")
-    )
+    input_names: tuple[str, ...] | None = setting(None, optional(list_of(text_, "names"), "u0..."))
+    input_units: tuple[str, ...] | None = setting(None, optional(list_of(unit, "units"), "none"))
+    u_low: tuple[float, ...] = setting((), list_of(number(-MAX_INPUT, MAX_INPUT), "numbers"))
+    u_high: tuple[float, ...] = setting((), list_of(number(-MAX_INPUT, MAX_INPUT), "numbers"))
 
     @property
     def n_state(self) -> int:
@@ -345,250 +131,20 @@ class SystemConfig:
 
 
 @dataclass(frozen=True)
-class SensorConfig:
-    """Sensor model of a simulated plant (off by default: measured = true state).
-
-    Attributes
-    ----------
-    noise_std : tuple of float, length n_state
-        Standard deviation of additive Gaussian noise per state dimension (0 = none).
-    encoder_counts : int or None
-        Angle encoder resolution in counts per revolution; None = no quantisation.
-    """
-
-    noise_std: tuple[float, ...] = _setting((0.0, 0.0), _list_of(_number(0.0), "numbers >= 0"))
-    encoder_counts: int | None = _setting(None, _optional(_integer(1, 2**31), "no quantisation"))
-
-
-@dataclass(frozen=True)
-class PendulumParamsConfig:
-    """Schema of ``plant.params`` for the pendulum (converted to :class:`PendulumParams`)."""
-
-    J: float = _setting(1.91e-4, _number(0.0, lo_open=True))
-    m: float = _setting(0.055, _number(0.0, lo_open=True))
-    g: float = _setting(9.81, _number(0.0, lo_open=True))
-    l: float = _setting(0.042, _number(0.0, lo_open=True))  # noqa: E741
-    b: float = _setting(3e-6, _number(0.0))
-    K: float = _setting(0.0536, _number(0.0, lo_open=True))
-    R: float = _setting(9.5, _number(0.0, lo_open=True))
-
-
-@dataclass(frozen=True)
-class PendulumPlantConfig:
-    """The simulated pendulum (``plant.type: pendulum``).
-
-    Attributes
-    ----------
-    type : "pendulum"
-        Discriminator of the plant section (other plant types will add their own).
-    params : PendulumParams
-        Physical parameters (J kg m^2, m kg, g m/s^2, l m, b N m s/rad, K N m/A, R ohm).
-    substeps : int
-        RK4 steps per sampling period.
-    sensor : SensorConfig
-    """
-
-    type: str = _setting("pendulum", _choice("pendulum"))
-    params: PendulumParams = field(
-        default_factory=PendulumParams, metadata={"section": PendulumParamsConfig}
-    )
-    substeps: int = _setting(5, _integer(1, 10_000))
-    sensor: SensorConfig = _section(SensorConfig)
-
-
-@dataclass(frozen=True)
-class EdroParamsConfig:
-    """Schema of ``plant.params`` for the EdRo arm (converted to :class:`EdroParams`).
-
-    All are assumptions (the paper gives none); see :class:`EdroParams` for the meaning.
-    """
-
-    shoulder_height: float = _setting(0.12, _number(0.0))
-    upper_arm_length: float = _setting(0.30, _number(0.0, lo_open=True))
-    upper_arm_mass: float = _setting(0.40, _number(0.0, lo_open=True))
-    upper_arm_radius: float = _setting(0.02, _number(0.0, lo_open=True))
-    forearm_length: float = _setting(0.25, _number(0.0, lo_open=True))
-    forearm_mass: float = _setting(0.25, _number(0.0, lo_open=True))
-    forearm_radius: float = _setting(0.015, _number(0.0, lo_open=True))
-    base_inertia: float = _setting(5e-3, _number(0.0, lo_open=True))
-    gear_ratio: float = _setting(100.0, _number(0.0, lo_open=True))
-    R: float = _setting(2.2, _number(0.0, lo_open=True))
-    K: float = _setting(0.0115, _number(0.0, lo_open=True))
-    rotor_inertia: float = _setting(1e-6, _number(0.0, lo_open=True))
-    friction: float = _setting(1e-3, _number(0.0))
-    g: float = _setting(9.81, _number(0.0, lo_open=True))
-
-
-@dataclass(frozen=True)
-class EdroSensorConfig:
-    """The EdRo arm's encoders (velocities are always differenced measured angles).
-
-    Attributes
-    ----------
-    encoder_counts : int or None
-        Counts per joint revolution; None = no quantisation.
-    noise_std : tuple of 3 floats
-        Standard deviation of additive Gaussian noise on alpha, delta, phi, rad (0 = none).
-    """
-
-    encoder_counts: int | None = _setting(None, _optional(_integer(1, 2**31), "no quantisation"))
-    noise_std: tuple[float, ...] = _setting((0.0, 0.0, 0.0), _list_of(_number(0.0), "numbers >= 0"))
-
-
-@dataclass(frozen=True)
-class JointLimitsConfig:
-    """Schema of ``plant.joint_limits`` (converted to :class:`JointLimits`), rad."""
-
-    alpha: tuple[float, float] = _setting((-2.5, 2.5), _interval)
-    delta: tuple[float, float] = _setting((-1.5, 1.5), _interval)
-    phi: tuple[float, float] = _setting((-2.5, 1.3), _interval)
-
-
-@dataclass(frozen=True)
-class EdroPlantConfig:
-    """The simulated EdRo arm (``plant.type: edro``; MuJoCo, see :mod:`mbi_cli.plants.edro`).
-
-    Attributes
-    ----------
-    type : "edro"
-    params : EdroParams
-        Geometry, masses, motors (assumptions).
-    substeps : int
-        RK4 steps per sampling period (10 at Ts = 0.05 s: 5 ms).
-    sensor : EdroSensorConfig
-    joint_limits : JointLimits
-        Joint ranges, rad; demonstrations must stay within them.
-    joint_stops : bool
-        Whether the simulated joints have mechanical stops at the limits.
-    obstacles : tuple of Obstacle
-        Boxes (center, half_size m; appear_at_s s into each episode); each must lie within
-        the arm's reach.
-    """
-
-    type: str = _setting("edro", _choice("edro"))
-    params: EdroParams = field(default_factory=EdroParams, metadata={"section": EdroParamsConfig})
-    substeps: int = _setting(10, _integer(1, 10_000))
-    sensor: EdroSensorConfig = _section(EdroSensorConfig)
-    joint_limits: JointLimits = field(
-        default_factory=JointLimits, metadata={"section": JointLimitsConfig}
-    )
-    joint_stops: bool = _setting(True, _boolean)
-    obstacles: tuple[Obstacle, ...] = _setting((), _obstacles)
-
-
-# Plant sections by ``plant.type``.
-PLANT_TYPES: dict[str, type] = {"pendulum": PendulumPlantConfig, "edro": EdroPlantConfig}
-PlantConfig = PendulumPlantConfig | EdroPlantConfig
-
-
-@dataclass(frozen=True)
-class TeacherInitialConfig:
-    """Start states of the simulated demos: hanging down plus a uniform offset.
-
-    Attributes
-    ----------
-    alpha_spread : float
-        Half-width of the uniform offset of alpha around pi, rad.
-    alpha_dot_spread : float
-        Half-width of the uniform alpha_dot around 0, rad/s.
-    """
-
-    alpha_spread: float = _setting(0.2, _number(0.0))
-    alpha_dot_spread: float = _setting(0.3, _number(0.0))
-
-
-@dataclass(frozen=True)
-class TiltedLoopConfig:
-    """An ellipse in a tilted plane (``teacher.path.tilted_loop``).
-
-    Attributes
-    ----------
-    center : (float, float, float)
-        Centre, m (world frame: z up, the arm faces +x at alpha = 0).
-    radii : (float, float)
-        Semi-axes, m: sideways (along y) and forward (along x tilted up by tilt_deg).
-    tilt_deg : float
-        Tilt of the forward axis above the horizontal, degrees.
-    """
-
-    center: tuple[float, float, float] = _setting(
-        (0.28, 0.0, 0.30), _vector(3, _number(), "numbers (m)")
-    )
-    radii: tuple[float, float] = _setting(
-        (0.12, 0.10), _vector(2, _number(0.0, lo_open=True), "numbers > 0 (m)")
-    )
-    tilt_deg: float = _setting(30.0, _number(-90.0, 90.0))
-
-
-@dataclass(frozen=True)
-class CirclePathConfig:
-    """A horizontal circle (``teacher.path.circle``).
-
-    Attributes
-    ----------
-    center : (float, float, float)
-        Centre, m.
-    radius : float
-        Radius, m.
-    """
-
-    center: tuple[float, float, float] = _setting(
-        (0.30, 0.0, 0.25), _vector(3, _number(), "numbers (m)")
-    )
-    radius: float = _setting(0.08, _number(0.0, lo_open=True))
-
-
-@dataclass(frozen=True)
-class EdroPathConfig:
-    """The EdRo teacher's hand path (``teacher.path``; used only for ``plant.type: edro``).
-
-    Attributes
-    ----------
-    kind : {"tilted_loop", "circle"}
-        Which of the two geometries below the hand follows.
-    loops : float
-        Times around the path in ``teacher.duration_s`` (a whole number closes the demo).
-    ramp_s : float
-        The hand's smooth speed-up from rest, s.
-    elbow : {"up", "down"}
-        Inverse-kinematics branch.
-    tilted_loop : TiltedLoopConfig
-    circle : CirclePathConfig
-    """
-
-    kind: str = _setting("tilted_loop", _choice("tilted_loop", "circle"))
-    loops: float = _setting(3.0, _number(0.0, lo_open=True))
-    ramp_s: float = _setting(0.5, _number(0.0))
-    elbow: str = _setting("up", _choice("up", "down"))
-    tilted_loop: TiltedLoopConfig = _section(TiltedLoopConfig)
-    circle: CirclePathConfig = _section(CirclePathConfig)
-
-
-@dataclass(frozen=True)
 class TeacherConfig:
-    """The simulated demonstrator (stands in for the hand; records states only).
+    """The simulated demonstrator's keys every plant has (a plant's teacher schema adds its
+    own, e.g. the pendulum's number of demos, the arm's hand path).
 
     Attributes
     ----------
-    n_per_direction : int
-        Pendulum: demos per direction (clockwise and counter-clockwise), at most 1000.
     duration_s : float
-        Length of each demo, s (floor(duration_s / Ts) transitions); for the EdRo arm the
-        length of its one demonstration (10 s in the paper). At most one day and
-        ``MAX_STEPS`` samples.
+        Length of each demonstration, s (at most one day and ``MAX_STEPS`` samples).
     seed : int
-        Seed of the start states and sensor noise.
-    initial : TeacherInitialConfig
-        Pendulum: start states.
-    path : EdroPathConfig
-        EdRo arm: the hand's path.
+        Seed of the teacher's randomness (start states, sensor noise).
     """
 
-    n_per_direction: int = _setting(5, _integer(1, 1000))
-    duration_s: float = _setting(2.0, _number(0.0, MAX_DURATION_S, lo_open=True))
-    seed: int = _setting(0, _integer(0))
-    initial: TeacherInitialConfig = _section(TeacherInitialConfig)
-    path: EdroPathConfig = _section(EdroPathConfig)
+    duration_s: float = setting(2.0, number(0.0, MAX_DURATION_S, lo_open=True))
+    seed: int = setting(0, integer(0))
 
 
 @dataclass(frozen=True)
@@ -600,7 +156,8 @@ class ReferenceConfig:
     k : int
         Nearest neighbours per local fit.
     weights : tuple of float, length n_state
-        Weights (> 0) of the weighted L1 metric over the state.
+        Weights (> 0) of the weighted L1 metric over the state (null in the file: the
+        plant's default, else 1 each).
     guard : bool
         Extrapolation guard: evaluate the local model at the query clamped to the
         neighbours' bounding box.
@@ -611,13 +168,13 @@ class ReferenceConfig:
         it, a combination of the others among the neighbours gets slope 0.
     """
 
-    k: int = _setting(10, _integer(1, MAX_K))
-    weights: tuple[float, ...] = _setting(
-        (1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
+    k: int = setting(10, integer(1, MAX_K))
+    weights: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0, lo_open=True), "numbers > 0"), "1 for every state")
     )
-    guard: bool = _setting(False, _boolean)
-    ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
-    rcond: float = _setting(1e-6, _number(0.0, 1.0, hi_open=True))
+    guard: bool = setting(False, boolean)
+    ridge: float = setting(1e-12, number(0.0, 1.0, hi_open=True))
+    rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
 
 
 @dataclass(frozen=True)
@@ -637,10 +194,10 @@ class BootstrapConfig:
         of [u_low, u_high] (1 = the whole range).
     """
 
-    rule: str = _setting("random", _choice("random"))
-    steps: int | None = _setting(None, _optional(_integer(1, MAX_MEMORY), "inverse.k"))
-    seed: int = _setting(0, _integer(0))
-    amplitude: float = _setting(1.0, _number(0.0, 1.0, lo_open=True))
+    rule: str = setting("random", choice("random"))
+    steps: int | None = setting(None, optional(integer(1, MAX_MEMORY), "inverse.k"))
+    seed: int = setting(0, integer(0))
+    amplitude: float = setting(1.0, number(0.0, 1.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -656,7 +213,8 @@ class InverseConfig:
     gamma : float
         Relevance forgetting factor, in (0, 1].
     weights : tuple of float, length 2 n_state
-        Weights (> 0) of the L1 metric over [state, state change].
+        Weights (> 0) of the L1 metric over [state, state change] (null: the plant's
+        default, else 1 each).
     adjust : bool
         Sample adjustment (Section III-B).
     guard : bool
@@ -671,18 +229,18 @@ class InverseConfig:
     bootstrap : BootstrapConfig
     """
 
-    k: int = _setting(15, _integer(1, MAX_K))
-    n_max: int = _setting(1000, _integer(1, MAX_MEMORY))
-    gamma: float = _setting(0.9, _number(0.0, 1.0, lo_open=True))
-    weights: tuple[float, ...] = _setting(
-        (1.0, 0.1, 1.0, 0.1), _list_of(_number(0.0, lo_open=True), "numbers > 0")
+    k: int = setting(15, integer(1, MAX_K))
+    n_max: int = setting(1000, integer(1, MAX_MEMORY))
+    gamma: float = setting(0.9, number(0.0, 1.0, lo_open=True))
+    weights: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0, lo_open=True), "numbers > 0"), "1 for every input")
     )
-    adjust: bool = _setting(True, _boolean)
-    guard: bool = _setting(False, _boolean)
-    ridge: float = _setting(1e-12, _number(0.0, 1.0, hi_open=True))
-    rcond: float = _setting(1e-6, _number(0.0, 1.0, hi_open=True))
-    replace: str = _setting("relevance", _choice("relevance", "oldest"))
-    bootstrap: BootstrapConfig = _section(BootstrapConfig)
+    adjust: bool = setting(True, boolean)
+    guard: bool = setting(False, boolean)
+    ridge: float = setting(1e-12, number(0.0, 1.0, hi_open=True))
+    rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
+    replace: str = setting("relevance", choice("relevance", "oldest"))
+    bootstrap: BootstrapConfig = section(BootstrapConfig)
 
     @property
     def bootstrap_steps(self) -> int:
@@ -692,32 +250,33 @@ class InverseConfig:
 
 @dataclass(frozen=True)
 class EpisodeInitialConfig:
-    """True initial state of each imitation episode.
+    """True initial state of each imitation episode, drawn by the loop (seed ``run.seed``).
 
     Attributes
     ----------
-    kind : {"hanging", "uniform", "demo_start", "state"}
-        Pendulum: hanging-down rest, or uniform over the boxes below. EdRo arm:
-        ``demo_start`` (at rest at the first demonstrated joint angles, i.e. the teacher
-        path's start) or ``state`` (the state below); both plus a uniform ``spread``.
-    alpha : (float, float)
-        Pendulum: range of alpha for ``uniform``, rad.
-    alpha_dot : (float, float)
-        Pendulum: range of alpha_dot for ``uniform``, rad/s.
+    kind : {"state", "box", "list", "demo_start"}
+        ``state``: ``state`` every episode. ``box``: each state named in ``box`` uniform in
+        its [low, high] (drawn in state order), the others as in ``state`` (or 0).
+        ``list``: ``states`` in turn, cycled over the episodes. ``demo_start``: where the
+        demonstrations start (the demonstrations file given to ``imitate``, cycled; else the
+        plant's teacher).
     state : tuple of n_state floats or None
-        EdRo arm: the initial state for ``kind: state``.
+    box : mapping state name -> (low, high), or None
+    states : tuple of tuples of n_state floats, or None
     spread : tuple of n_state floats or None
-        EdRo arm: half-widths of a uniform offset added to the initial state (None = none).
+        Half-widths of a uniform offset added to the state of any kind (None = none).
     """
 
-    kind: str = _setting("hanging", _choice("hanging", "uniform", "demo_start", "state"))
-    alpha: tuple[float, float] = _setting((-_PI, _PI), _interval)
-    alpha_dot: tuple[float, float] = _setting((-10.0, 10.0), _interval)
-    state: tuple[float, ...] | None = _setting(
-        None, _optional(_list_of(_number(), "numbers"), "none")
+    kind: str = setting("state", choice("state", "box", "list", "demo_start"))
+    state: tuple[float, ...] | None = setting(None, optional(list_of(number(), "numbers"), "zeros"))
+    box: tuple[tuple[str, tuple[float, float]], ...] | None = setting(
+        None, optional(mapping_of(interval, "state name: [low, high]"), "none")
     )
-    spread: tuple[float, ...] | None = _setting(
-        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no spread")
+    states: tuple[tuple[float, ...], ...] | None = setting(
+        None, optional(list_of(list_of(number(), "numbers"), "states"), "none")
+    )
+    spread: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0), "numbers >= 0"), "no spread")
     )
 
 
@@ -732,8 +291,31 @@ class EpisodeConfig:
     initial : EpisodeInitialConfig
     """
 
-    duration_s: float = _setting(4.0, _number(0.0, MAX_DURATION_S, lo_open=True))
-    initial: EpisodeInitialConfig = _section(EpisodeInitialConfig)
+    duration_s: float = setting(4.0, number(0.0, MAX_DURATION_S, lo_open=True))
+    initial: EpisodeInitialConfig = section(EpisodeInitialConfig)
+
+
+@dataclass(frozen=True)
+class SuccessConfig:
+    """When an episode counts as a success (``mbi evaluate``).
+
+    Attributes
+    ----------
+    kind : {"bands", "none"}
+        ``bands``: every state named in ``bands`` within its [low, high] (periodic states
+        wrapped into [-pi, pi) first) at every measured state of the episode's last
+        ``hold_s`` seconds; "time to success" is the first step from which that holds to the
+        end. ``none``: no criterion (a plant's own metrics may still judge success).
+    bands : mapping state name -> (low, high), or None
+    hold_s : float
+        How long the bands must hold at the end of an episode, s (> 0).
+    """
+
+    kind: str = setting("none", choice("bands", "none"))
+    bands: tuple[tuple[str, tuple[float, float]], ...] | None = setting(
+        None, optional(mapping_of(interval, "state name: [low, high]"), "none")
+    )
+    hold_s: float = setting(1.0, number(0.0, MAX_DURATION_S, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -747,8 +329,8 @@ class RunConfig:
         Seed of the initial states.
     """
 
-    episodes: int = _setting(10, _integer(1, 100_000))
-    seed: int = _setting(0, _integer(0))
+    episodes: int = setting(10, integer(1, 100_000))
+    seed: int = setting(0, integer(0))
 
 
 @dataclass(frozen=True)
@@ -764,12 +346,12 @@ class CalibrationConfig:
     command_limit : largest |normalised command| sent, in (0, 1]
     """
 
-    offsets: tuple[float, ...] = _setting((-32768.0,) * 7, _list_of(_number(), "7 numbers"))
-    gains: tuple[float, ...] = _setting((1e-4,) * 7, _list_of(_number(), "7 numbers"))
-    joint_channels: tuple[int, ...] = _setting((0, 1, 2), _list_of(_integer(0), "channels"))
-    actuator_channels: tuple[int, ...] = _setting((0, 1, 2), _list_of(_integer(0), "channels"))
-    supply_voltage: float = _setting(12.0, _number(0.0, lo_open=True))
-    command_limit: float = _setting(1.0, _number(0.0, 1.0, lo_open=True))
+    offsets: tuple[float, ...] = setting((-32768.0,) * 7, list_of(number(), "7 numbers"))
+    gains: tuple[float, ...] = setting((1e-4,) * 7, list_of(number(), "7 numbers"))
+    joint_channels: tuple[int, ...] = setting((0, 1, 2), list_of(integer(0), "channels"))
+    actuator_channels: tuple[int, ...] = setting((0, 1, 2), list_of(integer(0), "channels"))
+    supply_voltage: float = setting(12.0, number(0.0, lo_open=True))
+    command_limit: float = setting(1.0, number(0.0, 1.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -782,7 +364,7 @@ class SerialConfig:
         The rig's port (any pyserial URL, e.g. ``/dev/ttyUSB0``): commands use it when no
         ``--plant`` is given; None: the simulator.
     protocol : {"auto", "mbi-line", "edro-legacy"}
-        ``auto``: edro-legacy for ``system.name: edro``, mbi-line otherwise.
+        ``auto``: the plant type's own protocol (see its PlantSpec; mbi-line unless it says).
     baudrate : int
     timeout_s : float or None
         How long to wait for a state before the link counts as dead (None: the driver's
@@ -796,37 +378,37 @@ class SerialConfig:
     calibration : CalibrationConfig
     """
 
-    port: str | None = _setting(None, _optional(_text, "the simulator"))
-    protocol: str = _setting("auto", _choice("auto", "mbi-line", "edro-legacy"))
-    baudrate: int = _setting(115200, _integer(1, 100_000_000))
-    timeout_s: float | None = _setting(
-        None, _optional(_number(0.0, 3600.0, lo_open=True), "the driver's default")
+    port: str | None = setting(None, optional(text_, "the simulator"))
+    protocol: str = setting("auto", choice("auto", "mbi-line", "edro-legacy"))
+    baudrate: int = setting(115200, integer(1, 100_000_000))
+    timeout_s: float | None = setting(
+        None, optional(number(0.0, 3600.0, lo_open=True), "the driver's default")
     )
-    hello_retries: int = _setting(5, _integer(1, 1000))
-    reset: str = _setting("rst", _choice("rst", "none"))
-    reset_pause_s: float = _setting(0.0, _number(0.0, 3600.0))
-    calibration: CalibrationConfig = _section(CalibrationConfig)
+    hello_retries: int = setting(5, integer(1, 1000))
+    reset: str = setting("rst", choice("rst", "none"))
+    reset_pause_s: float = setting(0.0, number(0.0, 3600.0))
+    calibration: CalibrationConfig = section(CalibrationConfig)
 
-    def resolved_protocol(self, system_name: str) -> str:
-        """The protocol to use for a system (``auto`` resolved)."""
+    def resolved_protocol(self, plant_type: str) -> str:
+        """The protocol to use for a plant type (``auto``: the plant's own)."""
         if self.protocol != "auto":
             return self.protocol
-        return "edro-legacy" if system_name == "edro" else "mbi-line"
+        from mbi_cli.plants import registry
+
+        return registry.get(plant_type).serial_protocol
 
 
 @dataclass(frozen=True)
 class FaultsConfig:
     """Faults the device emulator injects (seeded); fractions in [0, 1]."""
 
-    drop: float = _setting(0.0, _number(0.0, 1.0))
-    corrupt_frames: float = _setting(0.0, _number(0.0, 1.0))
-    corrupt_bytes: float = _setting(0.0, _number(0.0, 1.0))
-    delay: float = _setting(0.0, _number(0.0, 1.0))
-    delay_s: float = _setting(0.0, _number(0.0, 60.0))
-    disconnect_after_s: float | None = _setting(
-        None, _optional(_number(0.0, lo_open=True), "never")
-    )
-    seed: int = _setting(0, _integer(0))
+    drop: float = setting(0.0, number(0.0, 1.0))
+    corrupt_frames: float = setting(0.0, number(0.0, 1.0))
+    corrupt_bytes: float = setting(0.0, number(0.0, 1.0))
+    delay: float = setting(0.0, number(0.0, 1.0))
+    delay_s: float = setting(0.0, number(0.0, 60.0))
+    disconnect_after_s: float | None = setting(None, optional(number(0.0, lo_open=True), "never"))
+    seed: int = setting(0, integer(0))
 
 
 @dataclass(frozen=True)
@@ -840,8 +422,8 @@ class EmulatorConfig:
     faults : FaultsConfig
     """
 
-    watchdog_periods: float = _setting(3.0, _number(0.0, 1e6, lo_open=True))
-    faults: FaultsConfig = _section(FaultsConfig)
+    watchdog_periods: float = setting(3.0, number(0.0, 1e6, lo_open=True))
+    faults: FaultsConfig = section(FaultsConfig)
 
 
 @dataclass(frozen=True)
@@ -857,16 +439,19 @@ class TrackingConfig:
         Derivative gain per joint, V per state-velocity unit. None: no tracker configured.
     """
 
-    kp: tuple[float, ...] | None = _setting(
-        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no tracker")
+    kp: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0), "numbers >= 0"), "no tracker")
     )
-    kd: tuple[float, ...] | None = _setting(
-        None, _optional(_list_of(_number(0.0), "numbers >= 0"), "no tracker")
+    kd: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0), "numbers >= 0"), "no tracker")
     )
 
 
 def _ros_mapping(value: Any) -> dict | None:
     """``importer.ros``: checked by :func:`mbi_cli.io.importers.check_ros_mapping`."""
+    from mbi_cli.errors import InputError
+    from mbi_cli.schema import Invalid
+
     if value is None:
         return None
     from mbi_cli.io.importers import check_ros_mapping  # the mapping's schema lives there
@@ -874,7 +459,7 @@ def _ros_mapping(value: Any) -> dict | None:
     try:
         return check_ros_mapping(value)
     except InputError as exc:
-        raise _Invalid(str(exc)) from None
+        raise Invalid(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -893,29 +478,73 @@ class ImportConfig:
     ros: dict | None = field(default=None, hash=False, metadata={"check": _ros_mapping})
 
 
+def _plant_schema(data: Any, path: tuple[str, ...], ctx: Context) -> type:
+    return _spec_for(data, path, ctx).section
+
+
+def _teacher_schema(data: Any, path: tuple[str, ...], ctx: Context) -> type:
+    return ctx.plant_spec.teacher_section or TeacherConfig
+
+
+def _spec_for(data: Any, path: tuple[str, ...], ctx: Context):
+    from mbi_cli.plants import registry
+
+    kind = data.get("type", registry.DEFAULT_PLANT) if isinstance(data, dict) else None
+    if not isinstance(kind, str):
+        kind = registry.DEFAULT_PLANT if data is None else kind
+    if not isinstance(kind, str):
+        raise ctx.error((*path, "type"), f"expected a plant type name, {got(kind)}")
+    try:
+        return registry.get(kind)
+    except ConfigError as exc:
+        raise ctx.error((*path, "type"), str(exc)) from None
+
+
+def _section_of(name: str) -> Any:
+    f = {f.name: f for f in dataclasses.fields(Config)}.get(name)
+    return f.metadata.get("section") if f is not None else None
+
+
+def _default_plant_config() -> Config:
+    return config_from_yaml_text("", source="<defaults>")
+
+
+def _default(name: str) -> Any:
+    return lambda: getattr(_default_plant_config(), name)
+
+
 @dataclass(frozen=True)
 class Config:
-    """The whole configuration. Build it with :func:`load_config`; ``Config()`` = defaults.
+    """The whole configuration. Build it with :func:`load_config`; ``Config()`` = the
+    defaults of the default plant (the paper's pendulum).
 
     ``source`` (the file it came from) is kept for messages and not compared.
     """
 
-    system: SystemConfig = _section(SystemConfig)
-    plant: PlantConfig = _section(PendulumPlantConfig)
-    teacher: TeacherConfig = _section(TeacherConfig)
-    reference: ReferenceConfig = _section(ReferenceConfig)
-    inverse: InverseConfig = _section(InverseConfig)
-    episode: EpisodeConfig = _section(EpisodeConfig)
-    run: RunConfig = _section(RunConfig)
-    tracking: TrackingConfig = _section(TrackingConfig)
-    serial: SerialConfig = _section(SerialConfig)
-    emulator: EmulatorConfig = _section(EmulatorConfig)
-    importer: ImportConfig = _section(ImportConfig)
+    system: SystemConfig = section(SystemConfig, default=_default("system"))
+    plant: Any = section(object, default=_default("plant"), dispatch=_plant_schema)
+    teacher: Any = section(TeacherConfig, default=_default("teacher"), dispatch=_teacher_schema)
+    reference: ReferenceConfig = section(ReferenceConfig, default=_default("reference"))
+    inverse: InverseConfig = section(InverseConfig, default=_default("inverse"))
+    episode: EpisodeConfig = section(EpisodeConfig, default=_default("episode"))
+    success: SuccessConfig = section(SuccessConfig, default=_default("success"))
+    run: RunConfig = section(RunConfig)
+    tracking: TrackingConfig = section(TrackingConfig)
+    serial: SerialConfig = section(SerialConfig)
+    emulator: EmulatorConfig = section(EmulatorConfig)
+    importer: ImportConfig = section(ImportConfig)
     source: str = field(default="<defaults>", compare=False, repr=False)
+
+    @property
+    def plant_spec(self):
+        """The :class:`~mbi_cli.plants.registry.PlantSpec` of ``plant.type``."""
+        from mbi_cli.plants import registry
+
+        return registry.get(self.plant.type)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict of the settings (lists, not tuples), without ``source``."""
-        return _to_plain(self)
+        return to_plain(self)
 
     def to_yaml(self) -> str:
         """YAML text that :func:`config_from_yaml_text` reads back to an equal Config."""
@@ -1002,79 +631,35 @@ def _load_yaml(text: str, source: str) -> Any:
     return data
 
 
-# -- building and validation ---------------------------------------------------------------
+# -- validation across keys ----------------------------------------------------------------
 
 
-class _Context:
-    """Where values came from, so errors name the file or the override that set them."""
-
-    def __init__(self, source: str, overrides: Mapping[tuple[str, ...], str]) -> None:
-        self.source = source
-        self.overrides = dict(overrides)
-
-    def origin(self, path: tuple[str, ...]) -> str:
-        best: tuple[str, ...] | None = None
-        for opath in self.overrides:
-            n = min(len(opath), len(path))
-            if opath[:n] == path[:n] and (best is None or len(opath) > len(best)):
-                best = opath
-        return f"--set {self.overrides[best]}" if best is not None else self.source
-
-    def error(self, path: tuple[str, ...], message: str) -> ConfigError:
-        return ConfigError(f"{self.origin(path)}: {'.'.join(path)}: {message}")
-
-    def unknown(self, path: tuple[str, ...], known: Iterable[str]) -> ConfigError:
-        return ConfigError(
-            f"{self.origin(path)}: unknown key {'.'.join(path)} "
-            f"(expected one of: {', '.join(known)})"
-        )
-
-
-def _build(cls: type, data: Any, path: tuple[str, ...], ctx: _Context) -> Any:
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        where = ".".join(path) if path else "top level"
-        raise ConfigError(f"{ctx.origin(path)}: {where}: expected a mapping of keys, {_got(data)}")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
-    for key in data:
-        if key not in fields:
-            raise ctx.unknown((*path, str(key)), fields)
-    values = {}
-    for name, f in fields.items():
-        if name not in data:
-            continue
-        sub = (*path, name)
-        if "section" in f.metadata:
-            section_cls = f.metadata["section"]
-            if path == () and name == "plant":
-                section_cls = _plant_class(data[name], sub, ctx)
-            values[name] = _build(section_cls, data[name], sub, ctx)
-        else:
-            try:
-                values[name] = f.metadata["check"](data[name])
-            except _Invalid as exc:
-                raise ctx.error(sub, str(exc)) from None
-    if cls is PendulumParamsConfig:
-        return PendulumParams(**values)
-    if cls is EdroParamsConfig:
-        return EdroParams(**values)
-    if cls is JointLimitsConfig:
-        try:
-            return JointLimits(**values)
-        except InputError as exc:
-            raise ctx.error(path, str(exc)) from None
-    return cls(**values)
+def _resolve(cfg: Config, ctx: Context) -> Config:
+    """Fill what defaults from other keys (units, names, weights) and check the layout."""
+    sys_ = cfg.system
+    n, m = sys_.n_state, len(sys_.u_low)
+    if sys_.Ts is None:
+        raise ctx.error(("system", "Ts"), "required: the sampling period, s")
+    if n == 0:
+        raise ctx.error(("system", "state_names"), "required: the names of the state dimensions")
+    if m == 0:
+        raise ctx.error(("system", "u_low"), "required: the lower limit of each input")
+    sys_ = dataclasses.replace(
+        sys_,
+        units=sys_.units if sys_.units is not None else ("",) * n,
+        periodic=sys_.periodic if sys_.periodic is not None else (False,) * n,
+        input_names=sys_.input_names or tuple(f"u{i}" for i in range(m)),
+        input_units=sys_.input_units if sys_.input_units is not None else ("",) * m,
+    )
+    ref, inv = cfg.reference, cfg.inverse
+    if ref.weights is None:
+        ref = dataclasses.replace(ref, weights=(1.0,) * n)
+    if inv.weights is None:
+        inv = dataclasses.replace(inv, weights=(1.0,) * (2 * n))
+    return dataclasses.replace(cfg, system=sys_, reference=ref, inverse=inv)
 
 
-def _plant_class(data: Any, path: tuple[str, ...], ctx: _Context) -> type:
-    kind = data.get("type", "pendulum") if isinstance(data, dict) else "pendulum"
-    if kind not in PLANT_TYPES:
-        raise ctx.error((*path, "type"), f"expected one of {', '.join(PLANT_TYPES)}, {_got(kind)}")
-    return PLANT_TYPES[kind]
-
-
-def _validate(cfg: Config, ctx: _Context) -> None:
+def _validate(cfg: Config, ctx: Context) -> None:
     """Checks that relate several keys (lengths against the state dimension, ...)."""
     sys_ = cfg.system
     n, m = sys_.n_state, sys_.n_input
@@ -1100,24 +685,11 @@ def _validate(cfg: Config, ctx: _Context) -> None:
             raise ctx.error(
                 ("system", "u_low"), f"item {i}: expected u_low < u_high, got {lo:g} >= {hi:g}"
             )
-
-    plant = cfg.plant
-    init = cfg.episode.initial
-    if plant.type == "pendulum":
-        if (n, m) != (2, 1):
-            raise ctx.error(
-                ("plant", "type"),
-                f"the pendulum has 2 states and 1 input, but system declares {n} and {m}",
-            )
-        need("plant.sensor.noise_std", plant.sensor.noise_std, n, "one per state")
-        if init.kind not in ("hanging", "uniform"):
-            raise ctx.error(
-                ("episode", "initial", "kind"),
-                f"expected hanging or uniform for the pendulum, got {init.kind!r}",
-            )
-    elif plant.type == "edro":
-        _validate_edro(cfg, ctx, need)
-
+    spec = ctx.plant_spec
+    if spec.validate is not None:  # the plant's layout first: its message says the most
+        spec.validate(cfg, ctx)
+    _validate_initial(cfg, ctx, need)
+    _validate_success(cfg, ctx)
     need("reference.weights", cfg.reference.weights, n, "one per state")
     need("inverse.weights", cfg.inverse.weights, 2 * n, "one per state, then one per state change")
     if cfg.inverse.n_max < cfg.inverse.k:
@@ -1126,39 +698,71 @@ def _validate(cfg: Config, ctx: _Context) -> None:
         )
     ts = sys_.Ts
     if cfg.teacher.duration_s < 2 * ts:
-        got = cfg.teacher.duration_s
+        got_ = cfg.teacher.duration_s
         raise ctx.error(
-            ("teacher", "duration_s"), f"expected at least 2 periods ({2 * ts:g} s), got {got:g}"
+            ("teacher", "duration_s"), f"expected at least 2 periods ({2 * ts:g} s), got {got_:g}"
         )
     if cfg.episode.duration_s < ts:
-        got = cfg.episode.duration_s
+        got_ = cfg.episode.duration_s
         raise ctx.error(
-            ("episode", "duration_s"), f"expected at least 1 period ({ts:g} s), got {got:g}"
+            ("episode", "duration_s"), f"expected at least 1 period ({ts:g} s), got {got_:g}"
         )
     _check_steps(cfg, ctx)
 
 
-def _check_steps(cfg: Config, ctx: _Context) -> None:
+def _validate_initial(cfg: Config, ctx: Context, need) -> None:
+    init, names = cfg.episode.initial, cfg.system.state_names
+    n = len(names)
+    path = ("episode", "initial")
+    if init.state is not None:
+        need("episode.initial.state", init.state, n, "one per state")
+    if init.spread is not None:
+        need("episode.initial.spread", init.spread, n, "one per state")
+    if init.kind == "box":
+        if not init.box:
+            raise ctx.error((*path, "box"), "expected state name: [low, high] for kind: box")
+        for name, _ in init.box:
+            if name not in names:
+                raise ctx.error((*path, "box"), f"{name!r} is not a state ({', '.join(names)})")
+    if init.kind == "list":
+        if not init.states:
+            raise ctx.error((*path, "states"), "expected a list of states for kind: list")
+        for i, s in enumerate(init.states):
+            if len(s) != n:
+                raise ctx.error(
+                    (*path, "states"),
+                    f"item {i}: expected {n} values (one per state), got {len(s)}",
+                )
+
+
+def _validate_success(cfg: Config, ctx: Context) -> None:
+    suc, names = cfg.success, cfg.system.state_names
+    if suc.kind == "bands":
+        if not suc.bands:
+            raise ctx.error(
+                ("success", "bands"), "expected state name: [low, high] for kind: bands"
+            )
+        for name, _ in suc.bands:
+            if name not in names:
+                raise ctx.error(
+                    ("success", "bands"), f"{name!r} is not a state ({', '.join(names)})"
+                )
+
+
+def _check_steps(cfg: Config, ctx: Context) -> None:
     """Bound the work a config asks for: samples per demo/episode and in all."""
     ts = cfg.system.Ts
-    for section, duration in (
+    for part, duration in (
         ("teacher", cfg.teacher.duration_s),
         ("episode", cfg.episode.duration_s),
     ):
         steps = duration / ts
         if steps > MAX_STEPS:
             raise ctx.error(
-                (section, "duration_s"),
+                (part, "duration_s"),
                 f"expected at most {MAX_STEPS:_} steps of system.Ts = {ts:g} s "
                 f"({MAX_STEPS * ts:g} s), got {duration:g} s ({steps:.3g} steps)",
             )
-    demo_samples = 2 * cfg.teacher.n_per_direction * (cfg.teacher.duration_s / ts + 1)
-    if demo_samples > MAX_TOTAL_STEPS:
-        raise ctx.error(
-            ("teacher", "n_per_direction"),
-            f"2 x n_per_direction demos of teacher.duration_s make {demo_samples:.3g} samples, "
-            f"expected at most {MAX_TOTAL_STEPS:_}",
-        )
     run_steps = cfg.run.episodes * (cfg.episode.duration_s / ts)
     if run_steps > MAX_TOTAL_STEPS:
         raise ctx.error(
@@ -1166,81 +770,6 @@ def _check_steps(cfg: Config, ctx: _Context) -> None:
             f"run.episodes episodes of episode.duration_s make {run_steps:.3g} control steps, "
             f"expected at most {MAX_TOTAL_STEPS:_}",
         )
-
-
-def _validate_edro(cfg: Config, ctx: _Context, need: Callable[..., None]) -> None:
-    """Checks of an ``edro`` config: layout, sensor, obstacles, teacher path, start."""
-    sys_, plant, init = cfg.system, cfg.plant, cfg.episode.initial
-    n, m = sys_.n_state, sys_.n_input
-    if (n, m) != (6, 3):
-        raise ctx.error(
-            ("plant", "type"),
-            f"the EdRo arm has 6 states [alpha, alpha_dot, delta, delta_dot, phi, phi_dot] and "
-            f"3 inputs, but system declares {n} and {m}",
-        )
-    if sys_.name != "edro":
-        raise ctx.error(("system", "name"), f"expected edro for plant.type edro, got {sys_.name!r}")
-    if any(sys_.periodic):
-        raise ctx.error(
-            ("system", "periodic"),
-            "the EdRo joint angles are not periodic (the joints have limits inside (-pi, pi)); "
-            "expected all false",
-        )
-    need("plant.sensor.noise_std", plant.sensor.noise_std, 3, "one per joint angle, rad")
-    for i, obstacle in enumerate(plant.obstacles):
-        try:
-            check_obstacle(obstacle, plant.params, f"item {i}")
-        except InputError as exc:
-            raise ctx.error(("plant", "obstacles"), str(exc)) from None
-    if init.kind not in ("demo_start", "state"):
-        raise ctx.error(
-            ("episode", "initial", "kind"),
-            f"expected demo_start or state for the EdRo arm, got {init.kind!r}",
-        )
-    if init.kind == "state":
-        if init.state is None:
-            raise ctx.error(("episode", "initial", "state"), "expected 6 numbers for kind: state")
-        need("episode.initial.state", init.state, 6, "one per state")
-    if init.spread is not None:
-        need("episode.initial.spread", init.spread, 6, "one per state")
-    path = cfg.teacher.path
-    if path.ramp_s >= 2 * cfg.teacher.duration_s:
-        raise ctx.error(
-            ("teacher", "path", "ramp_s"),
-            f"expected less than twice teacher.duration_s ({2 * cfg.teacher.duration_s:g} s), "
-            f"got {path.ramp_s:g}",
-        )
-    # The demonstration must be feasible: within reach and the joint limits, no jumps.
-    from mbi_cli.teachers.edro import edro_path_from_config, record_edro_demos
-
-    try:
-        record_edro_demos(
-            plant.params,
-            sys_.Ts,
-            edro_path_from_config(cfg),
-            duration=cfg.teacher.duration_s,
-            loops=path.loops,
-            ramp_s=path.ramp_s,
-            elbow=path.elbow,  # type: ignore[arg-type]
-            joint_limits=plant.joint_limits,
-        )
-    except InputError as exc:
-        raise ctx.error(("teacher", "path", path.kind), str(exc)) from None
-
-
-def _to_plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {
-            f.name: _to_plain(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if f.name != "source"
-        }
-    if isinstance(obj, tuple | list):
-        return [_to_plain(v) for v in obj]
-    return obj
-
-
-# -- public API ----------------------------------------------------------------------------
 
 
 def _shown(text: str) -> str:
@@ -1284,6 +813,25 @@ def _apply_override(data: dict, parts: tuple[str, ...], value: Any, text: str) -
     node[parts[-1]] = value
 
 
+def _merged(defaults: Any, data: Any, schema: Any) -> Any:
+    """``data`` over ``defaults``, following ``schema``: sections merged key by key, every
+    setting (a mapping-valued one too, e.g. ``success.bands``) replaced whole."""
+    if data is None:
+        return copy.deepcopy(defaults)
+    if not (isinstance(defaults, Mapping) and isinstance(data, dict)):
+        return data
+    fields = {f.name: f for f in dataclasses.fields(schema)} if schema else {}
+    out = {k: copy.deepcopy(v) for k, v in defaults.items()}
+    for k, v in data.items():
+        f = fields.get(k)
+        if k in out and f is not None and "section" in f.metadata:
+            sub = f.metadata["section"]
+            out[k] = _merged(out[k], v, sub if dataclasses.is_dataclass(sub) else None)
+        else:
+            out[k] = v
+    return out
+
+
 def config_from_yaml_text(
     text: str, source: str = "<string>", overrides: Iterable[str] = ()
 ) -> Config:
@@ -1302,20 +850,64 @@ def config_from_yaml_text(
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level: expected a mapping of sections, {_got(data)}")
+        raise ConfigError(f"{source}: top level: expected a mapping of sections, {got(data)}")
     origins: dict[tuple[str, ...], str] = {}
     for item in overrides:
         parts, value = parse_override(item)
         _apply_override(data, parts, value, item)
         origins[parts] = _shown(item)
-    ctx = _Context(source, origins)
-    cfg = _build(Config, data, (), ctx)
+    ctx = Context(source, origins)
+    spec = _spec_for(data.get("plant"), ("plant",), ctx)
+    ctx.plant_spec = spec
+    schema = {"plant": spec.section, "teacher": spec.teacher_section or TeacherConfig}
+    data = {
+        name: _merged(
+            spec.defaults.get(name), data.get(name), schema.get(name) or _section_of(name)
+        )
+        for name in dict.fromkeys([*data, *spec.defaults])  # file order first, for messages
+    }
+    for f in dataclasses.fields(Config):  # every section built here, none from a default
+        if f.name != "source":
+            data.setdefault(f.name, None)
+    cfg = _resolve(build(Config, data, (), ctx), ctx)
     _validate(cfg, ctx)
     return dataclasses.replace(cfg, source=source)
 
 
-def load_config(path: str | Path, overrides: Iterable[str] = ()) -> Config:
+#: Where the configs that ship with mbi live (``mbi configs`` lists them).
+PACKAGED_CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def packaged_configs() -> dict[str, Path]:
+    """The configs that ship with mbi: name -> path (``pendulum`` -> .../pendulum.yaml)."""
+    if not PACKAGED_CONFIGS.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(PACKAGED_CONFIGS.glob("*.yaml"))}
+
+
+def resolve_config_path(name: str | os.PathLike) -> Path:
+    """A config file by path, or by the name of a packaged config (``pendulum``, ``edro``).
+
+    Raises ConfigError when neither exists (the message lists the packaged names).
+    """
+    p = Path(name)
+    if p.exists() or p.is_symlink():
+        return p
+    shipped = packaged_configs()
+    key = p.name[:-5] if p.name.endswith(".yaml") else p.name
+    if str(name) in (key, f"{key}.yaml", f"configs/{key}.yaml") and key in shipped:
+        return shipped[key]
+    names = ", ".join(shipped) or "none"
+    raise ConfigError(
+        f"{name}: cannot read the config file (no such file), nor is it the name of a packaged "
+        f"config ({names})"
+    )
+
+
+def load_config(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Config:
     """Read, validate and freeze a config file, with optional ``dotted.key=value`` overrides.
+
+    ``path`` may also name a packaged config (``pendulum``; see :func:`packaged_configs`).
 
     Raises
     ------
@@ -1324,8 +916,14 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> Config:
         the message names the file (or override) and the key path.
     """
     source = str(path)
+    p = resolve_config_path(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        st = os.stat(p)
+        if not stat.S_ISREG(st.st_mode):  # a FIFO would hang the read
+            raise ConfigError(f"{source}: not a regular file; a config is a YAML text file")
+        if st.st_size > MAX_CONFIG_CHARS * 4:
+            raise ConfigError(f"{source}: {st.st_size} bytes, too large for a config file")
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read the config file ({exc.strerror})") from None
     except UnicodeDecodeError:

@@ -34,17 +34,21 @@ from mbi_cli.io.demos import DemoSet, read_demos, write_demos
 from mbi_cli.io.outputs import check_folder, claim_outputs
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
-from mbi_cli.plants import make_plant
+from mbi_cli.plants import Plant, make_plant
 from mbi_cli.teachers import record_demos
 
 PathLike = str | os.PathLike
 
 
 @contextlib.contextmanager
-def open_plant(config: Config, plant_spec: str | None = None) -> Iterator:
-    """The plant of a run: the config's simulator (``"sim"``), or a rig over a serial port
-    (``"serial:PORT"``, any pyserial URL), closed (zero input sent) on exit. ``None``: the
-    config's ``serial.port`` if set, else the simulator."""
+def open_plant(config: Config, plant_spec: str | Plant | None = None) -> Iterator:
+    """The plant of a run: the config's simulator (``"sim"``), a rig over a serial port
+    (``"serial:PORT"``, any pyserial URL, closed with zero input sent on exit), or a Plant
+    object of your own, used as it is. ``None``: the config's ``serial.port`` if set, else
+    the simulator."""
+    if plant_spec is not None and not isinstance(plant_spec, str):  # a Plant object
+        yield plant_spec
+        return
     if plant_spec is None and config.serial.port:
         plant_spec = f"serial:{config.serial.port}"
     if plant_spec in (None, "", "sim"):
@@ -143,14 +147,9 @@ def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> Reference
             f"{demos_path}: {n} transitions in all, fewer than reference.k = "
             f"{config.reference.k}; record longer or more demonstrations"
         )
-    if config.plant.type == "edro":  # a demonstration outside the joint limits is refused
-        from mbi_cli.plants.edro import check_joint_limits
-
-        for i, demo in enumerate(ds.demos):
-            try:
-                check_joint_limits(demo.state, config.plant.joint_limits, f"demo_{i:03d}")
-            except InputError as exc:
-                raise DataFormatError(f"{demos_path}: {exc}") from None
+    spec = config.plant_spec
+    if spec.check_demos is not None:  # e.g. the arm refuses demos outside its joint limits
+        spec.check_demos(ds, config, str(demos_path))
     model = _fit_reference_model(ds.demos, config)
     loo = leave_one_demo_out(ds.demos, config)
     model.save(out, kind="reference", config_yaml=config.to_yaml())
@@ -201,7 +200,7 @@ def imitate_files(
     on_episode: Callable | None = None,
     controller: str = "mbi",
     demos_path: PathLike | None = None,
-    plant_spec: str | None = None,
+    plant_spec: str | Plant | None = None,
 ) -> ImitationOutcome:
     """Algorithm 3 on the config's plant; save the inverse model and the run log.
 
@@ -230,17 +229,26 @@ def _imitate_files(
     reference = load_reference(reference_path, config)
     inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
     tracker = None
+    demo_set = None
     if controller == "tracking":
-        tracker = _tracker(config, demos_path)
+        tracker, demo_set = _tracker(config, demos_path)
     elif demos_path is not None:
-        read_demos(demos_path)  # validated now rather than found broken at evaluation
+        demo_set = read_demos(demos_path)  # validated now rather than found broken later
+    demo_starts = None
+    if config.episode.initial.kind == "demo_start" and config.plant_spec.demo_start is None:
+        if demo_set is None:
+            raise InputError(
+                "episode.initial.kind demo_start: this plant has no teacher start; give the "
+                "demonstrations (--demos FILE) so that episodes start where they do"
+            )
+        demo_starts = np.array([d.state[0] for d in demo_set.demos])
     with signals.no_raise():  # compile before a rig is opened: its watchdog would trip
         warm_up()
     inserted_before = inverse.n_inserted
     with open_plant(config, plant_spec) as plant:
         result = imitate(
             plant, reference, inverse, config, episodes=episodes, seed=seed,
-            on_step=on_step, on_episode=on_episode, tracker=tracker,
+            on_step=on_step, on_episode=on_episode, tracker=tracker, demo_starts=demo_starts,
         )  # fmt: skip
         totals = dict(getattr(plant, "totals", {}) or {})
     n_steps = sum(e.n_steps for e in result.episodes)
@@ -266,7 +274,7 @@ def _imitate_files(
         "demos": None if demos_path is None else str(demos_path),
         "interrupted": result.interrupted,
         "message": result.message,
-        "plant": plant_spec or "sim",
+        "plant": _plant_label(plant_spec),
         "link": to_jsonable(totals),
     }
     run = RunLog.from_config(config, result.episodes, meta)
@@ -288,6 +296,12 @@ def _imitate_files(
     return ImitationOutcome(result, run, inverse_out, run_out)
 
 
+def _plant_label(plant_spec) -> str:
+    if plant_spec is None or isinstance(plant_spec, str):
+        return plant_spec or "sim"
+    return f"object:{type(plant_spec).__name__}"
+
+
 def _tracker(config: Config, demos_path: PathLike | None):
     from mbi_cli.imitation.tracking import TrackingController
 
@@ -302,9 +316,10 @@ def _tracker(config: Config, demos_path: PathLike | None):
     ds = read_demos(demos_path)
     check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
     sys_ = config.system
-    return TrackingController(
+    tracker = TrackingController(
         ds.demos[0].state, sys_.state_names, tr.kp, tr.kd, sys_.u_low, sys_.u_high
     )
+    return tracker, ds
 
 
 def evaluate(
@@ -328,23 +343,58 @@ def evaluate(
         demos = _read_named(run, "demos", read_demos)
     else:
         demos = read_demos(demos_path) if demos_path is not None else None
-    arm = _arm_metrics(run, demos, follow_meta)
-    if arm is not None:
-        result["arm"] = arm
-        result["summary"].update(
-            {k: arm["summary"][k] for k in ("ee_path_mean_m", "ee_path_p95_m", "period_ratio")}
-        )
+    cfg = _run_config(run)
+    spec = cfg.plant_spec if cfg is not None else None
+    if spec is not None:
+        result["plant"] = spec.name
+    if spec is not None and spec.metrics is not None:
+        if demos is None and follow_meta and run.meta.get("reference"):
+            demos = _demos_from_reference(run)
+        extra = spec.metrics(run, demos, cfg)
+        if extra is not None:
+            result[spec.metrics_key] = extra
+            _merge_plant_success(result, extra, spec.name)
     paths: list[Path] = []
     if plots is not None:
         from mbi_cli.evaluate.plots import plot_run
 
-        Path(plots).mkdir(parents=True, exist_ok=True)
-        paths = plot_run(run, plots, demos=demos)
-        if arm is not None:
-            from mbi_cli.evaluate.arm_plots import plot_arm
-
-            paths += plot_arm(run, plots, demos)
+        folder = check_folder(plots, "plots folder")
+        paths = plot_run(run, folder, demos=demos, result=result)
+        if spec is not None and spec.plots is not None:
+            paths += spec.plots(run, folder, demos, cfg)
     return result, paths
+
+
+def _run_config(run: RunLog) -> Config | None:
+    """The config a run was made with (None when the log has none that still validates)."""
+    from mbi_cli.config import config_from_yaml_text
+    from mbi_cli.errors import MbiError
+
+    if not run.config_yaml.strip():
+        return None
+    try:
+        return config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
+    except MbiError:
+        return None
+
+
+def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
+    """A plant's metrics that judge success per episode, when the config's criterion is none."""
+    rows = extra.get("episodes") or []
+    verdicts = {r["index"]: r["success"] for r in rows if r.get("success") is not None}
+    s = result["summary"]
+    for key in ("ee_path_mean_m", "ee_path_p95_m", "period_ratio"):  # shown in the summary
+        if key in (extra.get("summary") or {}):
+            s[key] = extra["summary"][key]
+    if not verdicts or s.get("success_criterion") is not None:
+        return
+    for row in result["episodes"]:
+        if row["index"] in verdicts:
+            row["success"] = bool(verdicts[row["index"]]) and not row["interrupted"]
+    judged = [r for r in result["episodes"] if r["success"] is not None]
+    s["n_success"] = sum(1 for r in judged if r["success"])
+    s["success_rate"] = s["n_success"] / len(judged) if judged else None
+    s["success_by"] = f"the {plant} plant's metrics"
 
 
 def _read_named(run: RunLog, key: str, read: Callable):
@@ -355,25 +405,17 @@ def _read_named(run: RunLog, key: str, read: Callable):
         raise DataFormatError(f"{run.source}: the file its meta.{key} names: {exc}") from None
 
 
-def _arm_metrics(run: RunLog, demos: DemoSet | None, follow_meta: bool = False) -> dict | None:
-    """Arm metrics, with the demonstrated path from the demos file or, with ``follow_meta``,
-    from the reference model the run names (its inputs are the demonstrated states)."""
-    from mbi_cli.evaluate.arm import arm_metrics, run_config
+def _demos_from_reference(run: RunLog) -> DemoSet:
+    """The demonstrated states, as the reference model the run names holds them (its inputs)."""
+    from mbi_cli.teachers.demo import Demo
 
-    cfg = run_config(run)
-    if cfg is None or cfg.plant.type != "edro":
-        return None
-    if demos is not None:
-        states = [d.state for d in demos.demos]
-    elif follow_meta and run.meta.get("reference"):
-        model = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
-        states = [model.inputs]
-    else:  # the same words whether or not the files the log names exist
-        raise DataFormatError(
-            f"{run.source}: an arm run needs its demonstrations for the path metrics: give "
-            "--demos FILE, or --use-run-paths to read the files the run log names"
-        )
-    return arm_metrics(run, states)
+    model = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
+    X = model.inputs
+    demo = Demo(t=np.arange(len(X)) * run.Ts, state=X, direction="", source="reference inputs")
+    return DemoSet(
+        demos=[demo], Ts=run.Ts, state_names=run.state_names, units=run.units,
+        periodic=run.periodic, source=str(run.meta["reference"]),
+    )  # fmt: skip
 
 
 @dataclass
