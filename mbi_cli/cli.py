@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from mbi_cli import __version__
 from mbi_cli.errors import MbiError
@@ -525,7 +526,7 @@ def _main(argv: list[str] | None) -> None:
     except MbiError as exc:
         if _state["debug"]:
             raise
-        err_console.print(f"[bold red]error:[/] {exc}")
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}")  # [low, high] stays
         sys.exit(1)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
