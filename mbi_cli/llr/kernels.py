@@ -407,11 +407,11 @@ def predict_batch(X, Y, ids, n, wp, hp, Q, buf, out, guarded) -> int:
 
 
 @njit(cache=True)
-def _learn_with(
-    X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond,
-    evict_oldest, new_id, info,
-):  # fmt: skip
-    """Steps 1-8 of Algorithm 2 given the neighbours of the (wrapped) new input x."""
+def fit_update(X, Y, eps, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond) -> float:
+    """Steps 1, 2 and 4-7 of Algorithm 2 given the ``kk`` neighbours of the (wrapped) new
+    input x: the local fit, the new sample's relevance (returned), and the neighbours'
+    relevance update and adjustment (in ``eps`` and ``Y``). Shared by the scan and the index.
+    """
     d = X.shape[0]
     m = Y.shape[1]
     eps_new = 0.0
@@ -440,6 +440,18 @@ def _learn_with(
             if adjust:
                 for o in range(m):
                     Y[s, o] = fi[o]
+    return eps_new
+
+
+@njit(cache=True)
+def _learn_with(
+    X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond,
+    evict_oldest, new_id, info,
+):  # fmt: skip
+    """Steps 1-8 of Algorithm 2 given the neighbours of the (wrapped) new input x."""
+    d = X.shape[0]
+    m = Y.shape[1]
+    eps_new = fit_update(X, Y, eps, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond)
     # insert
     for j in range(d):
         X[j, n] = x[j]
@@ -576,14 +588,21 @@ def _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out) -> bool:
     for a state beyond what the demonstrations reached from nearby, so the motion stays within
     their domain instead of drifting outward along extrapolated planes.
     """
-    d = s.shape[0]
     sw = s.copy()
     wrap_inputs(sw, wpr[1])
-    kr, ridger, rcondr, guardr = int(hpr[HP_K]), hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
+    kr = int(hpr[HP_K])
     kk_max = min(kr, nr)
     nb_idx = np.empty(kk_max, dtype=np.int64)
     nb_dist = np.empty(kk_max)
     kk = knn(Xr, idsr, nr, wpr, sw, kk_max, nb_idx, nb_dist, bufr)
+    return reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out)
+
+
+@njit(cache=True)
+def reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out) -> bool:
+    """:func:`_reference_desired` given the ``kk`` neighbours of the wrapped state ``sw``."""
+    d = sw.shape[0]
+    ridger, rcondr, guardr = hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
     moved = _fit_and_eval(Xr, Yr, wpr, sw, nb_idx, kk, ridger, rcondr, guardr, ds_out)
     if guardr:
         for j in range(d):

@@ -26,6 +26,7 @@ from mbi_cli.io.untrusted import (
     attr_str,
     dataset_shape,
 )
+from mbi_cli.llr import index as kdindex
 from mbi_cli.llr import kernels
 
 #: File kinds that hold an LLR memory.
@@ -80,6 +81,14 @@ class LLR:
         memory management) or the oldest (first-in-first-out, a baseline for comparison).
     input_names, output_names : sequence of str, optional
         Names stored with the memory (for files and plots).
+    index : {"auto", "scan", "kdtree"}
+        How neighbours are found: ``"scan"`` reads every sample (fastest for small
+        memories), ``"kdtree"`` uses the exact index of :mod:`mbi_cli.llr.index` (a k-d tree,
+        a buffer of recent samples, and a heap for eviction), ``"auto"`` scans until the
+        memory holds :func:`mbi_cli.llr.index.auto_threshold` samples and then switches to the
+        index. Results are identical either way (same neighbours, ties, predictions and
+        evictions); only the time differs. The index is derived state: never stored in files,
+        rebuilt when needed (after loading or adopting a memory, on its first use).
 
     Notes
     -----
@@ -126,6 +135,7 @@ class LLR:
         replace: str = "relevance",
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
+        index: str = "auto",
     ) -> None:
         for name, v in (("n_inputs", n_inputs), ("n_outputs", n_outputs), ("k", k)):
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
@@ -144,6 +154,9 @@ class LLR:
         if replace not in ("relevance", "oldest"):
             raise InputError(f"replace: expected 'relevance' or 'oldest', got {replace!r}")
         self.replace = replace
+        if index not in ("auto", "scan", "kdtree"):
+            raise InputError(f"index: expected 'auto', 'scan' or 'kdtree', got {index!r}")
+        self.index = index
         self.n_inputs = int(n_inputs)
         self.n_outputs = int(n_outputs)
         self.k = int(k)
@@ -167,6 +180,17 @@ class LLR:
             self.k, self.gamma, self.adjust, self.ridge, self.guard, replace == "oldest",
             0 if self.n_max is None else self.n_max, self.rcond,
         )  # fmt: skip
+        # memory size from which the index is used (never: beyond any size this model reaches)
+        never = MAX_FILE_SAMPLES + 2
+        if index == "kdtree":
+            self._index_at = 0
+        elif index == "scan":
+            self._index_at = never
+        else:
+            at = kdindex.auto_threshold(self.n_inputs)
+            self._index_at = never if self.n_max is not None and self.n_max < at else at
+        self._index_params = kdindex.IndexParams()
+        self._index: tuple | None = None
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
         self._n = 0
@@ -192,6 +216,20 @@ class LLR:
         self._ids = np.zeros(cap, dtype=np.int64)
         self._buf2 = np.empty((2, cap))  # distance scratch of the kernels
         self._buf1 = self._buf2[0]  # kept as a view: making one per call costs time
+        self._index = None  # sized for the old arrays: rebuilt on its next use
+
+    def _ix(self) -> tuple | None:
+        """The index to search (built now if the memory has reached its size), or None."""
+        ix = self._index
+        if ix is None and self._n >= self._index_at:
+            cap = self._eps.shape[0]
+            ix = kdindex.allocate(self.n_inputs, cap, self._index_params)
+            kdindex.build(
+                self._X, self._eps, self._ids, self._n, self._next_id, self._wp,
+                self.replace == "oldest", ix,
+            )  # fmt: skip
+            self._index = ix
+        return ix
 
     def _grow(self, need: int) -> None:
         cap = self._eps.shape[0]
@@ -274,6 +312,16 @@ class LLR:
         self._Y[sl] = Y
         self._eps[sl] = 0.0
         self._ids[sl] = np.arange(self._next_id, self._next_id + m)
+        ix = self._index
+        if ix is not None:
+            st = ix[0]
+            if st[kdindex.ST_NB] + m <= st[kdindex.ST_BCAP] // 2:
+                kdindex.add_samples(
+                    self._X, self._eps, self._ids, self._n, self._n + m, self._wp,
+                    self.replace == "oldest", ix,
+                )  # fmt: skip
+            else:  # many at once: one build on the next use is cheaper
+                self._index = None
         self._n += m
         self._next_id += m
         return self
@@ -293,12 +341,18 @@ class LLR:
         if self._n == 0:
             raise NotFittedError("LLR.predict: the memory is empty (add or learn samples first)")
         arr = np.asarray(x, dtype=float)
+        ix = self._ix()
         if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
             out = np.empty(self.n_outputs)
-            status = kernels.predict_one(
-                self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf1,
-                out,
-            )  # fmt: skip
+            if ix is None:
+                status = kernels.predict_one(
+                    self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf1,
+                    out,
+                )  # fmt: skip
+            else:
+                status = kdindex.predict_one(
+                    self._X, self._Y, self._n, self._wp, self._hp, arr, out, ix
+                )
             if status < 0:
                 raise InputError("x: contains NaN or inf")
             return out, status == 1
@@ -309,10 +363,15 @@ class LLR:
         Q = np.ascontiguousarray(arr)
         out = np.empty((Q.shape[0], self.n_outputs))
         guarded = np.empty(Q.shape[0], dtype=np.bool_)
-        status = kernels.predict_batch(
-            self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf1, out,
-            guarded,
-        )  # fmt: skip
+        if ix is None:
+            status = kernels.predict_batch(
+                self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf1, out,
+                guarded,
+            )  # fmt: skip
+        else:
+            status = kdindex.predict_batch(
+                self._X, self._Y, self._n, self._wp, self._hp, Q, out, guarded, ix
+            )
         if status != kernels.OK:
             raise InputError("x: contains NaN or inf")
         return out, guarded
@@ -345,10 +404,17 @@ class LLR:
             ``n_neighbours`` used by the local fit.
         """
         xa, ya = self._check_sample(x, y)
-        n = kernels.learn_one(
-            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
-            self._next_id, self._info, self._buf1,
-        )  # fmt: skip
+        ix = self._ix()
+        if ix is None:
+            n = kernels.learn_one(
+                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
+                self._next_id, self._info, self._buf1,
+            )  # fmt: skip
+        else:
+            n = kdindex.learn_one(
+                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
+                self._next_id, self._info, ix,
+            )  # fmt: skip
         if n < 0:
             self._raise_non_finite(x=xa, y=ya)
         return self._after_learn(n)
@@ -378,10 +444,17 @@ class LLR:
             raise InputError(f"q: expected shape ({self.n_inputs},), got {np.shape(q)}")
         xa, ya = self._check_sample(x, y)
         out = np.empty(self.n_outputs)
-        n = kernels.query_and_learn(
-            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa, ya,
-            self._next_id, self._info, self._buf2, out,
-        )  # fmt: skip
+        ix = self._ix()
+        if ix is None:
+            n = kernels.query_and_learn(
+                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa,
+                ya, self._next_id, self._info, self._buf2, out,
+            )  # fmt: skip
+        else:
+            n = kdindex.query_and_learn(
+                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa,
+                ya, self._next_id, self._info, out, ix,
+            )  # fmt: skip
         if n < 0:
             self._raise_non_finite(q=qa, x=xa, y=ya)
         vals = self._info.tolist()
@@ -436,6 +509,7 @@ class LLR:
         self._eps[:n] = other._eps[:n]
         self._ids[:n] = other._ids[:n]
         self._n, self._next_id = n, other._next_id
+        self._index = None  # derived from the samples: rebuilt on its next use
         return self
 
     def neighbours(self, x) -> np.ndarray:
@@ -443,6 +517,10 @@ class LLR:
         xa = self._check_rows(x, "x", self.n_inputs)[0].copy()
         if self._n == 0:
             raise NotFittedError("LLR.neighbours: the memory is empty")
+        ix = self._ix()
+        if ix is not None:
+            kk = kdindex.neighbours(self._X, self._n, self._wp, self.k, xa, self._nb_idx, ix)
+            return self._ids[self._nb_idx[:kk]].copy()
         kernels.wrap_inputs(xa, self._period)
         kk = kernels.knn(
             self._X, self._ids, self._n, self._wp, xa, min(self.k, self._n), self._nb_idx,
@@ -468,6 +546,7 @@ class LLR:
             "replace": self.replace,
             "input_names": list(self.input_names),
             "output_names": list(self.output_names),
+            "index": self.index,
         }
 
     def write_group(self, g) -> None:
@@ -581,6 +660,7 @@ class LLR:
         model._ids[:n] = ids
         model._n = n
         model._next_id = next_id
+        model._index = None  # derived state, built on first use
         return model
 
     def save(self, path: str | os.PathLike, kind: str = "llr", config_yaml: str = "") -> None:
@@ -633,10 +713,17 @@ def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:
     if sa.shape != (d,) or reference.n_outputs != d:
         raise InputError(f"s: expected shape ({d},) for a {d} -> {d} reference, got {sa.shape}")
     ds, desired = np.empty(d), np.empty(d)
-    st = kernels.reference_desired(
-        reference._X, reference._Y, reference._ids, reference._n, reference._wp,
-        reference._hp, reference._buf1, sa, ds, desired,
-    )  # fmt: skip
+    ix = reference._ix()
+    if ix is None:
+        st = kernels.reference_desired(
+            reference._X, reference._Y, reference._ids, reference._n, reference._wp,
+            reference._hp, reference._buf1, sa, ds, desired,
+        )  # fmt: skip
+    else:
+        st = kdindex.reference_desired(
+            reference._X, reference._Y, reference._n, reference._wp, reference._hp, sa, ds,
+            desired, ix,
+        )  # fmt: skip
     if st < 0:
         raise InputError("s: contains NaN or inf")
     return ds, desired, st == 1
@@ -658,6 +745,30 @@ def warm_up() -> None:
     step(np.zeros(2), np.ones(2), np.zeros(1))
     step(np.zeros(2), None, None)
     reference_step(ref, np.zeros(2))
+    # the index paths, which a memory takes once it reaches its size (see LLR(index=...))
+    for ref_index in ("scan", "kdtree"):
+        ref = LLR(2, 2, k=2, periodic=[True, False], index=ref_index).add(np.eye(2), np.eye(2))
+        inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="kdtree")
+        for i in range(4):
+            inv.learn(np.full(4, float(i)), [float(i)])
+        inv.predict(np.zeros(4))
+        inv.predict(np.zeros((2, 4)))
+        inv.neighbours(np.zeros(4))
+        inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
+        step = ControlStepper(ref, inv)
+        step(np.zeros(2), np.ones(2), np.zeros(1))
+        step(np.zeros(2), None, None)
+        reference_step(ref, np.zeros(2))
+    ref = LLR(2, 2, k=2, periodic=[True, False], index="kdtree").add(np.eye(2), np.eye(2))
+    inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="scan")
+    inv.add(np.eye(3, 4), np.zeros((3, 1)))
+    step = ControlStepper(ref, inv)
+    step(np.zeros(2), np.ones(2), np.zeros(1))
+    step(np.zeros(2), None, None)
+    unbounded = LLR(2, 1, k=2, index="kdtree").add(np.eye(2), np.ones((2, 1)))
+    unbounded.predict(np.zeros(2))  # builds the index, so that add() below goes through it
+    unbounded.add(np.zeros((1, 2)), [[0.0]])
+    unbounded.learn(np.ones(2), [1.0])
 
 
 class ControlStepper:
@@ -670,6 +781,8 @@ class ControlStepper:
     previous transition), only faster: both searches share one pass over the inverse memory,
     and the models are bound once, so a call handles few arguments. The inverse model must
     have a bounded memory (``n_max``) and neither model may be replaced while stepping.
+    A model that uses its index (see ``LLR(index=...)``) is searched through it; when neither
+    can, the step is today's scan, with no extra cost.
 
     Parameters
     ----------
@@ -691,6 +804,14 @@ class ControlStepper:
         self._shape = (d,)
         self._zero_u = np.zeros(inverse.n_outputs)
         self._ds = np.empty(d)
+        # neither model will ever use an index (the reference does not change while stepping,
+        # the inverse memory stays below its switch size): the plain fused scan every step
+        self._scan_only = (
+            inverse._index is None
+            and inverse._index_at > inverse.n_max
+            and reference._index is None
+            and reference._index_at > len(reference)
+        )
 
     def __call__(self, s: np.ndarray, prev_s: np.ndarray | None, prev_u):
         """``(desired (d,), u (n_u,) unclipped, reference_guarded, inverse_guarded)``.
@@ -718,11 +839,20 @@ class ControlStepper:
         desired = np.empty(self._d)
         u = np.empty(self._m)
         info = inv._info
-        n = kernels.control_step(
-            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
-            inv._next_id, info, self._ds, desired, u,
-        )  # fmt: skip
+        if not self._scan_only:
+            ref._ix(), inv._ix()  # build the indexes once the memories reach their size
+        if self._scan_only or (ref._index is None and inv._index is None):
+            n = kernels.control_step(
+                ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
+                inv._next_id, info, self._ds, desired, u,
+            )  # fmt: skip
+        else:
+            n = kdindex.control_step(
+                ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
+                inv._next_id, info, self._ds, desired, u, ref._index, inv._index,
+            )  # fmt: skip
         if n < 0:
             LLR._raise_non_finite(s=s, prev_s=prev_s, prev_u=ua)
         if learn:
