@@ -44,11 +44,25 @@ def _root(
     _state["debug"] = debug
 
 
-ConfigArg = typer.Argument(
+ConfigOpt = typer.Option(
     ...,
+    "--config",
+    "-c",
     help="YAML config file, or the name of a packaged one (pendulum, edro, ...: mbi configs).",
     show_default=False,
 )
+# The config used to be positional for record, run and emulate: still accepted, with a note.
+OptionalConfigOpt = typer.Option(
+    None,
+    "--config",
+    "-c",
+    help="YAML config file, or the name of a packaged one (pendulum, edro, ...: mbi configs).",
+    show_default=False,
+)
+OldConfigArg = typer.Argument(
+    None, help="Deprecated spelling of -c/--config.", show_default=False, metavar="[CONFIG]"
+)
+ForceOpt = typer.Option(False, "--force", "-f", help="Replace output files that exist already.")
 SetOpt = typer.Option(
     [],
     "--set",
@@ -63,6 +77,20 @@ def _config(path: Path, overrides: list[str]):
     from mbi_cli.config import load_config
 
     return load_config(path, overrides)
+
+
+def _config_either(option: Path | None, positional: Path | None, command: str) -> Path:
+    """-c/--config, or the deprecated positional CONFIG of record, run and emulate."""
+    if option is not None and positional is not None:
+        raise typer.BadParameter("give the config once: -c/--config CONFIG")
+    if option is None and positional is None:
+        raise typer.BadParameter("missing the config: -c/--config CONFIG (e.g. -c pendulum)")
+    if positional is not None:
+        err_console.print(
+            f"[yellow]note[/]: 'mbi {command} CONFIG' is deprecated and goes in the next "
+            f"release; write 'mbi {command} -c {positional}'"
+        )
+    return option if option is not None else positional
 
 
 def _fmt_map(d: dict | None, unit: str = "") -> str:
@@ -83,8 +111,10 @@ PlantOpt = typer.Option(
 
 @app.command()
 def record(
-    config: Path = ConfigArg,
+    config_pos: Path = OldConfigArg,
+    config: Path = OptionalConfigOpt,
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
+    force: bool = ForceOpt,
     plant: str = PlantOpt,
     duration: float = typer.Option(
         None, "--duration", help="serial: seconds per demonstration (default: Enter stops it)."
@@ -103,14 +133,14 @@ def record(
     """
     from mbi_cli import pipeline
 
-    cfg = _config(config, overrides)
+    cfg = _config(_config_either(config, config_pos, "record"), overrides)
     if plant is None and cfg.serial.port:
         plant = f"serial:{cfg.serial.port}"
     if plant in (None, "sim"):
         with console.status("recording demonstrations from the simulated teacher..."):
-            ds = pipeline.record(cfg, out)
+            ds = pipeline.record(cfg, out, overwrite=force)
     else:
-        ds = _record_by_hand(cfg, plant, out, duration, demos)
+        ds = _record_by_hand(cfg, plant, out, duration, demos, force)
         if ds is None:
             console.print("[yellow]no demonstration recorded[/]")
             raise typer.Exit(1)
@@ -120,7 +150,7 @@ def record(
     )
 
 
-def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos):
+def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
     import threading
 
     from rich.live import Live
@@ -153,13 +183,14 @@ def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos):
         return pipeline.record_hand(
             cfg, plant, out, n_demos=n_demos, duration_s=duration,
             stop_factory=stop_factory if duration is None else None, on_sample=on_sample,
-            on_demo=on_demo,
+            on_demo=on_demo, overwrite=force,
         )  # fmt: skip
 
 
 @app.command()
 def emulate(
-    config: Path = ConfigArg,
+    config_pos: Path = OldConfigArg,
+    config: Path = OptionalConfigOpt,
     link: Path = typer.Option(
         None, "--link", help="Also make this path a symlink to the pseudo-terminal."
     ),
@@ -191,7 +222,7 @@ def emulate(
                        ("seed", seed)):  # fmt: skip
         if value is not None:
             sets.append(f"emulator.faults.{key}={value}")
-    cfg = _config(config, sets)
+    cfg = _config(_config_either(config, config_pos, "emulate"), sets)
     emu = make_emulator(cfg, link=None if link is None else str(link), passive=passive)
 
     def ready(e):
@@ -209,8 +240,9 @@ def emulate(
 @app.command("fit-reference")
 def fit_reference(
     demos: Path = typer.Argument(..., help="Demonstrations file from 'mbi record'."),
-    config: Path = typer.Option(..., "--config", "-c", help="YAML config."),
+    config: Path = ConfigOpt,
     out: Path = typer.Option(..., "--out", "-o", help="Reference model file to write (HDF5)."),
+    force: bool = ForceOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Build the reference model R from demonstrations and report its quality.
@@ -221,7 +253,7 @@ def fit_reference(
     from mbi_cli import pipeline
 
     cfg = _config(config, overrides)
-    rep = pipeline.fit_reference(demos, cfg, out)
+    rep = pipeline.fit_reference(demos, cfg, out, overwrite=force)
     console.print(
         f"[green]wrote[/] {out}: {rep.n_samples} samples from {rep.n_demos} demonstrations"
     )
@@ -305,13 +337,16 @@ def _progress_imitate(cfg, episodes: int | None):
 
 @app.command()
 def imitate(
-    config: Path = typer.Option(..., "--config", "-c", help="YAML config."),
+    config: Path = ConfigOpt,
     reference: Path = typer.Option(..., "--reference", "-r", help="Reference model file."),
     inverse: Path = typer.Option(
         None, "--inverse", help="Inverse model to start from (default: an empty memory)."
     ),
     inverse_out: Path = typer.Option(
-        ..., "--inverse-out", help="Where to save the learned inverse model."
+        None,
+        "--inverse-out",
+        help="Where to save the learned inverse model (needed by --controller mbi).",
+        show_default=False,
     ),
     run_out: Path = typer.Option(..., "--run-out", help="Where to save the run log (HDF5)."),
     episodes: int = typer.Option(
@@ -331,6 +366,7 @@ def imitate(
         "the run log for evaluation).",
     ),
     plant: str = PlantOpt,
+    force: bool = ForceOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Closed-loop imitation with online inverse learning (Algorithm 3).
@@ -341,19 +377,23 @@ def imitate(
     """
     from mbi_cli import pipeline
 
+    if inverse_out is None and controller == "mbi":
+        raise typer.BadParameter("needed to save what is learned", param_hint="--inverse-out")
     cfg = _config(config, overrides)
     progress, on_step = _progress_imitate(cfg, episodes)
     with progress:
         outcome = pipeline.imitate_files(
             cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
             seed=seed, on_step=on_step, controller=controller, demos_path=demos,
-            plant_spec=plant,
+            plant_spec=plant, overwrite=force,
         )  # fmt: skip
     res = outcome.result
-    console.print(
-        f"[green]saved[/] inverse model {outcome.inverse_out} ({len(res.inverse)} samples) "
-        f"and run log {outcome.run_out}: {res.message}"
+    model = (
+        f"inverse model {outcome.inverse_out} ({len(res.inverse)} samples) and "
+        if outcome.inverse_out is not None
+        else ""
     )
+    console.print(f"[green]saved[/] {model}run log {outcome.run_out}: {res.message}")
     if res.interrupted:
         err_console.print("[yellow]interrupted[/]: the data above were saved intact")
         raise typer.Exit(130)
@@ -373,6 +413,17 @@ def evaluate(
         help="Also read the demonstrations (or, for an arm run, the reference model) that the "
         "run log names; without it mbi opens only the files given on the command line.",
     ),
+    episode: list[str] = typer.Option(
+        [],
+        "--episode",
+        help="Episode for a detail plot: an index (repeatable) or 'all' (default: the first).",
+    ),
+    wide: bool = typer.Option(False, "--wide", help="Tables wider than 80 columns."),
+    overrides: list[str] = typer.Option(
+        [],
+        "--set",
+        help="Override a key of the run's stored config, e.g. --set success.hold_s=2.",
+    ),
 ) -> None:
     """Tracking error, task success and timing of a run, per episode and in summary.
 
@@ -388,17 +439,35 @@ def evaluate(
     from mbi_cli import pipeline
     from mbi_cli.evaluate.metrics import summary_table
 
-    result, paths = pipeline.evaluate(run, plots, demos, follow_meta=use_run_paths)
+    episodes = _episode_choice(episode)
+    if episodes is not None and plots is None:
+        raise typer.BadParameter("detail plots need a folder: --plots DIR", param_hint="--episode")
+    result, paths = pipeline.evaluate(
+        run, plots, demos, follow_meta=use_run_paths, overrides=overrides, episodes=episodes
+    )
     if json_out:
         typer.echo(json.dumps(result, indent=2))
     else:
-        console.print(summary_table(result))
-        _print_plant_table(result)
+        console.print(summary_table(result, wide=wide))
+        _print_plant_table(result, wide=wide)
     for p in paths:
         (err_console if json_out else console).print(f"plot: {p}")
 
 
-def _print_plant_table(result: dict) -> None:
+def _episode_choice(values: list[str]) -> list[int] | str | None:
+    if not values:
+        return None
+    if values == ["all"]:
+        return "all"
+    try:
+        return [int(v) for v in values]
+    except ValueError:
+        raise typer.BadParameter(
+            f"expected episode indices or 'all', got {' '.join(values)!r}", param_hint="--episode"
+        ) from None
+
+
+def _print_plant_table(result: dict, wide: bool = False) -> None:
     """The plant's own metrics (e.g. the arm's path errors), as its spec prints them."""
     if "plant" not in result:
         return
@@ -411,16 +480,34 @@ def _print_plant_table(result: dict) -> None:
 
 @app.command("run")
 def run_cmd(
-    config: Path = ConfigArg,
-    out: Path = typer.Option(Path("runs/latest"), "--out", "-o", help="Output folder."),
+    config_pos: Path = OldConfigArg,
+    config: Path = OptionalConfigOpt,
+    out: Path = typer.Option(
+        None,
+        "--out",
+        "-o",
+        help="Output folder (default: a new runs/YYYYmmdd-HHMMSS; runs/latest links to it).",
+        show_default=False,
+    ),
+    episodes: int = typer.Option(
+        None, "--episodes", "-n", min=1, help="Episodes (default run.episodes)."
+    ),
+    seed: int = SeedOpt,
+    plant: str = PlantOpt,
+    force: bool = ForceOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
-    """record -> fit-reference -> imitate -> evaluate in a row, into one folder."""
+    """record -> fit-reference -> imitate -> evaluate in a row, into one folder.
+
+    The demonstrations come from the config's simulated teacher; --plant picks where the
+    imitation runs. A folder that holds results already is refused unless --force.
+    """
     from mbi_cli import pipeline
     from mbi_cli.evaluate.metrics import summary_table
 
-    cfg = _config(config, overrides)
-    progress, on_step = _progress_imitate(cfg, None)
+    cfg = _config(_config_either(config, config_pos, "run"), overrides)
+    if out is None:
+        out = _new_run_folder(Path("runs"))
 
     def on_stage(name: str) -> None:
         if name == "imitate":
@@ -429,8 +516,12 @@ def run_cmd(
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
 
+    progress, on_step = _progress_imitate(cfg, episodes)
     try:
-        outcome = pipeline.run_all(cfg, out, on_stage=on_stage, on_step=on_step)
+        outcome = pipeline.run_all(
+            cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
+            plant_spec=plant, overwrite=force,
+        )  # fmt: skip
     finally:
         progress.stop()
     rep = outcome.reference_report
@@ -445,6 +536,25 @@ def run_cmd(
         console.print(f"plot: {p}")
     if outcome.imitation.result.interrupted:
         raise typer.Exit(130)
+
+
+def _new_run_folder(root: Path) -> Path:
+    """runs/YYYYmmdd-HHMMSS (a suffix if taken), with runs/latest re-pointed to it."""
+    import datetime as dt
+    import os
+
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    folder, i = root / stamp, 1
+    while folder.exists():
+        folder, i = root / f"{stamp}-{i}", i + 1
+    folder.mkdir(parents=True)
+    latest = root / "latest"
+    if latest.is_symlink() or not latest.exists():  # never replace a real folder by that name
+        tmp = root / f".latest.{os.getpid()}"
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(folder.name)
+        os.replace(tmp, latest)
+    return folder
 
 
 @app.command("configs")
@@ -486,9 +596,119 @@ def init(
 
 
 @app.command()
+def sweep(
+    config: Path = typer.Option(
+        ...,
+        "--config",
+        "-c",
+        help="YAML config file, or the name of a packaged one (pendulum, edro, ...).",
+        show_default=False,
+    ),
+    grid: list[str] = typer.Option(
+        [],
+        "--grid",
+        help="key=v1,v2,...: values of one config key, read like --set values (repeatable: "
+        "a cartesian product), e.g. --grid inverse.k=10,15,20 --grid reference.k=5,10.",
+    ),
+    seeds: str = typer.Option(
+        ...,
+        "--seeds",
+        help="Seeds of each grid point, A-B inclusive (e.g. 0-9; also 3 or 0-4,7). A seed "
+        "sets teacher.seed and run.seed.",
+        show_default=False,
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Sweep folder: runs/ and sweep.h5 (the same folder resumes)."
+    ),
+    workers: int = typer.Option(
+        None, "--workers", "-j", min=1, help="Parallel runs (default: the CPUs available)."
+    ),
+    engine: str = typer.Option(
+        "local",
+        "--engine",
+        help="local: a process pool on this machine. dask: a Dask cluster (pip install "
+        "'mbi-cli[cluster]'): --scheduler, or a local cluster of --workers processes.",
+    ),
+    scheduler: str = typer.Option(
+        None, "--scheduler", help="dask: a running scheduler's address (OUT on a shared disk)."
+    ),
+    overrides: list[str] = SetOpt,
+) -> None:
+    """Independent runs (record -> fit-reference -> imitate -> evaluate) over a grid of config
+    values x seeds, in parallel; one results table (OUT/sweep.h5) and a summary with means
+    and 95 % confidence intervals over seeds.
+
+    Resumable: run the same command again after Ctrl-C (exit 130) and the finished runs are
+    skipped. Layout of the table and how to read it with pandas: mbi_cli/sweep.py.
+    """
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from mbi_cli import sweep as sweeps
+    from mbi_cli.errors import InputError
+
+    try:  # malformed options are usage errors (exit 2), like click's own
+        axes = sweeps.parse_grid(grid)
+        seed_list = sweeps.parse_seeds(seeds)
+        sweeps.check_engine(engine, workers, scheduler)
+    except InputError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    progress = Progress(
+        TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.description}"), TimeElapsedColumn(), TimeRemainingColumn(),
+        console=console,
+    )  # fmt: skip
+    task = progress.add_task("planning", total=None)
+
+    def on_progress(p: sweeps.SweepProgress) -> None:
+        if not progress.live.is_started:
+            progress.start()
+        last = "" if p.name is None else f"  {p.status}: {escape(p.name[:40])}"
+        failed = f", [red]{p.failed} failed[/]" if p.failed else ""
+        progress.update(task, total=p.total, completed=p.done,
+                        description=f"{p.skipped} done before{failed}{last}")  # fmt: skip
+
+    try:
+        result = sweeps.sweep(
+            config, axes, seed_list, out, overrides=overrides, workers=workers, engine=engine,
+            scheduler=scheduler, on_progress=on_progress,
+        )  # fmt: skip
+    finally:
+        progress.stop()
+    console.print(sweeps.summary_table(result))
+    console.print(f"table: {result.path} ({len(result.table['run'])} runs); runs: {out}/runs")
+    failed = [
+        (n, e) for n, st, e in zip(result.table["run"], result.table["status"],
+                                   result.table["error"], strict=True) if st == "failed"
+    ]  # fmt: skip
+    for name, error in failed[:3]:
+        err_console.print(f"[red]failed[/] {escape(name)}: {escape(error)}")
+    if result.interrupted:
+        err_console.print(
+            f"[yellow]interrupted[/]: {len(result.table['run'])} of {result.n_planned} runs "
+            "finished are in the table; the same command resumes"
+        )
+        raise typer.Exit(130)
+    if failed:
+        err_console.print(f"{len(failed)} of {result.n_planned} runs failed; see the table")
+        raise typer.Exit(1)
+
+
+@app.command()
 def inspect(
     file: Path = typer.Argument(..., help="Any mbi file (demos, reference, inverse, run)."),
-    config: bool = typer.Option(False, "--config", help="Also print the config it was made with."),
+    config: bool = typer.Option(
+        False,
+        "--show-config",
+        "--config",  # the old spelling, kept: inspect reads no config
+        help="Also print the config it was made with.",
+    ),
 ) -> None:
     """What an mbi file holds: kind, version, sizes, and the config that made it."""
     from mbi_cli.io.inspect import describe, format_description

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,6 +74,7 @@ def record_hand(
     stop_factory: Callable[[int], Callable[[], bool]] | None = None,
     on_sample: Callable | None = None,
     on_demo: Callable | None = None,
+    overwrite: bool = True,
 ) -> DemoSet | None:
     """Record demonstrations by hand on a rig: the motors held at zero while a person moves
     it, one demo per ``duration_s`` or until ``stop_factory(i)()`` says stop; each demo is
@@ -88,7 +89,7 @@ def record_hand(
     header = DemoSet.from_config([], config, source=str(out))
     saved = None
     with (
-        claim_outputs({"demonstrations": out}),
+        claim_outputs({"demonstrations": out}, overwrite=overwrite),
         open_plant(config, plant_spec) as plant,
         signals.interruptible(),
     ):
@@ -107,9 +108,9 @@ def record_hand(
     return saved
 
 
-def record(config: Config, out: PathLike) -> DemoSet:
+def record(config: Config, out: PathLike, *, overwrite: bool = True) -> DemoSet:
     """Record the simulated teacher's demonstrations (states only) into ``out``."""
-    with claim_outputs({"demonstrations": out}):
+    with claim_outputs({"demonstrations": out}, overwrite=overwrite):
         demos = record_demos(config)
         demo_set = DemoSet.from_config(demos, config, source=str(out))
         write_demos(out, demo_set)
@@ -127,14 +128,16 @@ class ReferenceReport:
     path: Path
 
 
-def fit_reference(demos_path: PathLike, config: Config, out: PathLike) -> ReferenceReport:
+def fit_reference(
+    demos_path: PathLike, config: Config, out: PathLike, *, overwrite: bool = True
+) -> ReferenceReport:
     """Build the reference model from a demonstrations file and save it to ``out``.
 
     The demonstrations are validated (kind, finite values, consistent Ts, state layout equal
     to the config's, at least ``reference.k`` samples in all); the model's quality is the
     leave-one-demo-out one-step prediction error of the wrapped state change.
     """
-    with claim_outputs({"reference model": out}):
+    with claim_outputs({"reference model": out}, overwrite=overwrite):
         return _fit_reference(demos_path, config, Path(out))
 
 
@@ -190,7 +193,7 @@ class ImitationOutcome:
 def imitate_files(
     config: Config,
     reference_path: PathLike,
-    inverse_out: PathLike,
+    inverse_out: PathLike | None,
     run_out: PathLike,
     *,
     inverse_path: PathLike | None = None,
@@ -201,13 +204,15 @@ def imitate_files(
     controller: str = "mbi",
     demos_path: PathLike | None = None,
     plant_spec: str | Plant | None = None,
+    overwrite: bool = True,
 ) -> ImitationOutcome:
     """Algorithm 3 on the config's plant; save the inverse model and the run log.
 
     Starts from an empty inverse memory, or from ``inverse_path``. Both outputs are saved
     also when the run is interrupted (Ctrl-C): the result says so. ``controller="tracking"``
     runs the time-indexed PD tracker of ``config.tracking`` along the first demonstration of
-    ``demos_path`` instead (a baseline; the inverse model is saved unchanged).
+    ``demos_path`` instead (a baseline; nothing is learned, and ``inverse_out`` may be None:
+    no inverse model is written).
     ``plant_spec``: ``"serial:PORT"`` for a rig (see :func:`open_plant`). When the plant
     fails (a dead link), both files are saved and PlantError says so.
     """
@@ -215,9 +220,15 @@ def imitate_files(
         raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
     if plant_spec is None and config.serial.port:
         plant_spec = f"serial:{config.serial.port}"
-    with claim_outputs({"inverse model": inverse_out, "run log": run_out}):
+    if inverse_out is None and controller == "mbi":
+        raise InputError("inverse_out: the inverse model learned must be saved somewhere")
+    outputs = {"run log": run_out}
+    if inverse_out is not None:
+        outputs = {"inverse model": inverse_out, **outputs}
+    with claim_outputs(outputs, overwrite=overwrite):
         return _imitate_files(
-            config, reference_path, Path(inverse_out), Path(run_out), inverse_path, episodes,
+            config, reference_path, None if inverse_out is None else Path(inverse_out),
+            Path(run_out), inverse_path, episodes,
             seed, on_step, on_episode, controller, demos_path, plant_spec,
         )  # fmt: skip
 
@@ -268,7 +279,7 @@ def _imitate_files(
     meta = {
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
-        "inverse_out": str(inverse_out),
+        "inverse_out": None if inverse_out is None else str(inverse_out),
         "seed": config.run.seed if seed is None else int(seed),
         "controller": controller,
         "demos": None if demos_path is None else str(demos_path),
@@ -281,13 +292,16 @@ def _imitate_files(
     yaml_text = config.to_yaml()
     # a second Ctrl-C must not cut the saving short; it marks the run interrupted
     with signals.held(redeliver=False) as pending:
-        inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
+        if inverse_out is not None:
+            inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
         write_run(run_out, run)
     if pending:
         result.interrupted = True
     saved = (
         f"saved the inverse model ({len(inverse)} samples) to {inverse_out} and the run log "
         f"to {run_out}"
+        if inverse_out is not None
+        else f"saved the run log to {run_out}"
     )
     if result.plant_error:
         raise PlantError(f"{result.plant_error} -- stopped after {n_steps} steps; {saved}")
@@ -328,22 +342,32 @@ def evaluate(
     demos_path: PathLike | None = None,
     *,
     follow_meta: bool = False,
+    overrides: Iterable[str] = (),
+    episodes: Iterable[int] | str | None = None,
 ) -> tuple[dict, list[Path]]:
     """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs.
 
     The files a run log names (``meta.demos``, ``meta.reference``) are opened only with
     ``follow_meta=True``: a run file is input like any other, and the paths inside it must not
     make mbi open (or reveal the existence of) files the user did not ask for.
+
+    ``overrides`` (``dotted.key=value``) apply to the config stored in the run log, e.g.
+    ``success.hold_s=2``. ``episodes``: the episodes that get a detail plot (indices, or
+    ``"all"``; default the first).
     """
-    from mbi_cli.evaluate.metrics import evaluate_run
+    from mbi_cli.evaluate.metrics import SuccessBands, evaluate_run
 
     run = read_run(run_path)
-    result = evaluate_run(run)
+    overrides = list(overrides)
+    cfg = _run_config(run, overrides)
+    if cfg is not None:
+        result = evaluate_run(run, SuccessBands.from_config(cfg.success, run.state_names))
+    else:
+        result = evaluate_run(run)
     if demos_path is None and follow_meta and run.meta.get("demos"):
         demos = _read_named(run, "demos", read_demos)
     else:
         demos = read_demos(demos_path) if demos_path is not None else None
-    cfg = _run_config(run)
     spec = cfg.plant_spec if cfg is not None else None
     if spec is not None:
         result["plant"] = spec.name
@@ -359,21 +383,29 @@ def evaluate(
         from mbi_cli.evaluate.plots import plot_run
 
         folder = check_folder(plots, "plots folder")
-        paths = plot_run(run, folder, demos=demos, result=result)
+        crit = "config" if cfg is None else SuccessBands.from_config(cfg.success, run.state_names)
+        paths = plot_run(run, folder, demos=demos, result=result, criterion=crit,
+                         episodes=episodes)  # fmt: skip
         if spec is not None and spec.plots is not None:
             paths += spec.plots(run, folder, demos, cfg)
     return result, paths
 
 
-def _run_config(run: RunLog) -> Config | None:
-    """The config a run was made with (None when the log has none that still validates)."""
+def _run_config(run: RunLog, overrides: list[str] | None = None) -> Config | None:
+    """The config a run was made with (None when the log has none that still validates);
+    ``overrides`` apply on top, and are then required to validate."""
     from mbi_cli.config import config_from_yaml_text
     from mbi_cli.errors import MbiError
 
     if not run.config_yaml.strip():
+        if overrides:
+            raise ConfigError(f"{run.source}: --set needs the run's config, and it stores none")
         return None
+    source = f"{run.source} (its config)"
+    if overrides:  # the user asked for them: their errors are errors
+        return config_from_yaml_text(run.config_yaml, source=source, overrides=overrides)
     try:
-        return config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
+        return config_from_yaml_text(run.config_yaml, source=source)
     except MbiError:
         return None
 
@@ -383,7 +415,9 @@ def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
     rows = extra.get("episodes") or []
     verdicts = {r["index"]: r["success"] for r in rows if r.get("success") is not None}
     s = result["summary"]
-    for key in ("ee_path_mean_m", "ee_path_p95_m", "period_ratio"):  # shown in the summary
+    shown = ("ee_path_mean_m", "ee_path_p95_m", "ee_coverage", "ee_coverage_p95_m",
+             "period_ratio")  # the arm's, shown in the summary  # fmt: skip
+    for key in shown:
         if key in (extra.get("summary") or {}):
             s[key] = extra["summary"][key]
     if not verdicts or s.get("success_criterion") is not None:
@@ -394,7 +428,8 @@ def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
     judged = [r for r in result["episodes"] if r["success"] is not None]
     s["n_success"] = sum(1 for r in judged if r["success"])
     s["success_rate"] = s["n_success"] / len(judged) if judged else None
-    s["success_by"] = f"the {plant} plant's metrics"
+    how = (extra.get("summary") or {}).get("success_criterion")  # the plant's, in words
+    s["success_by"] = f"the {plant} plant's metrics" + (f": {how}" if how else "")
 
 
 def _read_named(run: RunLog, key: str, read: Callable):
@@ -438,23 +473,35 @@ def run_all(
     *,
     on_stage: Callable[[str], None] | None = None,
     on_step: StepCallback | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    plant_spec: str | Plant | None = None,
+    overwrite: bool = True,
 ) -> RunAllOutcome:
-    """record -> fit-reference -> imitate -> evaluate, all files in ``out_dir``."""
+    """record -> fit-reference -> imitate -> evaluate, all files in ``out_dir``.
+
+    ``episodes``, ``seed``, ``plant_spec``: as for :func:`imitate_files` (the demonstrations
+    come from the simulated teacher). ``overwrite=False`` refuses a folder that holds results.
+    """
     out = check_folder(out_dir, "run folder")
     stage = on_stage or (lambda s: None)
     paths = {k: out / f"{k}.h5" for k in ("demos", "reference", "inverse", "run")}
     check_folder(out / "plots", "plots folder")
-    with claim_outputs({f"{k} file": p for k, p in paths.items()}):  # all, before starting
-        return _run_all(config, out, paths, stage, on_step)
+    outputs = {f"{k} file": p for k, p in paths.items()}
+    with claim_outputs(outputs, overwrite=overwrite):  # all of them, before starting
+        return _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec)
 
 
-def _run_all(config, out, paths, stage, on_step) -> RunAllOutcome:
+def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> RunAllOutcome:
     stage("record")
     record(config, paths["demos"])
     stage("fit-reference")
     rep = fit_reference(paths["demos"], config, paths["reference"])
     stage("imitate")
-    imi = imitate_files(config, paths["reference"], paths["inverse"], paths["run"], on_step=on_step)
+    imi = imitate_files(
+        config, paths["reference"], paths["inverse"], paths["run"], on_step=on_step,
+        episodes=episodes, seed=seed, plant_spec=plant_spec,
+    )  # fmt: skip
     stage("evaluate")
     evaluation, plots = evaluate(paths["run"], out / "plots", demos_path=paths["demos"])
     return RunAllOutcome(

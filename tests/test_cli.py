@@ -43,7 +43,7 @@ def _mbi(capsys, *argv: str) -> tuple[int, str, str]:
 @pytest.mark.slow
 def test_mbi_run_end_to_end_and_evaluate_json(tmp_path):
     runner = CliRunner()
-    res = runner.invoke(app, ["run", CONFIG, "--out", str(tmp_path), *SHORT])
+    res = runner.invoke(app, ["run", "-c", CONFIG, "--out", str(tmp_path), *SHORT])
     assert res.exit_code == 0, res.output
     for name in ("demos", "reference", "inverse", "run"):
         assert (tmp_path / f"{name}.h5").stat().st_size > 0
@@ -66,10 +66,10 @@ def test_mbi_run_end_to_end_and_evaluate_json(tmp_path):
 
 def test_the_four_commands_one_by_one_and_reuse_of_the_inverse_model(tmp_path, capsys):
     d, r, i, run = (tmp_path / f"{n}.h5" for n in ("demos", "ref", "inv", "run"))
-    assert _mbi(capsys, "record", CONFIG, "--out", d)[0] == 0
+    assert _mbi(capsys, "record", "-c", CONFIG, "--out", d)[0] == 0
     code, out, _ = _mbi(capsys, "fit-reference", d, "--config", CONFIG, "--out", r)
     assert code == 0 and "660 samples" in out and "leave-one-demo-out" in out
-    args = ["imitate", "--config", CONFIG, "--reference", r, "--inverse-out", i]
+    args = ["imitate", "-c", CONFIG, "--reference", r, "--inverse-out", i, "--force"]
     assert _mbi(capsys, *args, "--run-out", run, "-n", "3")[0] == 0
     assert len(read_run(run).episodes) == 3 and len(LLR.load(i)) == 399
     # a second run starting from the saved inverse model needs no bootstrap
@@ -90,7 +90,7 @@ def files(tmp_path_factory):
     """A demos file and a reference file, made once."""
     root = tmp_path_factory.mktemp("files")
     demos, ref = root / "demos.h5", root / "ref.h5"
-    main(["record", CONFIG, "--out", str(demos)])
+    main(["record", "-c", CONFIG, "--out", str(demos)])
     main(["fit-reference", str(demos), "--config", CONFIG, "--out", str(ref)])
     return demos, ref
 
@@ -98,14 +98,14 @@ def files(tmp_path_factory):
 def test_bad_configs_name_the_key_and_the_file(tmp_path, capsys):
     out = tmp_path / "demos.h5"
     bad = _write_yaml(tmp_path / "bad.yaml", "inverse:\n  kk: 3\n")
-    code, _, err = _mbi(capsys, "record", bad, "--out", out)
+    code, _, err = _mbi(capsys, "record", "-c", bad, "--out", out)
     assert code == 1 and "bad.yaml" in err and "inverse.kk" in err and not out.exists()
     wrong = _write_yaml(tmp_path / "wrong.yaml", "inverse:\n  gamma: abc\n")
-    code, _, err = _mbi(capsys, "record", wrong, "--out", out)
+    code, _, err = _mbi(capsys, "record", "-c", wrong, "--out", out)
     assert code == 1 and "inverse.gamma" in err and "(0, 1]" in err
-    code, _, err = _mbi(capsys, "record", CONFIG, "--out", out, "--set", "reference.k=zero")
+    code, _, err = _mbi(capsys, "record", "-c", CONFIG, "--out", out, "--set", "reference.k=zero")
     assert code == 1 and "reference.k" in err
-    code, _, err = _mbi(capsys, "record", tmp_path / "nope.yaml", "--out", out)
+    code, _, err = _mbi(capsys, "record", "-c", tmp_path / "nope.yaml", "--out", out)
     assert code == 1 and "nope.yaml" in err
 
 
@@ -115,7 +115,7 @@ def test_bad_demonstration_files_leave_the_output_untouched(tmp_path, capsys, fi
     out.write_bytes(b"previous model")
 
     def fit(path, *extra):
-        return _mbi(capsys, "fit-reference", path, "--config", CONFIG, "--out", out, *extra)
+        return _mbi(capsys, "fit-reference", path, "-c", CONFIG, "--out", out, "--force", *extra)
 
     nan = tmp_path / "nan.h5"
     nan.write_bytes(demos.read_bytes())
@@ -146,7 +146,7 @@ def test_mismatched_models_are_refused_before_anything_is_written(tmp_path, caps
     demos, ref = files
     inv_out, run_out = tmp_path / "inv.h5", tmp_path / "run.h5"
     inv_out.write_bytes(b"old inverse")
-    args = ["imitate", "--config", CONFIG, "--inverse-out", inv_out, "--run-out", run_out]
+    args = ["imitate", "-c", CONFIG, "--inverse-out", inv_out, "--run-out", run_out, "--force"]
 
     three = tmp_path / "three.h5"
     LLR(3, 3, k=2).add(np.eye(3), np.eye(3)).save(three, kind="reference")

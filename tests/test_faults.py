@@ -186,10 +186,11 @@ def test_disk_full_is_one_message_and_keeps_the_old_file(reference, tmp_path):
         assert str(old) in str(exc.value) and "unchanged" in str(exc.value)
         assert old.read_bytes() == before
         assert _leftovers(disk) == []
-        r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(old)],
+        r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(old), "-f"],
                            capture_output=True, text=True, timeout=120)  # fmt: skip
         assert r.returncode == 1, r.stderr
         assert "Traceback" not in r.stderr and r.stderr.startswith("error:")
+        assert "disk space" in r.stderr or "No space" in r.stderr
         assert old.read_bytes() == before and _leftovers(disk) == []
 
 
@@ -301,7 +302,7 @@ def test_a_second_writer_of_the_same_output_is_refused(reference, tmp_path):
         assert holder.stdout.readline().strip() == "locked"
         with pytest.raises(OutputError, match=f"another mbi process \\(pid {holder.pid}\\)"):
             pipeline.fit_reference(DEMOS, load_config(CONFIG), out)
-        r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(out)],
+        r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(out), "-f"],
                            capture_output=True, text=True, timeout=120)  # fmt: skip
         assert r.returncode == 1 and "another mbi process" in r.stderr
         assert "Traceback" not in r.stderr
@@ -402,7 +403,7 @@ def test_sigkill_at_random_moments_of_mbi_run_never_damages_earlier_files(tmp_pa
     files there always load, and no temporary or lock file piles up."""
     out = tmp_path / "run"
     sets = ["--set", "teacher.n_per_direction=2", "--set", "run.episodes=3"]
-    cmd = [*MBI, "run", CONFIG, "--out", str(out), *sets]
+    cmd = [*MBI, "run", "-c", CONFIG, "--out", str(out), "--force", *sets]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     t0 = time.monotonic()

@@ -768,15 +768,16 @@ def test_the_commands_refuse_mutated_files_in_one_line(sources, mutated, special
 
     def fit(demos):
         out = output(demos.stem, "reference")
-        return ["fit-reference", str(demos), "--config", str(CONFIG), "--out", str(out)]
+        # --force: the outputs exist on purpose (they must come through unchanged)
+        return ["fit-reference", str(demos), "-c", str(CONFIG), "--out", str(out), "--force"]
 
     def imitate(reference, inverse=None):
         case = (inverse or reference).stem
         extra = ["--inverse", str(inverse)] if inverse else []
         return [
-            "imitate", "--config", str(CONFIG), "--reference", str(reference), *extra,
+            "imitate", "-c", str(CONFIG), "--reference", str(reference), *extra,
             "--inverse-out", str(output(case, "inverse")), "--run-out", str(output(case, "run")),
-            "-n", "1",
+            "-n", "1", "--force",
         ]  # fmt: skip
 
     def on(command: str, path: Path) -> tuple[list[str], Path]:

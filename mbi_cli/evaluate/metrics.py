@@ -436,7 +436,11 @@ def _ok(success: bool | None) -> str:
     return "-" if success is None else ("[green]yes[/]" if success else "[red]no[/]")
 
 
-def summary_table(result: dict, max_rows: int = 20) -> Table:
+#: RMSE columns of the 80-column table (more with ``wide``).
+NARROW_RMSE_COLUMNS = 2
+
+
+def summary_table(result: dict, max_rows: int = 20, wide: bool = False) -> Table:
     """A ``rich`` table of :func:`evaluate_run`'s result: one row per episode, then "all".
 
     Parameters
@@ -445,6 +449,9 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     max_rows : int
         With more episodes, only the first and last ``max_rows // 2`` are shown, with a
         row saying how many were left out.
+    wide : bool
+        An RMSE column for every state; otherwise the table fits 80 columns, with at most
+        ``NARROW_RMSE_COLUMNS`` of them (positions before rates: units without "/s" first).
 
     Returns
     -------
@@ -459,8 +466,14 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     from rich.table import Table
 
     s, rows = result["summary"], result["episodes"]
-    names = list(s["tracking_rmse"])
     units = s.get("state_units", {})
+    names = list(s["tracking_rmse"])
+    hidden_states: list[str] = []
+    if not wide and len(names) > NARROW_RMSE_COLUMNS:
+        order = sorted(names, key=lambda n: ("/s" in units.get(n, ""), names.index(n)))
+        keep = set(order[:NARROW_RMSE_COLUMNS])
+        hidden_states = [n for n in names if n not in keep]
+        names = [n for n in names if n in keep]
     input_units = [u for u in s.get("input_units", {}).values() if u]
     source = s.get("source", "<memory>")
     title = "Imitation run" + (f": {escape(str(source))}" if source != "<memory>" else "")
@@ -541,6 +554,8 @@ def summary_table(result: dict, max_rows: int = 20) -> Table:
     notes = [verdict]
     if hidden:
         notes.append(f"... {hidden} episodes not shown (--json lists all)")
+    if hidden_states:
+        notes.append(f"RMSE of {', '.join(hidden_states)}: --wide or --json")
     notes += [
         *(
             ["t ok: time to success; in the 'all' row the median over successful episodes"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -385,7 +386,9 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
         ax.set_ylim(0, y_top)
     s = result["summary"]
     rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
-    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}", fontsize="medium")
+    by = s.get("success_by") if s["success_rate"] is not None and not crit else None
+    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}" + (f"\nsuccess: {by}" if by else ""),
+                 fontsize="medium")  # fmt: skip
     if len(rows) and idx.max() - idx.min() < 20:
         axes[-1].set_xticks(idx)
     return save_figure(fig, path)
@@ -411,6 +414,7 @@ def plot_run(
     episode: int | None = None,
     result: dict | None = None,
     criterion: SuccessBands | None | str = "config",
+    episodes: Iterable[int] | str | None = None,
 ) -> list[Path]:
     """Write the run's plots as PNG files into ``out_dir`` (created when missing).
 
@@ -424,6 +428,8 @@ def plot_run(
         ``EpisodeLog.index`` of the episode for ``episode_XXX.png``; default the first.
     result : :func:`evaluate_run`'s result, to avoid computing it twice
     criterion : success criterion, as given to :func:`evaluate_run`
+    episodes : indices of the episodes that get a detail plot, or ``"all"`` (overrides
+        ``episode``)
 
     Returns
     -------
@@ -444,11 +450,19 @@ def plot_run(
     except OSError as exc:
         raise DataFormatError(f"{out}: cannot create the plot folder: {exc}") from None
     paths: list[Path] = []
-    chosen = _pick_episode(run, episode) if (run.episodes or episode is not None) else None
+    if episodes == "all":
+        chosen = list(run.episodes)
+    elif episodes is not None:
+        chosen = [_pick_episode(run, int(i)) for i in episodes]
+    elif run.episodes or episode is not None:
+        chosen = [_pick_episode(run, episode)]
+    else:
+        chosen = []
     if run.n_state >= 2:
         paths.append(plot_phase_plane(run, out / "phase_plane.png", demos))
-    if chosen is not None:
-        paths.append(plot_episode(run, chosen, out / f"episode_{chosen.index:03d}.png", criterion))
+    for ep in chosen:
+        paths.append(plot_episode(run, ep, out / f"episode_{ep.index:03d}.png", criterion))
+    if chosen:
         if result is None:
             result = evaluate_run(run, criterion)
         paths.append(plot_learning_curve(run, out / "learning_curve.png", result))

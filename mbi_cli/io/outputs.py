@@ -189,12 +189,17 @@ def lock_output(path: str | os.PathLike, what: str = "output") -> Iterator[Path]
 
 
 @contextlib.contextmanager
-def claim_outputs(outputs: Mapping[str, str | os.PathLike]) -> Iterator[dict[str, Path]]:
+def claim_outputs(
+    outputs: Mapping[str, str | os.PathLike], *, overwrite: bool = True
+) -> Iterator[dict[str, Path]]:
     """Check and lock every output of a command before it starts; release them at the end.
 
     Parameters
     ----------
     outputs : what -> path, e.g. ``{"inverse model": "inv.h5", "run log": "run.h5"}``
+    overwrite : bool
+        False: an output that exists already is refused (the command line's default; its
+        ``--force`` sets True).
 
     Yields
     ------
@@ -217,6 +222,14 @@ def claim_outputs(outputs: Mapping[str, str | os.PathLike]) -> Iterator[dict[str
             )
         seen[target] = what
         resolved[what] = target
+    if not overwrite:
+        existing = [(w, outputs[w]) for w, t in resolved.items() if os.path.lexists(t)]
+        if existing:
+            names = ", ".join(f"{p} ({w})" for w, p in existing)
+            raise OutputError(
+                f"{names}: exists already; choose another path, or replace it with --force "
+                "(overwrite=True in the library)"
+            )
     with contextlib.ExitStack() as stack:
         for what, path in outputs.items():
             stack.enter_context(lock_output(path, what))
