@@ -93,6 +93,12 @@ def _config_either(option: Path | None, positional: Path | None, command: str) -
     return option if option is not None else positional
 
 
+def _loo_text(rep) -> str:
+    if rep.loo_rmse is None:
+        return "n/a (it needs at least two demonstrations)"
+    return _fmt_map(rep.loo_rmse)
+
+
 def _fmt_map(d: dict | None, unit: str = "") -> str:
     if not d:
         return "-"
@@ -146,7 +152,8 @@ def record(
             raise typer.Exit(1)
     n = sum(len(d.state) for d in ds.demos)
     console.print(
-        f"[green]wrote[/] {out}: {len(ds.demos)} demonstrations, {n} states at Ts={ds.Ts:g} s"
+        f"[green]wrote[/] {out}: {_plural(len(ds.demos), 'demonstration')}, {n} states at "
+        f"Ts={ds.Ts:g} s"
     )
 
 
@@ -234,7 +241,19 @@ def emulate(
         )
 
     counters = serve(emu, on_ready=ready)
-    console.print(f"stopped: {counters.as_dict()}")
+    c = counters.as_dict()
+    served = ", ".join(
+        f"{c.get(k, 0)} {k.replace('_', ' ')}"
+        for k in ("frames_sent", "commands_received", "resets", "polls", "watchdog_trips")
+        if c.get(k)
+    )
+    faults = ", ".join(f"{c[k]} {k}" for k in ("dropped", "corrupted", "delayed") if c.get(k))
+    console.print(
+        (f"stopped after {served}; " if served else "stopped; nothing was served; ")
+        + (f"faults injected: {faults}" if faults else "no faults injected")
+        + ("; the link was disconnected" if c.get("disconnected") else "")
+        + "."
+    )
 
 
 @app.command("fit-reference")
@@ -255,9 +274,41 @@ def fit_reference(
     cfg = _config(config, overrides)
     rep = pipeline.fit_reference(demos, cfg, out, overwrite=force)
     console.print(
-        f"[green]wrote[/] {out}: {rep.n_samples} samples from {rep.n_demos} demonstrations"
+        f"[green]wrote[/] {out}: {rep.n_samples} samples from "
+        f"{_plural(rep.n_demos, 'demonstration')}"
     )
-    console.print(f"leave-one-demo-out one-step RMSE: {_fmt_map(rep.loo_rmse)}")
+    for line in _conditioning_lines(rep, cfg):
+        console.print(line)
+    if rep.loo_rmse_raw is None:
+        console.print(f"leave-one-demo-out one-step RMSE: {_loo_text(rep)}")
+    else:
+        console.print(
+            f"leave-one-demo-out one-step RMSE: conditioned {_loo_text(rep)}; "
+            f"as recorded {_fmt_map(rep.loo_rmse_raw)}"
+        )
+    for warning in rep.warnings:
+        err_console.print(f"[yellow]warning[/]: {escape(warning)}")
+
+
+def _conditioning_lines(rep, cfg, most: int = 20) -> list[str]:
+    """The noise estimate per demonstration and state (``reference.preprocess``)."""
+    import numpy as np
+
+    c = rep.conditioning
+    if c is None or c.mode == "off":
+        return ["demonstrations used as recorded (reference.preprocess.mode: off)"]
+    names, units = cfg.system.state_names, cfg.system.units
+    head = ", ".join(f"{n} ({u})" if u else n for n, u in zip(names, units, strict=True))
+    verb = "estimated" if c.mode == "auto" else "given"
+    lines = [f"conditioned (reference.preprocess.mode: {c.mode}); noise std {verb}, {head}:"]
+    table = c.noise_table()
+    for i, row in enumerate(table[:most]):
+        lines.append(f"  demo {i}: " + ", ".join(f"{v:.3g}" for v in row))
+    if len(table) > most:
+        lines.append(f"  ... {len(table) - most} more")
+    if len(table) > 1:
+        lines.append("  median: " + ", ".join(f"{v:.3g}" for v in np.median(table, axis=0)))
+    return lines
 
 
 @app.command("import")
@@ -321,9 +372,13 @@ def _progress_imitate(cfg, episodes: int | None):
         transient=False,
     )
     task = progress.add_task("", total=n_ep * steps)
+    last = {"err": 0.0}
 
     def on_step(ep: int, t: float, err: float, mem: int) -> None:
+        if not progress.live.is_started:  # drawn from the first step: no empty bar on errors
+            progress.start()
         done = ep * steps + round(t / cfg.system.Ts)
+        last["err"] = err
         if done % 5 == 0 or done == n_ep * steps:
             progress.update(
                 task,
@@ -332,7 +387,37 @@ def _progress_imitate(cfg, episodes: int | None):
                 f"memory={mem}",
             )
 
+    def on_episode(log) -> None:  # the episode's last transition is learned after its step
+        mem = int(log.memory_size[-1]) if log.n_steps else 0
+        t = log.n_steps * cfg.system.Ts
+        progress.update(
+            task,
+            description=f"episode {log.index + 1}/{n_ep}  t={t:5.2f} s  "
+            f"error={last['err']:7.4f}  memory={mem}",
+        )
+
+    progress.on_episode = on_episode
     return progress, on_step
+
+
+def _compile_kernels_visibly() -> None:
+    """Compile (or load) the LLR kernels now, with a status line when their on-disk cache
+    is empty: a first run spends its 10-30 s there, and should say so."""
+    from mbi_cli import signals
+    from mbi_cli.llr import kernels, warm_up
+
+    cache = Path(kernels.__file__).parent / "__pycache__"
+    cold = not any(cache.glob("*.nbi")) if cache.is_dir() else True
+    with signals.no_raise():
+        if cold:
+            with console.status("compiling the LLR kernels (first run only, 10-30 s) ..."):
+                warm_up()
+        else:
+            warm_up()
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 @app.command()
@@ -381,12 +466,16 @@ def imitate(
         raise typer.BadParameter("needed to save what is learned", param_hint="--inverse-out")
     cfg = _config(config, overrides)
     progress, on_step = _progress_imitate(cfg, episodes)
-    with progress:
+    _compile_kernels_visibly()
+    try:
         outcome = pipeline.imitate_files(
             cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
-            seed=seed, on_step=on_step, controller=controller, demos_path=demos,
-            plant_spec=plant, overwrite=force,
+            seed=seed, on_step=on_step, on_episode=progress.on_episode, controller=controller,
+            demos_path=demos, plant_spec=plant, overwrite=force,
         )  # fmt: skip
+    finally:
+        if progress.live.is_started:
+            progress.stop()
     res = outcome.result
     model = (
         f"inverse model {outcome.inverse_out} ({len(res.inverse)} samples) and "
@@ -412,6 +501,9 @@ def evaluate(
         "--use-run-paths",
         help="Also read the demonstrations (or, for an arm run, the reference model) that the "
         "run log names; without it mbi opens only the files given on the command line.",
+    ),
+    reference: Path = typer.Option(
+        None, "--reference", "-r", help="Reference model: its field is drawn on the phase plane."
     ),
     episode: list[str] = typer.Option(
         [],
@@ -443,8 +535,9 @@ def evaluate(
     if episodes is not None and plots is None:
         raise typer.BadParameter("detail plots need a folder: --plots DIR", param_hint="--episode")
     result, paths = pipeline.evaluate(
-        run, plots, demos, follow_meta=use_run_paths, overrides=overrides, episodes=episodes
-    )
+        run, plots, demos, follow_meta=use_run_paths, overrides=overrides, episodes=episodes,
+        reference_path=reference,
+    )  # fmt: skip
     if json_out:
         typer.echo(json.dumps(result, indent=2))
     else:
@@ -510,11 +603,11 @@ def run_cmd(
         out = _new_run_folder(Path("runs"))
 
     def on_stage(name: str) -> None:
-        if name == "imitate":
-            progress.start()
-        elif name == "evaluate":
+        if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
+        if name == "imitate":
+            _compile_kernels_visibly()
 
     progress, on_step = _progress_imitate(cfg, episodes)
     try:
@@ -525,9 +618,7 @@ def run_cmd(
     finally:
         progress.stop()
     rep = outcome.reference_report
-    console.print(
-        f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_fmt_map(rep.loo_rmse)}"
-    )
+    console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
     console.print(summary_table(outcome.evaluation))
     _print_plant_table(outcome.evaluation)
     for name in ("demos", "reference", "inverse", "run"):
@@ -669,10 +760,9 @@ def sweep(
     def on_progress(p: sweeps.SweepProgress) -> None:
         if not progress.live.is_started:
             progress.start()
-        last = "" if p.name is None else f"  {p.status}: {escape(p.name[:40])}"
         failed = f", [red]{p.failed} failed[/]" if p.failed else ""
         progress.update(task, total=p.total, completed=p.done,
-                        description=f"{p.skipped} done before{failed}{last}")  # fmt: skip
+                        description=f"{p.skipped} done before{failed}")  # fmt: skip
 
     try:
         result = sweeps.sweep(

@@ -11,8 +11,9 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
 from mbi_cli.plants import Plant, make_plant
 from mbi_cli.teachers import record_demos
+
+if TYPE_CHECKING:
+    from mbi_cli.imitation.preprocess import ConditioningReport
 
 PathLike = str | os.PathLike
 
@@ -119,13 +123,23 @@ def record(config: Config, out: PathLike, *, overwrite: bool = True) -> DemoSet:
 
 @dataclass
 class ReferenceReport:
-    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error."""
+    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error.
+
+    ``loo_rmse`` / ``loo_per_demo`` are those of the model as fitted (on the conditioned
+    demonstrations, see ``reference.preprocess``); ``loo_rmse_raw`` the same on the
+    demonstrations as recorded (None when conditioning is off). ``conditioning`` holds the
+    noise estimates per demonstration and state; ``warnings`` sentences for the user (e.g.
+    a demonstration whose start the reference model holds still).
+    """
 
     n_samples: int
     n_demos: int
     loo_rmse: dict | None
     loo_per_demo: list
     path: Path
+    loo_rmse_raw: dict | None = None
+    conditioning: ConditioningReport | None = None
+    warnings: list[str] = field(default_factory=list)
 
 
 def fit_reference(
@@ -153,10 +167,25 @@ def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> Reference
     spec = config.plant_spec
     if spec.check_demos is not None:  # e.g. the arm refuses demos outside its joint limits
         spec.check_demos(ds, config, str(demos_path))
-    model = _fit_reference_model(ds.demos, config)
-    loo = leave_one_demo_out(ds.demos, config)
+    from mbi_cli.imitation.preprocess import condition_demos, still_starts
+
+    demos, conditioning = condition_demos(ds.demos, config)
+    model = _fit_reference_model(demos, config, condition=False)
+    loo = leave_one_demo_out(demos, config)
+    raw = None if conditioning.mode == "off" else leave_one_demo_out(ds.demos, config)["rmse"]
+    warnings = [
+        f"{demos_path}: the reference field is ~0 at the start of demonstration {i} "
+        f"(|R(s_0)| = {ratio:.2g} x the demonstrations' median step): imitation started "
+        "there would never leave it"
+        for i, ratio in still_starts(
+            model, demos, config.reference.weights, config.system.periodic_mask
+        )
+    ]
     model.save(out, kind="reference", config_yaml=config.to_yaml())
-    return ReferenceReport(len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out)
+    return ReferenceReport(
+        len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out, raw, conditioning,
+        warnings,
+    )  # fmt: skip
 
 
 def load_reference(path: PathLike, config: Config) -> LLR:
@@ -344,6 +373,7 @@ def evaluate(
     follow_meta: bool = False,
     overrides: Iterable[str] = (),
     episodes: Iterable[int] | str | None = None,
+    reference_path: PathLike | None = None,
 ) -> tuple[dict, list[Path]]:
     """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs.
 
@@ -353,7 +383,8 @@ def evaluate(
 
     ``overrides`` (``dotted.key=value``) apply to the config stored in the run log, e.g.
     ``success.hold_s=2``. ``episodes``: the episodes that get a detail plot (indices, or
-    ``"all"``; default the first).
+    ``"all"``; default the first). ``reference_path`` (or, with ``follow_meta``, the
+    reference the run names): its field is drawn on the phase plane.
     """
     from mbi_cli.evaluate.metrics import SuccessBands, evaluate_run
 
@@ -384,8 +415,13 @@ def evaluate(
 
         folder = check_folder(plots, "plots folder")
         crit = "config" if cfg is None else SuccessBands.from_config(cfg.success, run.state_names)
+        ref = None
+        if reference_path is not None:
+            ref = LLR.load(reference_path, kinds=("reference",))
+        elif follow_meta and run.meta.get("reference"):
+            ref = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
         paths = plot_run(run, folder, demos=demos, result=result, criterion=crit,
-                         episodes=episodes)  # fmt: skip
+                         episodes=episodes, reference=ref)  # fmt: skip
         if spec is not None and spec.plots is not None:
             paths += spec.plots(run, folder, demos, cfg)
     return result, paths
@@ -503,7 +539,9 @@ def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> 
         episodes=episodes, seed=seed, plant_spec=plant_spec,
     )  # fmt: skip
     stage("evaluate")
-    evaluation, plots = evaluate(paths["run"], out / "plots", demos_path=paths["demos"])
+    evaluation, plots = evaluate(
+        paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"]
+    )
     return RunAllOutcome(
         paths["demos"], paths["reference"], paths["inverse"], paths["run"], rep, imi,
         evaluation, plots,

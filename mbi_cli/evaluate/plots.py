@@ -92,14 +92,18 @@ def _prepare(run: RunLog, dim: int, values: np.ndarray) -> np.ndarray:
     return np.asarray(wrap_angle(values), dtype=float) if run.periodic[dim] else values
 
 
-def plot_phase_plane(run: RunLog, path: str | os.PathLike, demos: DemoSet | None = None) -> Path:
-    """Write the phase plane (alpha vs alpha_dot) of all episodes and the demos.
+def plot_phase_plane(
+    run: RunLog, path: str | os.PathLike, demos: DemoSet | None = None, reference=None
+) -> Path:
+    """Write the phase plane (first periodic state against the next) of all episodes, the
+    demos and, for a 2-state system, the reference model's field (the paper's Fig. 4).
 
     Parameters
     ----------
     run : RunLog with d >= 2 (x: the first periodic dimension, y: the next other one)
     path : PNG file to write
     demos : DemoSet, optional, drawn in grey underneath
+    reference : LLR, optional; the field R(s) - s drawn as arrows over a grid (d = 2 only)
 
     Returns
     -------
@@ -140,15 +144,21 @@ def plot_phase_plane(run: RunLog, path: str | os.PathLike, demos: DemoSet | None
         handles.append(Line2D([], [], color=cmap(0.7), lw=1.5, label="imitated (colour = episode)"))
     if n:
         handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="start of episode"))
+    if reference is not None and run.n_state == 2 and reference.n_inputs == 2:
+        _draw_field(ax, run, reference, xd, yd)
+        handles.append(Line2D([], [], color="tab:cyan", lw=1.2, label=r"reference $R(s)-s$"))
     goal = _goal_box(criterion_of_run(run), xd, yd)
-    if goal is not None:  # where success requires the state to stay, when it bands x or y
-        from matplotlib.patches import Rectangle
+    if goal is not None:  # where success requires the state to stay, on x, y or both
+        from matplotlib.patches import Patch, Rectangle
 
         (x0, x1), (y0, y1) = goal
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="tab:green", alpha=0.2, lw=0))
-        ax.autoscale_view()
-        from matplotlib.patches import Patch
-
+        style = {"color": "tab:green", "alpha": 0.2, "lw": 0, "zorder": 0}
+        if x0 is not None and y0 is not None:
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, **style))
+        elif x0 is not None:
+            ax.axvspan(x0, x1, **style)
+        else:
+            ax.axhspan(y0, y1, **style)
         handles.append(Patch(color="tab:green", alpha=0.3, label="success band"))
     if run.periodic[xd]:
         ax.set_xlim(-math.pi, math.pi)
@@ -187,14 +197,36 @@ def _shade(ax, t: np.ndarray, mask: np.ndarray, Ts: float, color: str) -> None:
         ax.axvspan(t[a], t[b - 1] + Ts, color=color, alpha=0.15, lw=0)
 
 
+def _draw_field(ax, run: RunLog, reference, xd: int, yd: int, n: int = 21) -> None:
+    """Arrows of the reference model's state change over a grid spanning the data."""
+    states = [np.asarray(ep.state, dtype=float) for ep in run.episodes]
+    pts = np.concatenate([*states, reference.inputs]) if states else reference.inputs
+    lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
+    if run.periodic[xd]:
+        lo[xd], hi[xd] = -math.pi, math.pi
+    gx, gy = np.meshgrid(np.linspace(lo[xd], hi[xd], n), np.linspace(lo[yd], hi[yd], n))
+    q = np.zeros((gx.size, 2))
+    q[:, xd], q[:, yd] = gx.ravel(), gy.ravel()
+    ds = reference.predict(q)
+    # direction only, equal length in axes units: the step sizes differ by orders of
+    # magnitude across the plane, and the field's shape is what the figure shows
+    span = np.array([hi[xd] - lo[xd], hi[yd] - lo[yd]])
+    span[span <= 0] = 1.0
+    v = np.stack([ds[:, xd] / span[0], ds[:, yd] / span[1]], axis=1)
+    norm = np.linalg.norm(v, axis=1, keepdims=True)
+    v = np.where(norm > 0, v / np.where(norm > 0, norm, 1), 0.0) * (0.6 / n)
+    ax.quiver(q[:, xd], q[:, yd], v[:, 0] * span[0], v[:, 1] * span[1], color="tab:cyan",
+              alpha=0.7, angles="xy", scale_units="xy", scale=1.0, width=0.0025,
+              headwidth=4, zorder=0)  # fmt: skip
+
+
 def _goal_box(crit: SuccessBands | None, xd: int, yd: int):
     if crit is None:
         return None
     bands = {j: (lo, hi) for j, lo, hi in crit.bands}
     if xd not in bands and yd not in bands:
         return None
-    inf = (-1e300, 1e300)
-    return bands.get(xd, inf), bands.get(yd, inf)
+    return bands.get(xd, (None, None)), bands.get(yd, (None, None))
 
 
 def plot_episode(
@@ -415,6 +447,7 @@ def plot_run(
     result: dict | None = None,
     criterion: SuccessBands | None | str = "config",
     episodes: Iterable[int] | str | None = None,
+    reference=None,
 ) -> list[Path]:
     """Write the run's plots as PNG files into ``out_dir`` (created when missing).
 
@@ -430,6 +463,7 @@ def plot_run(
     criterion : success criterion, as given to :func:`evaluate_run`
     episodes : indices of the episodes that get a detail plot, or ``"all"`` (overrides
         ``episode``)
+    reference : LLR, optional; its field is drawn on the phase plane
 
     Returns
     -------
@@ -459,7 +493,7 @@ def plot_run(
     else:
         chosen = []
     if run.n_state >= 2:
-        paths.append(plot_phase_plane(run, out / "phase_plane.png", demos))
+        paths.append(plot_phase_plane(run, out / "phase_plane.png", demos, reference))
     for ep in chosen:
         paths.append(plot_episode(run, ep, out / f"episode_{ep.index:03d}.png", criterion))
     if chosen:

@@ -48,6 +48,7 @@ import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, MbiError
 from mbi_cli.io.hdf5 import (
+    annotate,
     atomic_h5,
     dataset_options,
     open_mbi,
@@ -290,8 +291,10 @@ def write_demos(path: str | os.PathLike, demo_set: DemoSet) -> None:
             )
             g = root.create_group(demo_group_name(i))
             comp = dataset_options(compress=demo.t.size >= COMPRESS_FROM)
-            g.create_dataset("t", data=np.asarray(demo.t, dtype=np.float64), **comp)
-            g.create_dataset("state", data=np.asarray(demo.state, dtype=np.float64), **comp)
+            ds = g.create_dataset("t", data=np.asarray(demo.t, dtype=np.float64), **comp)
+            annotate(ds, "time of each sample from the demonstration's start", "s")
+            ds = g.create_dataset("state", data=np.asarray(demo.state, dtype=np.float64), **comp)
+            annotate(ds, "demonstrated states, one column per state_names", demo_set.units)
             g.attrs["direction"] = demo.direction
             g.attrs["source"] = demo.source
 

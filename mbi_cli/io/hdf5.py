@@ -22,7 +22,7 @@ import contextlib
 import datetime as _dt
 import itertools
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import h5py
@@ -95,6 +95,10 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
     write_atomic(path, image, f"'{kind}' file")
 
 
+def _an(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
 def file_kind(f: h5py.File, path: str | os.PathLike) -> tuple[str, int]:
     """Return ``(kind, version)`` of an open mbi file, or raise DataFormatError."""
     fmt = read_attr(f, "mbi_format", path, default=None)
@@ -136,7 +140,8 @@ def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.Fil
         kind, version = file_kind(f, path)
         if kind not in kinds:
             raise DataFormatError(
-                f"{path}: is a '{kind}' file, expected {' or '.join(repr(k) for k in kinds)}"
+                f"{path}: is {_an(kind)} '{kind}' file, expected "
+                f"{' or '.join(repr(k) for k in kinds)}"
             )
         newest = FORMAT_VERSIONS.get(kind, 0)
         if version > newest:
@@ -175,3 +180,13 @@ def read_str_list(
 ) -> list[str]:
     """Read a string-list attribute written by :func:`str_list` (``n`` items when given)."""
     return attr_str_list(f, name, path, n)
+
+
+def annotate(dataset: h5py.Dataset, description: str, unit: str | Sequence[str] = "") -> None:
+    """Give a dataset its one-line ``description`` and its ``unit`` (one per column, or one
+    for all), so that HDFView, h5py users and ``mbi inspect`` see what it holds."""
+    dataset.attrs["description"] = description
+    if isinstance(unit, str):
+        dataset.attrs["unit"] = unit
+    else:
+        dataset.attrs["unit"] = ", ".join(unit)

@@ -157,6 +157,28 @@ def _describe_run(f: h5py.File, path: Path) -> dict:
     }
 
 
+def _annotations(f: h5py.File) -> dict[str, str]:
+    """Unit and description of the datasets of the first episode / demo / memory group."""
+    for parent, prefix in (("episodes", "ep_"), ("demos", "demo_"), (None, "memory")):
+        g = f.get(parent) if parent else f
+        if not isinstance(g, h5py.Group):
+            continue
+        names = _sorted_children(g, prefix)
+        if not names or not isinstance(g.get(names[0]), h5py.Group):
+            continue
+        out = {}
+        first = g[names[0]]
+        for key in first:
+            ds = first.get(key)
+            if isinstance(ds, h5py.Dataset) and "description" in ds.attrs:
+                unit = _attr(ds, "unit", "")
+                out[f"{names[0]}/{key}"] = str(_attr(ds, "description")) + (
+                    f" [{unit}]" if unit else ""
+                )
+        return out
+    return {}
+
+
 def describe(path: str | os.PathLike) -> dict:
     """Describe any mbi file without loading its sample data.
 
@@ -212,6 +234,9 @@ def describe(path: str | os.PathLike) -> dict:
             ) from None
         shown = set(out) | _COMMON
         out["attrs"] = {k: _plain(v) for k, v in f.attrs.items() if k not in shown}
+        notes = _annotations(f)
+        if notes:
+            out["datasets"] = notes
         out["config"] = str(_attr(f, "config", "") or "")
     return out
 
@@ -236,6 +261,10 @@ def format_description(info: dict, show_config: bool = True) -> str:
     width = max((len(k) for k in info if k not in skip), default=0)
     for key, value in info.items():
         if key in skip or (key == "attrs" and not value):
+            continue
+        if key == "datasets":  # one line each: what it holds and its unit
+            lines.append(f"  {key}:")
+            lines.extend(f"    {name}: {text}" for name, text in value.items())
             continue
         lines.append(f"  {key:<{width}}  {_fmt_value(value)}")
     if show_config:

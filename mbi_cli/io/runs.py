@@ -71,8 +71,9 @@ import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, MbiError
-from mbi_cli.imitation.log import EpisodeLog
+from mbi_cli.imitation.log import FLAG_NAMES, EpisodeLog
 from mbi_cli.io.hdf5 import (
+    annotate,
     atomic_h5,
     dataset_options,
     open_mbi,
@@ -117,6 +118,27 @@ _FIELDS: tuple[tuple[str, type], ...] = (
     ("flags", np.uint8),
     ("memory_size", np.int64),
 )
+
+
+_FLAG_TEXT = ", ".join(f"{bit} {name}" for bit, name in FLAG_NAMES.items())
+
+#: dataset -> (description, unit: a unit, or "state"/"input" for the columns' units)
+_DESCRIPTIONS = {
+    "t": ("time of each control step from the episode's start", "s"),
+    "state": ("measured states s_0 .. s_T, one column per state_names", "state"),
+    "desired": ("desired next state R(s_t) of each step (angles wrapped)", "state"),
+    "u": ("input applied at each step, after clipping to the limits", "input"),
+    "step_time": ("compute time of each step's model work", "s"),
+    "flags": (f"bit set per step (root attribute flag_bits): {_FLAG_TEXT}", ""),
+    "memory_size": ("inverse-model memory size after each step", "samples"),
+}
+_EXTRA_DESCRIPTIONS = {
+    "contact_force": ("contact force on the robot at each step (simulator)", "N"),
+    "state_age_s": ("age of the state when it was used (serial link)", "s"),
+    "rtt_s": ("round trip of the serial link, NaN where unknown", "s"),
+    "lost": ("state frames lost since the previous step", "frames"),
+    "corrupt": ("damaged frames seen since the previous step", "frames"),
+}
 
 
 def episode_group_name(i: int) -> str:
@@ -331,6 +353,7 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
         f.attrs["input_units"] = str_list(run.input_units)
         f.attrs["n_episodes"] = len(run.episodes)
         f.attrs["meta"] = meta_text
+        f.attrs["flag_bits"] = json.dumps({str(bit): name for bit, name in FLAG_NAMES.items()})
         root = f.create_group("episodes")
         for i, ep in enumerate(run.episodes):
             name = episode_group_name(i)
@@ -342,7 +365,10 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
             g = root.create_group(name)
             comp = dataset_options(compress=ep.n_steps >= COMPRESS_FROM)
             for fname, dtype in _FIELDS:
-                g.create_dataset(fname, data=arrays[fname].astype(dtype, copy=False), **comp)
+                ds = g.create_dataset(fname, data=arrays[fname].astype(dtype, copy=False), **comp)
+                what, unit = _DESCRIPTIONS[fname]
+                annotate(ds, what, run.units if unit == "state" else
+                         run.input_units if unit == "input" else unit)  # fmt: skip
             g.attrs["index"] = int(ep.index)
             g.attrs["interrupted"] = bool(ep.interrupted)
             g.attrs["info"] = info_text
@@ -355,7 +381,11 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
                             f"{path}: {name}: extras '{xname}' has shape {values.shape}, "
                             f"expected ({ep.n_steps},)"
                         )
-                    xg.create_dataset(str(xname), data=values, **comp)
+                    ds = xg.create_dataset(str(xname), data=values, **comp)
+                    what, unit = _EXTRA_DESCRIPTIONS.get(
+                        str(xname), ("a per-step number the plant reported", "")
+                    )
+                    annotate(ds, what, unit)
 
 
 def _load_json(text: Any, where: str, attr: str) -> dict:
