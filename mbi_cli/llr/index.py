@@ -716,6 +716,8 @@ def knn(ix, wp, q, k, nbd, nbi, nbs) -> int:
     st, tp, ti, nodes, box, bx, bi = ix[0], ix[1], ix[2], ix[3], ix[4], ix[5], ix[6]
     stk, sfs = ix[9], ix[10]
     cnt = 0
+    if k <= 0:  # (callers never ask for none; the list below would be indexed at -1)
+        return 0
     nb = st[ST_NB]
     # the buffer first: recent samples lie near the current motion, so they make the
     # threshold tight before the tree is entered

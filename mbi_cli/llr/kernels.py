@@ -14,6 +14,9 @@ Memory layout, shared by every kernel:
 ``wp`` ``(2, d_in)`` holds the metric weights (row 0) and the periods (row 1: 2*pi for
 periodic dimensions, 0 for the others). All kernels are compiled with ``cache=True`` so a
 second process starts warm.
+
+These kernels scan the whole memory; :mod:`mbi_cli.llr.index` finds the same neighbours in
+large memories through an exact index, and shares the local fit and learning step with them.
 """
 
 from __future__ import annotations

@@ -839,9 +839,7 @@ class ControlStepper:
         desired = np.empty(self._d)
         u = np.empty(self._m)
         info = inv._info
-        if not self._scan_only:
-            ref._ix(), inv._ix()  # build the indexes once the memories reach their size
-        if self._scan_only or (ref._index is None and inv._index is None):
+        if self._scan_only or (ref._ix() is None) & (inv._ix() is None):  # & builds both
             n = kernels.control_step(
                 ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
                 inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
