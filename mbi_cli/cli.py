@@ -403,11 +403,14 @@ def _progress_imitate(cfg, episodes: int | None):
 def _compile_kernels_visibly() -> None:
     """Compile (or load) the LLR kernels now, with a status line when their on-disk cache
     is empty: a first run spends its 10-30 s there, and should say so."""
+    import os
+
     from mbi_cli import signals
     from mbi_cli.llr import kernels, warm_up
 
-    cache = Path(kernels.__file__).parent / "__pycache__"
-    cold = not any(cache.glob("*.nbi")) if cache.is_dir() else True
+    root = os.environ.get("NUMBA_CACHE_DIR")  # numba mirrors the source tree below it
+    cache = Path(root) if root else Path(kernels.__file__).parent / "__pycache__"
+    cold = not any(cache.rglob("kernels*.nbi")) if cache.is_dir() else True
     with signals.no_raise():
         if cold:
             with console.status("compiling the LLR kernels (first run only, 10-30 s) ..."):
