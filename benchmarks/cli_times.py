@@ -52,12 +52,11 @@ def main() -> None:
     first, warm = runs[0], statistics.median(runs[1:]) if a.warm else float("nan")
     print(f"mbi run -c {a.config}   (this machine: {os.cpu_count()} cores)")
     print(f"{'run':<24}{'wall s':>9}{'target s':>10}{'ratio':>8}")
-    print(
-        f"{'first (empty cache)':<24}{first:9.2f}{TARGET_FIRST_S:10.1f}{first / TARGET_FIRST_S:8.2f}"
-    )
-    print(
-        f"{'warm (median of %d)' % a.warm:<24}{warm:9.2f}{TARGET_WARM_S:10.1f}{warm / TARGET_WARM_S:8.2f}"
-    )
+    for label, t, target in (
+        ("first (empty cache)", first, TARGET_FIRST_S),
+        (f"warm (median of {a.warm})", warm, TARGET_WARM_S),
+    ):
+        print(f"{label:<24}{t:9.2f}{target:10.1f}{t / target:8.2f}")
     print(f"{'  of which start-up':<24}{imports:9.2f}")
     print("warm runs: " + ", ".join(f"{t:.2f}" for t in runs[1:]))
 
