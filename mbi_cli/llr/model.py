@@ -191,8 +191,13 @@ class LLR:
             self._index_at = never if self.n_max is not None and self.n_max < at else at
         self._index_params = kdindex.IndexParams()
         self._index: tuple | None = None
+        self._index_store: tuple | None = None  # (params, capacity, arrays) for reuse
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
+        if self.n_max is not None and self.n_max >= self._index_at:
+            # allocated (and its pages touched) now: the control step in which the memory
+            # reaches its switch size then only builds the index
+            self._index_arrays()
         self._n = 0
         self._next_id = 0
         self._info = np.zeros(6)
@@ -217,19 +222,29 @@ class LLR:
         self._buf2 = np.empty((2, cap))  # distance scratch of the kernels
         self._buf1 = self._buf2[0]  # kept as a view: making one per call costs time
         self._index = None  # sized for the old arrays: rebuilt on its next use
+        self._index_store = None
 
     def _ix(self) -> tuple | None:
         """The index to search (built now if the memory has reached its size), or None."""
         ix = self._index
         if ix is None and self._n >= self._index_at:
-            cap = self._eps.shape[0]
-            ix = kdindex.allocate(self.n_inputs, cap, self._index_params)
+            ix = self._index_arrays()
             kdindex.build(
                 self._X, self._eps, self._ids, self._n, self._next_id, self._wp,
                 self.replace == "oldest", ix,
             )  # fmt: skip
             self._index = ix
         return ix
+
+    def _index_arrays(self) -> tuple:
+        """Index arrays for this capacity and tuning (kept for rebuilds after load/adopt)."""
+        cap = self._eps.shape[0]
+        store = self._index_store
+        if store is None or store[0] is not self._index_params or store[1] != cap:
+            store = (self._index_params, cap, kdindex.allocate(self.n_inputs, cap,
+                                                               self._index_params))  # fmt: skip
+            self._index_store = store
+        return store[2]
 
     def _grow(self, need: int) -> None:
         cap = self._eps.shape[0]
