@@ -620,6 +620,34 @@ def _new_run_folder(root: Path) -> Path:
     return folder
 
 
+@app.command()
+def reproduce(
+    experiment: str = typer.Argument(..., help="fig1 or pendulum."),
+    out: Path = typer.Option(
+        None, "--out", "-o", help="Folder for the figures and RESULTS.md (default runs/<name>)."
+    ),
+    seeds: int = typer.Option(3, "--seeds", min=1, help="Repetitions (pendulum)."),
+) -> None:
+    """Reproduce one of the paper's experiments: figures (PNG) and a Markdown table.
+
+    fig1: LLR memory management and sample adjustment in 1-D (Fig. 1). pendulum: the swing-up
+    of Section V-A over --seeds seeds (first episode from hanging rest, 200 random starts,
+    swing-up times against the teacher and the time-optimal bang-bang input).
+    """
+    from mbi_cli.reproduce import EXPERIMENTS
+    from mbi_cli.reproduce import reproduce as run
+
+    if experiment not in EXPERIMENTS:
+        raise typer.BadParameter(
+            f"expected one of {', '.join(EXPERIMENTS)}", param_hint="EXPERIMENT"
+        )
+    folder = out or Path("runs") / experiment
+    with console.status(f"reproducing {experiment} ..."):
+        text = run(experiment, folder, seeds=seeds)
+    typer.echo(text)
+    console.print(f"[green]wrote[/] {folder / 'RESULTS.md'} and its figures")
+
+
 @app.command("configs")
 def configs_cmd() -> None:
     """List the configs that ship with mbi (use a name wherever a config file goes)."""
