@@ -3,6 +3,7 @@ no traceback (the ``mbi`` command in a subprocess, as a user types it)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -77,3 +78,20 @@ def test_tracking_baseline_needs_no_inverse_output(tmp_path):
     p = subprocess.run([*MBI, "imitate", *edro, "-r", str(r), "--run-out", str(run)],
                        capture_output=True, text=True, timeout=300)  # fmt: skip
     assert p.returncode == 2 and "--inverse-out" in p.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", ["pendulum", "edro", "edro-obstacle"])
+def test_tables_fit_80_columns(tmp_path, config):
+    env = dict(os.environ, COLUMNS="80")
+    sets = ["--set", "run.episodes=2", "--set", "episode.duration_s=6"]
+    r = subprocess.run([*MBI, "run", "-c", config, "--out", str(tmp_path), *sets], env=env,
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([*MBI, "evaluate", str(tmp_path / "run.h5"), "--demos",
+                        str(tmp_path / "demos.h5")], env=env, capture_output=True, text=True,
+                       timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    widths = [len(line.rstrip()) for line in r.stdout.splitlines()]
+    assert max(widths) <= 80 and "…" not in r.stdout, r.stdout
+    assert "successful" in r.stdout  # a verdict for every plant
