@@ -157,12 +157,12 @@ def nbytes(ix: tuple) -> int:
 
 
 # ---------------------------------------------------------------------------- heap
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _hless(hkey, hid, a, b) -> bool:
     return hkey[a] < hkey[b] or (hkey[a] == hkey[b] and hid[a] < hid[b])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _hswap(hkey, hid, hslot, hpos, a, b) -> None:
     hkey[a], hkey[b] = hkey[b], hkey[a]
     hid[a], hid[b] = hid[b], hid[a]
@@ -299,7 +299,7 @@ def _split_axis(X, perm, s, e, wp) -> int:
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dims(ix) -> int:
     return ix[5].shape[0]  # the buffer holds points like the memory: (d, bcap)
 
@@ -655,7 +655,7 @@ def add_samples(X, eps, ids, n0, n1, wp, evict_oldest, ix) -> None:
 
 
 # ---------------------------------------------------------------------------- search
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _offer(di, sid, slot, k, cnt, nbd, nbi, nbs) -> int:
     """Insert a candidate that beats the current k-th into the list sorted by (dist, id)."""
     if cnt < k:
@@ -674,7 +674,7 @@ def _offer(di, sid, slot, k, cnt, nbd, nbi, nbs) -> int:
     return cnt
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _box_bound(lo, hi, w, per, q, thr) -> float:
     """Lower bound of the distance from q to any point of the box [lo, hi] (partial sums
     only grow, so the sum stops as soon as it exceeds ``thr``)."""
@@ -697,7 +697,7 @@ def _box_bound(lo, hi, w, per, q, thr) -> float:
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _leaf_distances(P, s, e, w, per, q, out) -> None:
     # as kernels.distances on the leaf's block: the same sums in the same order
     m = e - s
@@ -931,18 +931,15 @@ def reference_desired(Xr, Yr, nr, wpr, hpr, s, ds_out, des_out, ixr) -> int:
 
 @njit(cache=True)
 def control_step(
-    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, prev_s,
-    prev_u, learn, new_id, info, ds_out, des_out, u_out, ixr, ixi,
+    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, s, prev_s, prev_u,
+    learn, new_id, info, ds_out, des_out, u_out, ixi,
 ):  # fmt: skip
-    """:func:`mbi_cli.llr.kernels.control_step` with either model searched through its index
-    (``ixr``/``ixi``; None: that model is scanned)."""
+    """:func:`mbi_cli.llr.kernels.control_step` with the inverse model searched through its
+    index ``ixi`` (the reference, small in every use so far, is scanned)."""
     d = s.shape[0]
     if not (K._all_finite(s) and K._all_finite(prev_s) and K._all_finite(prev_u)):
         return -1
-    if ixr is None:
-        g_ref = K._reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
-    else:
-        g_ref = _reference_at(Xr, Yr, nr, wpr, hpr, s, ds_out, ixr)
+    g_ref = K._reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
     info[5] = 1.0 if g_ref else 0.0
     di = Xi.shape[0]
     q = np.empty(di)
@@ -954,16 +951,10 @@ def control_step(
         x[j] = prev_s[j]
         x[d + j] = K._wrap_value(s[j] - prev_s[j], p)
         des_out[j] = K._wrap_value(s[j] + ds_out[j], p)
-    if ixi is None:
-        if learn:
-            return K.query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id,
-                                     info, buf2, u_out)  # fmt: skip
-        st = K.predict_one(Xi, Yi, idsi, ni, wpi, hpi, q, buf2[0], u_out)
-    else:
-        if learn:
-            return query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id,
-                                   info, u_out, ixi)  # fmt: skip
-        st = predict_one(Xi, Yi, ni, wpi, hpi, q, u_out, ixi)
+    if learn:
+        return query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id, info,
+                               u_out, ixi)  # fmt: skip
+    st = predict_one(Xi, Yi, ni, wpi, hpi, q, u_out, ixi)
     info[4] = 1.0 if st == 1 else 0.0
     return ni
 

@@ -195,8 +195,9 @@ class LLR:
         cap = (self.n_max + 1) if self.n_max is not None else 64
         self._alloc(cap)
         if self.n_max is not None and self.n_max >= self._index_at:
-            # allocated (and its pages touched) now: the control step in which the memory
-            # reaches its switch size then only builds the index
+            # compiled, allocated (and its pages touched) now: the control step in which the
+            # memory reaches its switch size then only builds the index
+            _warm_index()
             self._index_arrays()
         self._n = 0
         self._next_id = 0
@@ -228,6 +229,7 @@ class LLR:
         """The index to search (built now if the memory has reached its size), or None."""
         ix = self._index
         if ix is None and self._n >= self._index_at:
+            _warm_index()
             ix = self._index_arrays()
             kdindex.build(
                 self._X, self._eps, self._ids, self._n, self._next_id, self._wp,
@@ -748,7 +750,9 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) every kernel, on a tiny throwaway model.
 
     The first call of a numba kernel in a process costs milliseconds; a control loop calls
-    this before its first step so that no step pays it.
+    this before its first step so that no step pays it. The index kernels (see
+    ``LLR(index=...)``) are compiled when a model that can switch to the index is made, or
+    before an index is first built, so a process whose memories stay small never pays for them.
     """
     ref = LLR(2, 2, k=2, periodic=[True, False]).add(np.eye(2), np.eye(2))
     inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False])
@@ -760,30 +764,35 @@ def warm_up() -> None:
     step(np.zeros(2), np.ones(2), np.zeros(1))
     step(np.zeros(2), None, None)
     reference_step(ref, np.zeros(2))
-    # the index paths, which a memory takes once it reaches its size (see LLR(index=...))
-    for ref_index in ("scan", "kdtree"):
-        ref = LLR(2, 2, k=2, periodic=[True, False], index=ref_index).add(np.eye(2), np.eye(2))
-        inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="kdtree")
-        for i in range(4):
-            inv.learn(np.full(4, float(i)), [float(i)])
-        inv.predict(np.zeros(4))
-        inv.predict(np.zeros((2, 4)))
-        inv.neighbours(np.zeros(4))
-        inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
-        step = ControlStepper(ref, inv)
-        step(np.zeros(2), np.ones(2), np.zeros(1))
-        step(np.zeros(2), None, None)
-        reference_step(ref, np.zeros(2))
-    ref = LLR(2, 2, k=2, periodic=[True, False], index="kdtree").add(np.eye(2), np.eye(2))
-    inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="scan")
-    inv.add(np.eye(3, 4), np.zeros((3, 1)))
+
+
+_index_warm = False  # whether this process has compiled (or loaded) the index kernels
+
+
+def _warm_index() -> None:
+    """Compile (or load from the on-disk cache) the index kernels, once per process.
+
+    Called when a model that can use the index is made (and before an index is first built),
+    not by :func:`warm_up`: a process whose memories stay small never pays for them.
+    """
+    global _index_warm
+    if _index_warm:
+        return
+    _index_warm = True  # first: the models below would call this again
+    ref = LLR(2, 2, k=2, periodic=[True, False]).add(np.eye(2), np.eye(2))
+    inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="kdtree")
+    for i in range(4):
+        inv.learn(np.full(4, float(i)), [float(i)])
+    inv.predict(np.zeros(4))
+    inv.predict(np.zeros((2, 4)))
+    inv.neighbours(np.zeros(4))
+    inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
     step = ControlStepper(ref, inv)
     step(np.zeros(2), np.ones(2), np.zeros(1))
     step(np.zeros(2), None, None)
-    unbounded = LLR(2, 1, k=2, index="kdtree").add(np.eye(2), np.ones((2, 1)))
-    unbounded.predict(np.zeros(2))  # builds the index, so that add() below goes through it
-    unbounded.add(np.zeros((1, 2)), [[0.0]])
-    unbounded.learn(np.ones(2), [1.0])
+    big_ref = LLR(2, 2, k=2, periodic=[True, False], index="kdtree").add(np.eye(2), np.eye(2))
+    reference_step(big_ref, np.zeros(2))
+    big_ref.add(np.zeros((1, 2)), np.zeros((1, 2)))  # into the built index
 
 
 class ControlStepper:
@@ -827,6 +836,9 @@ class ControlStepper:
             and reference._index is None
             and reference._index_at > len(reference)
         )
+        if not self._scan_only:  # indexes that are due are built now, not in a step
+            reference._ix()
+            inverse._ix()
 
     def __call__(self, s: np.ndarray, prev_s: np.ndarray | None, prev_u):
         """``(desired (d,), u (n_u,) unclipped, reference_guarded, inverse_guarded)``.
@@ -860,15 +872,34 @@ class ControlStepper:
                 inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
                 inv._next_id, info, self._ds, desired, u,
             )  # fmt: skip
-        else:
+        elif ref._index is None:  # the usual large case: a small reference, a large inverse
             n = kdindex.control_step(
                 ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
-                inv._next_id, info, self._ds, desired, u, ref._index, inv._index,
+                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, s, prev_s, ua, learn,
+                inv._next_id, info, self._ds, desired, u, inv._index,
             )  # fmt: skip
+        else:  # a large reference: the separate calls this step is defined to equal
+            return self._through_calls(s, prev_s, ua, learn)
         if n < 0:
             LLR._raise_non_finite(s=s, prev_s=prev_s, prev_u=ua)
         if learn:
             inv._n = n
             inv._next_id += 1
         return desired, u, info[5] == 1.0, info[4] == 1.0
+
+    def _through_calls(self, s, prev_s, ua, learn):
+        """``reference_step`` then the inverse's own query (and learning), wrapping as the
+        fused kernel does (with the inverse model's periods of its first d inputs)."""
+        ref, inv, d = self.reference, self.inverse, self._d
+        period = inv._period[:d]
+        ds, _, g_ref = reference_step(ref, s)
+        desired = s + ds
+        kernels.wrap_inputs(desired, period)
+        q = np.concatenate([s, ds])
+        if learn:
+            change = s - prev_s
+            kernels.wrap_inputs(change, period)
+            u, g_inv, _ = inv.query_and_learn(q, np.concatenate([prev_s, change]), ua)
+        else:
+            u, g_inv = inv.predict_with_info(q)
+        return desired, u, bool(g_ref), bool(g_inv)
