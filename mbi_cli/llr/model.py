@@ -358,7 +358,9 @@ class LLR:
         if self._n == 0:
             raise NotFittedError("LLR.predict: the memory is empty (add or learn samples first)")
         arr = np.asarray(x, dtype=float)
-        ix = self._ix()
+        ix = self._index
+        if ix is None and self._n >= self._index_at:  # inline: the scan's calls stay cheap
+            ix = self._ix()
         if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
             out = np.empty(self.n_outputs)
             if ix is None:
@@ -421,7 +423,9 @@ class LLR:
             ``n_neighbours`` used by the local fit.
         """
         xa, ya = self._check_sample(x, y)
-        ix = self._ix()
+        ix = self._index
+        if ix is None and self._n >= self._index_at:
+            ix = self._ix()
         if ix is None:
             n = kernels.learn_one(
                 self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
@@ -461,7 +465,9 @@ class LLR:
             raise InputError(f"q: expected shape ({self.n_inputs},), got {np.shape(q)}")
         xa, ya = self._check_sample(x, y)
         out = np.empty(self.n_outputs)
-        ix = self._ix()
+        ix = self._index
+        if ix is None and self._n >= self._index_at:
+            ix = self._ix()
         if ix is None:
             n = kernels.query_and_learn(
                 self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa,
@@ -730,7 +736,9 @@ def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:
     if sa.shape != (d,) or reference.n_outputs != d:
         raise InputError(f"s: expected shape ({d},) for a {d} -> {d} reference, got {sa.shape}")
     ds, desired = np.empty(d), np.empty(d)
-    ix = reference._ix()
+    ix = reference._index
+    if ix is None and reference._n >= reference._index_at:
+        ix = reference._ix()
     if ix is None:
         st = kernels.reference_desired(
             reference._X, reference._Y, reference._ids, reference._n, reference._wp,
