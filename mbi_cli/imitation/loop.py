@@ -179,7 +179,12 @@ def run_episode(
     initial_state: np.ndarray | None,
     on_step: StepCallback | None = None,
 ) -> EpisodeLog:
-    """Run one episode; a KeyboardInterrupt returns the completed steps, ``interrupted``."""
+    """Run one episode; a KeyboardInterrupt returns the completed steps, ``interrupted``.
+
+    A plant may end the episode early: ``info["done"] = True`` from ``step`` ends it after
+    that step (whose transition is still learned), and the log's ``info["plant_done"]`` says
+    so. The episode is then shorter than ``n_steps`` but not ``interrupted``.
+    """
     n, m = plant.n_state, plant.n_input
     Ts = plant.Ts
     state = np.empty((n_steps + 1, n))
@@ -231,10 +236,13 @@ def run_episode(
             if on_step is not None:
                 err = _wrapped(s_next - des, controller.periodic)
                 on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
+            if info.get("done", False) and done < n_steps:  # the plant ended the episode
+                ep_info["plant_done"] = True
+                break
         if prev_s is not None:
             controller.learn_last(prev_s, s, prev_u)
-        if n_steps:
-            mem[-1] = len(controller.inverse)
+        if done:
+            mem[done - 1] = len(controller.inverse)
     except KeyboardInterrupt:
         interrupted = True
     except PlantError as exc:  # a dead link: keep what was done, the caller saves and says so

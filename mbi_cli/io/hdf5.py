@@ -48,6 +48,7 @@ FORMAT_VERSIONS: dict[str, int] = {
     "inverse": 1,
     "demos": 1,
     "run": 1,
+    "sweep": 1,
 }
 
 
