@@ -101,8 +101,7 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
         ("plant:\n  sensor:\n    noise_std: [0.1]\n", "plant.sensor.noise_std: expected 2 values"),
         (
             "plant:\n  type: cartpole\n",
-            "plant.type: unknown plant type 'cartpole' (expected one of: edro, gymnasium, "
-            "pendulum",
+            "plant.type: unknown plant type 'cartpole' (expected one of: edro, gymnasium, pendulum",
         ),
         (
             "plant:\n  type: edro\nsystem:\n  state_names: [a, b]\n  units: [r, r]\n"
