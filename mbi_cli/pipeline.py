@@ -408,13 +408,16 @@ def _run_config(run: RunLog, overrides: list[str] | None = None) -> Config | Non
         if overrides:
             raise ConfigError(f"{run.source}: --set needs the run's config, and it stores none")
         return None
+    from mbi_cli.plants.registry import stored_config
+
     source = f"{run.source} (its config)"
-    if overrides:  # the user asked for them: their errors are errors
-        return config_from_yaml_text(run.config_yaml, source=source, overrides=overrides)
-    try:
-        return config_from_yaml_text(run.config_yaml, source=source)
-    except MbiError:
-        return None
+    with stored_config():  # text from inside a file: its plant is not made to check it
+        if overrides:  # the user asked for them: their errors are errors
+            return config_from_yaml_text(run.config_yaml, source=source, overrides=overrides)
+        try:
+            return config_from_yaml_text(run.config_yaml, source=source)
+        except MbiError:
+            return None
 
 
 def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:

@@ -315,3 +315,18 @@ def test_reacher_v5_learns_then_reaches_from_random_poses(mujoco_envs, tmp_path)
     learning, random_starts = _learn_then_random_starts(REACHER, tmp_path)
     assert learning["success_rate"] >= 0.8
     assert random_starts["success_rate"] >= 0.9
+
+
+def test_a_config_stored_in_a_file_never_makes_its_environment():
+    """Evaluating a run log re-reads the config inside it: that text is not the user's, so
+    its plant must not be made (an env id or make_kwargs path named in a hostile file)."""
+    from mbi_cli.plants.registry import stored_config
+
+    text = PENDULUM.read_text()
+    assert "env_id: Pendulum-v1" in text
+    text = text.replace("env_id: Pendulum-v1", "env_id: NoSuchEnv-v0")
+    with pytest.raises(ConfigError, match="NoSuchEnv"):
+        config_from_yaml_text(text, "user.yaml")
+    with stored_config():
+        cfg = config_from_yaml_text(text, "run.h5 (its config)")
+    assert cfg.plant.env_id == "NoSuchEnv-v0"

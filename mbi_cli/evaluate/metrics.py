@@ -239,8 +239,10 @@ def criterion_of_run(run: RunLog) -> SuccessBands | None:
     if run.config_yaml:
         try:
             from mbi_cli.config import config_from_yaml_text
+            from mbi_cli.plants.registry import stored_config
 
-            cfg = config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
+            with stored_config():
+                cfg = config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
         except MbiError:
             cfg = None
         if cfg is not None:

@@ -180,8 +180,10 @@ def _input_limits(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     try:
         from mbi_cli.config import config_from_yaml_text
+        from mbi_cli.plants.registry import stored_config
 
-        cfg = config_from_yaml_text(run.config_yaml, source=run.source)
+        with stored_config():
+            cfg = config_from_yaml_text(run.config_yaml, source=run.source)
     except Exception:  # a config this mbi cannot read only costs the limit lines
         return None
     lo, hi = np.asarray(cfg.system.u_low), np.asarray(cfg.system.u_high)

@@ -813,6 +813,10 @@ def validate(config: Config, ctx: Context) -> None:
         raise ctx.error(
             ("plant", "env_id"), "required: a Gymnasium environment id, e.g. Pendulum-v1"
         )
+    from mbi_cli.plants.registry import probing_allowed
+
+    if not probing_allowed():  # a config stored in a file: never make what it names
+        return
     try:
         info = probe_env(p.env_id, p.make_kwargs)
     except ConfigError as exc:

@@ -20,9 +20,11 @@ core imports no plant):
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import TYPE_CHECKING, Any
@@ -46,7 +48,9 @@ __all__ = [
     "PlantSpec",
     "available",
     "get",
+    "probing_allowed",
     "register",
+    "stored_config",
 ]
 
 #: Entry-point group through which other packages add plants.
@@ -192,3 +196,23 @@ def get(name: str) -> PlantSpec:
     if name in eps:
         return _load(eps[name].value, name)
     raise ConfigError(f"unknown plant type {name!r} (expected one of: {', '.join(available())})")
+
+
+_probing = contextvars.ContextVar("mbi_plant_probing", default=True)
+
+
+@contextlib.contextmanager
+def stored_config() -> Iterator[None]:
+    """Within the block, configs being validated come from inside a file (a run log's or a
+    model's stored config), not from the user: a plant's ``validate`` must not act on them
+    (make an environment, open a path they name), only check what the text itself says."""
+    token = _probing.set(False)
+    try:
+        yield
+    finally:
+        _probing.reset(token)
+
+
+def probing_allowed() -> bool:
+    """False while validating a config stored inside a file (see :func:`stored_config`)."""
+    return _probing.get()
