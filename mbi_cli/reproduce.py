@@ -6,7 +6,9 @@ output folder, and returns the table's text:
 - ``fig1``: Fig. 1, LLR memory management and sample adjustment on a 1-D function (the four
   panels and their RMSE against the true function);
 - ``pendulum``: Section V-A. For each seed: 10 learning episodes from hanging-down rest (does
-  the first one swing up?), then 200 random initial states with the learned models; the time
+  the first one swing up?), then 200 random initial states with the learned models (learning
+  on, as the paper's runs; also with the inverse model frozen after the 10 episodes, stepped in
+  lockstep by :func:`mbi_cli.imitation.lockstep.imitate_frozen`); the time
   to upright of imitation, of the simulated teacher and of the time-optimal bang-bang input
   for |u| <= u_max (computed once per parameter set and cached under ``~/.cache/mbi``, or
   ``$XDG_CACHE_HOME/mbi``, since it costs several seconds).
@@ -14,6 +16,7 @@ output folder, and returns the table's text:
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -80,7 +83,8 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
     from mbi_cli.config import load_config
     from mbi_cli.evaluate.metrics import SuccessBands, band_analysis
     from mbi_cli.evaluate.plots import plot_episode, plot_phase_plane
-    from mbi_cli.imitation.loop import imitate
+    from mbi_cli.imitation.lockstep import imitate_frozen
+    from mbi_cli.imitation.loop import imitate, initial_states
     from mbi_cli.imitation.models import fit_reference, new_inverse
     from mbi_cli.io.runs import RunLog
     from mbi_cli.plants import make_plant
@@ -104,12 +108,18 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
         learn = imitate(plant, ref, inv, c, episodes=10, seed=seed)
         verdicts = [ok(e) for e in learn.episodes]
         t_learn += [t for s, t in verdicts if s]
+        # before the learning-on run below changes inv: the model after the 10 episodes
+        starts = initial_states(box, 200, 1000 + seed)  # the same starts imitate draws below
+        frozen = imitate_frozen(functools.partial(make_plant, box), ref, inv, box, starts,
+                                seed=1000 + seed)  # fmt: skip
+        frozen_rate = np.mean([ok(e)[0] for e in frozen])
         rand = imitate(plant, ref, inv, box, episodes=200, seed=1000 + seed)
         rv = [ok(e) for e in rand.episodes]
         t_random += [t for s, t in rv if s]
         up = sum(s for s, _ in verdicts)
         rate = np.mean([s for s, _ in rv])
-        rows.append([str(seed), "yes" if verdicts[0][0] else "no", f"{up}/10", f"{rate:.3f}"])
+        rows.append([str(seed), "yes" if verdicts[0][0] else "no", f"{up}/10", f"{rate:.3f}",
+                     f"{frozen_rate:.3f}"])  # fmt: skip
         if seed == 0:
             log = RunLog.from_config(c, learn.episodes, {"seed": seed})
             plot_episode(log, learn.episodes[0], out / "first_episode.png", crit)
@@ -137,7 +147,8 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
     )
     return (
         f"## Pendulum swing-up (Section V-A), {seeds} seed{'s' if seeds != 1 else ''}\n\n"
-        + _table(["seed", "first episode up", "learning episodes up", "200 random starts"], rows)
+        + _table(["seed", "first episode up", "learning episodes up", "200 random starts",
+                  "200 random starts, model frozen"], rows)
         + "\n\n" + times
         + "\n\n![first episode](first_episode.png) ![random starts](random_starts.png)\n"
     )  # fmt: skip

@@ -1,0 +1,331 @@
+"""Many episodes at once from a frozen model: evaluation in lockstep, learning off.
+
+:func:`imitate_frozen` runs N episodes of Algorithm 3 side by side with the reference and
+inverse models fixed (nothing is learned). Each control step makes one compiled call for all
+N episodes -- per episode exactly the model work of :class:`mbi_cli.llr.ControlStepper`
+without a previous transition (the reference query with its guard, the desired state, the
+inverse query at ``[s, ds]``) -- then clips the inputs and steps each episode's own plant.
+
+Episode k comes out exactly as if it had run alone through
+:func:`mbi_cli.imitation.loop.run_episode` with learning switched off
+(:class:`FrozenController`; :func:`frozen_one_by_one` is that one-by-one run), from a fresh
+plant made by ``make_plant`` and reseeded with :func:`plant_seed`. The only differences
+are timings: ``step_time`` is the lockstep call's time shared out over the episodes it
+served, so ``DEADLINE_MISS`` compares that share with ``Ts``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+from mbi_cli import signals
+from mbi_cli.config import Config
+from mbi_cli.errors import InputError, PlantError
+from mbi_cli.imitation.log import DEADLINE_MISS, GUARD, NOT_LEARNED, SATURATED, EpisodeLog
+from mbi_cli.imitation.loop import (
+    EXTRA_KEYS,
+    _as_number,
+    _Controller,
+    _finish_extra,
+    episode_steps,
+    run_episode,
+)
+from mbi_cli.llr import LLR, kernels, warm_up
+from mbi_cli.llr import index as kdindex
+from mbi_cli.plants.base import Plant
+
+__all__ = ["FrozenController", "frozen_one_by_one", "imitate_frozen", "plant_seed"]
+
+
+@njit(cache=True)
+def _frozen_step_scan(
+    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, S, active,
+    info, DS, DES, U, GREF, GINV,
+):  # fmt: skip
+    """``kernels.control_step`` without learning for each active row of ``S`` (N, d).
+
+    Writes ``DS``, ``DES`` (N, d), ``U`` (N, n_u) and the guard flags ``GREF``, ``GINV``
+    (N,). Returns -1 - r for the first row r that holds NaN or inf, else 0.
+    """
+    zero_u = np.zeros(Yi.shape[1])
+    for r in range(S.shape[0]):
+        if not active[r]:
+            continue
+        s = S[r]
+        st = kernels.control_step(
+            Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, s,
+            zero_u, False, 0, info, DS[r], DES[r], U[r],
+        )  # fmt: skip
+        if st < 0:
+            return -1 - r
+        GREF[r] = info[5] == 1.0
+        GINV[r] = info[4] == 1.0
+    return 0
+
+
+@njit(cache=True)
+def _frozen_step_index(
+    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, S, active, info, DS,
+    DES, U, GREF, GINV, ixi,
+):  # fmt: skip
+    """:func:`_frozen_step_scan` with the inverse model searched through its index."""
+    zero_u = np.zeros(Yi.shape[1])
+    for r in range(S.shape[0]):
+        if not active[r]:
+            continue
+        s = S[r]
+        st = kdindex.control_step(
+            Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, s, s, zero_u,
+            False, 0, info, DS[r], DES[r], U[r], ixi,
+        )  # fmt: skip
+        if st < 0:
+            return -1 - r
+        GREF[r] = info[5] == 1.0
+        GINV[r] = info[4] == 1.0
+    return 0
+
+
+def _batched_model_step(
+    reference: LLR, inverse: LLR, S: np.ndarray, active: np.ndarray, out: tuple
+) -> None:
+    """One compiled call: desired states, unclipped inputs and guard flags of active rows."""
+    ref, inv = reference, inverse
+    DS, DES, U, GREF, GINV = out
+    info = np.zeros(6)
+    ix = inv._ix()  # the same dispatch as ControlStepper: the reference is scanned either way
+    if ix is None:
+        st = _frozen_step_scan(
+            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, S, active, info, DS,
+            DES, U, GREF, GINV,
+        )  # fmt: skip
+    else:
+        st = _frozen_step_index(
+            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, S, active, info, DS, DES, U, GREF,
+            GINV, ix,
+        )  # fmt: skip
+    if st < 0:
+        raise InputError(f"episode {-1 - st}: the measured state contains NaN or inf")
+
+
+class FrozenController(_Controller):
+    """The loop's controller with learning switched off: every step queries the models as
+    the first step of an episode does (no previous transition), and nothing is learned."""
+
+    def act(self, s, prev_s, prev_u):
+        return super().act(s, None, None)
+
+    def learn_last(self, prev_s, s, prev_u) -> None:
+        pass
+
+
+def plant_seed(seed: int, episode: int) -> int:
+    """The seed episode ``episode``'s plant is reset with (its sensor noise), from ``seed``."""
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
+
+
+def _check(reference: LLR, inverse: LLR, config: Config, initial) -> np.ndarray:
+    d = config.system.n_state
+    init = np.asarray(initial, dtype=float)
+    if init.ndim != 2 or init.shape[0] < 1 or init.shape[1] != d:
+        raise InputError(
+            f"initial_states: expected shape (N, {d}) with N >= 1, got {np.shape(initial)}"
+        )
+    if not np.all(np.isfinite(init)):
+        raise InputError("initial_states: contains NaN or inf")
+    if reference.n_inputs != d or reference.n_outputs != d:
+        raise InputError(
+            f"reference: maps {reference.n_inputs} -> {reference.n_outputs}, the config's "
+            f"system has {d} states"
+        )
+    if inverse.n_inputs != 2 * d or inverse.n_outputs != config.system.n_input:
+        raise InputError(
+            f"inverse: maps {inverse.n_inputs} -> {inverse.n_outputs}, expected {2 * d} -> "
+            f"{config.system.n_input} for the config's system"
+        )
+    if len(reference) == 0:
+        raise InputError("reference: the memory is empty; fit it from demonstrations first")
+    boot = config.inverse.bootstrap_steps
+    if len(inverse) < max(1, boot):
+        # a frozen memory never grows: the loop would draw bootstrap inputs every step
+        raise InputError(
+            f"inverse: a frozen model needs at least {max(1, boot)} samples "
+            f"(inverse.bootstrap.steps), it holds {len(inverse)}"
+        )
+    return init
+
+
+def _new_plant(make_plant: Callable[[], Plant], config: Config) -> Plant:
+    plant = make_plant()
+    if plant.n_state != config.system.n_state or plant.n_input != config.system.n_input:
+        raise InputError(
+            f"plant: {plant.n_state} states and {plant.n_input} inputs, the config's system "
+            f"has {config.system.n_state} and {config.system.n_input}"
+        )
+    return plant
+
+
+def imitate_frozen(
+    make_plant: Callable[[], Plant],
+    reference: LLR,
+    inverse: LLR,
+    config: Config,
+    initial_states: np.ndarray,
+    *,
+    seed: int,
+) -> list[EpisodeLog]:
+    """N episodes of ``episode_steps(config)`` steps in lockstep, learning off.
+
+    Parameters
+    ----------
+    make_plant : () -> Plant
+        Makes one plant per episode (each is reset with ``seed=plant_seed(seed, k)``, then
+        with ``state=initial_states[k]``).
+    reference : LLR, d -> d
+    inverse : LLR, 2 d -> n_u
+        Read only: neither model changes.
+    config : the run's config (episode length, input limits, bootstrap size)
+    initial_states : (N, d) true initial states, N >= 1
+    seed : seeds the plants' random sources (sensor noise)
+
+    Returns
+    -------
+    list of EpisodeLog, length N
+        Episode k has ``index`` k. A plant that ends its episode (``info["done"]``) or fails
+        (PlantError) ends only that episode, as the loop would; Ctrl-C ends all of them
+        after the current step, each ``interrupted``.
+
+    Raises
+    ------
+    InputError
+        Bad ``initial_states`` shape or values, models that do not fit the config, or an
+        inverse model too small to run without bootstrap inputs.
+    """
+    init = _check(reference, inverse, config, initial_states)
+    N, d = init.shape
+    n_u = config.system.n_input
+    n_steps = episode_steps(config)
+    Ts = config.system.Ts
+    u_low = np.asarray(config.system.u_low, dtype=float)
+    u_high = np.asarray(config.system.u_high, dtype=float)
+    plants = [_new_plant(make_plant, config) for _ in range(N)]
+    S = np.empty((N, d))
+    for k, plant in enumerate(plants):
+        plant.reset(seed=plant_seed(seed, k))
+        S[k], _ = plant.reset(state=init[k])
+    state = np.empty((N, n_steps + 1, d))
+    state[:, 0] = S
+    desired = np.empty((N, n_steps, d))
+    u_log = np.empty((N, n_steps, n_u))
+    step_time = np.zeros((N, n_steps))
+    flags = np.zeros((N, n_steps), dtype=np.uint8)
+    done = np.zeros(N, dtype=np.int64)
+    active = np.ones(N, dtype=np.bool_)
+    interrupted = np.zeros(N, dtype=bool)
+    ep_info: list[dict] = [{} for _ in range(N)]
+    extras: list[dict[str, np.ndarray]] = [{} for _ in range(N)]
+    out = (np.zeros((N, d)), np.zeros((N, d)), np.zeros((N, n_u)), np.zeros(N, np.bool_),
+           np.zeros(N, np.bool_))  # fmt: skip
+    _, DES, U, GREF, GINV = out
+    with signals.no_raise():  # numba's JIT would swallow a KeyboardInterrupt
+        warm_up()
+        _batched_model_step(reference, inverse, S, np.zeros(N, np.bool_), out)  # compiles
+    pc = time.perf_counter
+    with signals.checkpointed() as stop:
+        try:
+            for t in range(n_steps):
+                signals.check()  # between steps, never inside the models
+                rows = np.flatnonzero(active)
+                if rows.size == 0:
+                    break
+                t0 = pc()
+                _batched_model_step(reference, inverse, S, active, out)
+                share = (pc() - t0) / rows.size
+                # the loop's clip and flags, all episodes at once (elementwise: bit-identical)
+                ua = np.minimum(np.maximum(U, u_low), u_high)
+                fl = np.where(GREF | GINV, GUARD, 0).astype(np.uint8)
+                fl[np.any(ua != U, axis=1)] |= SATURATED
+                if share > Ts:
+                    fl |= DEADLINE_MISS
+                for k in rows:
+                    try:
+                        s_next, info = plants[k].step(ua[k].copy())
+                    except PlantError as exc:
+                        interrupted[k], active[k] = True, False
+                        ep_info[k]["plant_error"] = str(exc)
+                        continue
+                    f = int(fl[k])
+                    if info.get("deadline_miss", False):
+                        f |= DEADLINE_MISS
+                    if info.get("saturated", False):
+                        f |= SATURATED
+                    if info.get("not_learned", False):
+                        f |= NOT_LEARNED
+                    for key in EXTRA_KEYS:
+                        value = info.get(key)
+                        if value is not None:
+                            if key not in extras[k]:
+                                extras[k][key] = np.full(n_steps, np.nan)
+                            extras[k][key][t] = _as_number(value, key)
+                    flags[k, t], step_time[k, t] = f, share
+                    desired[k, t], u_log[k, t] = DES[k], ua[k]
+                    state[k, t + 1] = S[k] = s_next
+                    done[k] = t + 1
+                    if info.get("done", False) and done[k] < n_steps:
+                        ep_info[k]["plant_done"] = True
+                        active[k] = False
+        except KeyboardInterrupt:
+            interrupted[active] = True
+    if stop:
+        interrupted[active] = True
+    mem = len(inverse)
+    logs = []
+    for k in range(N):
+        n = int(done[k])
+        logs.append(
+            EpisodeLog(
+                index=k,
+                t=np.arange(n) * Ts,
+                state=state[k, : n + 1].copy(),
+                desired=desired[k, :n].copy(),
+                u=u_log[k, :n].copy(),
+                step_time=step_time[k, :n].copy(),
+                flags=flags[k, :n].copy(),
+                memory_size=np.full(n, mem, dtype=np.int64),
+                interrupted=bool(interrupted[k]),
+                extras={key: _finish_extra(key, v[:n]) for key, v in extras[k].items()},
+                info=ep_info[k],
+            )
+        )
+    return logs
+
+
+def frozen_one_by_one(
+    make_plant: Callable[[], Plant],
+    reference: LLR,
+    inverse: LLR,
+    config: Config,
+    initial_states: np.ndarray,
+    *,
+    seed: int,
+) -> list[EpisodeLog]:
+    """The same episodes as :func:`imitate_frozen`, one after another through the loop's
+    :func:`~mbi_cli.imitation.loop.run_episode` with a :class:`FrozenController` (the
+    baseline it is checked and timed against). Parameters and result as there."""
+    init = _check(reference, inverse, config, initial_states)
+    with signals.no_raise():
+        warm_up()
+    # the rng feeds only bootstrap inputs, which a model that passed _check never draws
+    controller = FrozenController(reference, inverse, config, np.random.default_rng(seed))
+    n_steps = episode_steps(config)
+    logs = []
+    for k in range(init.shape[0]):
+        plant = _new_plant(make_plant, config)
+        plant.reset(seed=plant_seed(seed, k))
+        logs.append(run_episode(plant, controller, index=k, n_steps=n_steps, initial_state=init[k]))
+    return logs
