@@ -40,7 +40,9 @@ Tables:
    plant transitions instead of the loop's states -- a harder case for the tree (the k-NN
    ball of a random 12-d point covers more of the memory).
 5. **Memory at n_max = 1e6** (arm, d = 12): the model's arrays (samples and index) and the
-   resident set of a fresh process that builds it (``/proc/self/status``, VmRSS and VmHWM).
+   resident set of a fresh process that makes, fills and indexes it (``/proc/self/status``,
+   VmRSS at each stage and the peak VmHWM; the sample arrays are touched only when filled,
+   the index arrays when the model is made).
 """
 
 from __future__ import annotations
@@ -70,20 +72,21 @@ CONFIGS = {"pendulum": "configs/pendulum.yaml", "arm": "configs/edro.yaml"}
 WARM = lat.WARM_STEPS
 
 
-def _data(name: str, n: int, where: Path, fresh: bool) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` plant transitions of a config (cached: the file's key is the config's text)."""
-    config = CONFIGS[name]
-    key = hashlib.sha1((ROOT / config).read_bytes()).hexdigest()[:10]
-    path = where / f"{name}-{n}-{key}.npz"
+def _data(name: str, n: int, where: Path, fresh: bool) -> tuple[np.ndarray, np.ndarray, Path]:
+    """``n`` plant transitions of a config and the file that caches them (its key: the
+    config's plant and system settings and the excitation amplitude)."""
+    cfg = load_config(CONFIGS[name])
+    what = repr((cfg.plant, cfg.system, cfg.inverse.bootstrap.amplitude))
+    path = where / f"{name}-{n}-{hashlib.sha1(what.encode()).hexdigest()[:10]}.npz"
     if path.exists() and not fresh:
         with np.load(path) as f:
-            return f["X"], f["Y"]
+            return f["X"], f["Y"], path
     t0 = time.perf_counter()
-    X, Y = lat._excited_transitions(load_config(config), n, seed=2)
+    X, Y = lat._excited_transitions(cfg, n, seed=2)
     where.mkdir(parents=True, exist_ok=True)
     np.savez(path, X=X, Y=Y)
     print(f"  (generated {n} {name} transitions in {time.perf_counter() - t0:.0f} s: {path})")
-    return X, Y
+    return X, Y, path
 
 
 def _stats(ns) -> tuple[float, float, float]:
@@ -253,18 +256,18 @@ def rss():
 with np.load({path!r}) as f:
     X, Y = f['X'], f['Y']
 r0 = rss()[0]
-m = S._inverse('arm', {n}, 'kdtree').add(X, Y)
+m = S._inverse('arm', {n}, 'kdtree')
 r1 = rss()[0]
+m.add(X, Y)
+r2 = rss()[0]
 m._ix()
-r2, hwm = rss()
+r3, hwm = rss()
 arrays = sum(a.nbytes for a in (m._X, m._Y, m._eps, m._ids, m._buf2)) / 2**20
-print(arrays, kdindex.nbytes(m._index) / 2**20, r0, r1, r2, hwm)
+print(arrays, kdindex.nbytes(m._index) / 2**20, r0, r1, r2, r3, hwm)
 """
 
 
-def memory_row(n, data_dir: Path) -> tuple[float, ...]:
-    key = hashlib.sha1((ROOT / CONFIGS["arm"]).read_bytes()).hexdigest()[:10]
-    path = data_dir / f"arm-{n}-{key}.npz"
+def memory_row(n, path: Path) -> tuple[float, ...]:
     code = MEMORY_SNIPPET.format(root=str(ROOT), bench=str(ROOT / "benchmarks"), path=str(path),
                                  n=n)  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -290,9 +293,9 @@ def main(argv: list[str] | None = None) -> None:
 
     print("Data: per config, the largest memory's plant transitions (smaller memories are its "
           "first n_max) and one recorded imitation run:")  # fmt: skip
-    data, refs, streams, learned = {}, {}, {}, {}
+    data, refs, streams, learned, paths = {}, {}, {}, {}, {}
     for name in CONFIGS:
-        data[name] = _data(name, sizes[-1], args.data, args.fresh)
+        *data[name], paths[name] = _data(name, sizes[-1], args.data, args.fresh)
         learned[name] = lat._learned(CONFIGS[name], index_steps + WARM)
         ref, _, stream = learned[name]
         refs[name], streams[name] = ref, stream
@@ -353,11 +356,12 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{n_:>9.0e} {sm:>9.1f} {sp:>8.1f}  {im:>9.1f} {ip:>8.1f} {sm / im:>6.1f}x")
 
     n = sizes[-1]
-    arrays, ix_mb, r0, r1, r2, hwm = memory_row(n, args.data)
+    arrays, ix_mb, r0, r1, r2, r3, hwm = memory_row(n, paths["arm"])
     print(f"\n5. Memory at n_max = {n:.0e} (arm, d = 12, a fresh process): sample arrays "
           f"{arrays:.0f} MiB, index {ix_mb:.0f} MiB; RSS {r0:.0f} MiB with the data loaded, "
-          f"{r1:.0f} MiB with the memory filled, {r2:.0f} MiB with the index built "
-          f"(peak {hwm:.0f} MiB)")  # fmt: skip
+          f"{r1:.0f} MiB with the model made (index arrays allocated and touched), {r2:.0f} "
+          f"MiB with the memory filled, {r3:.0f} MiB with the index built (peak {hwm:.0f} "
+          "MiB)")  # fmt: skip
 
 
 if __name__ == "__main__":
