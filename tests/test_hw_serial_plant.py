@@ -126,9 +126,15 @@ def test_close_sends_zero_and_the_plant_refuses_further_use():
         plant.reset()
         for _ in range(3):
             plant.step(2.0)
+        trips, received = emu.counters.watchdog_trips, emu.counters.commands_received
         assert plant.close() is True
-        time.sleep(3 * TS)
-        assert emu.u_applied[0] == 0.0 and emu.counters.watchdog_trips == 0  # the command
+        deadline = time.monotonic() + 2.0
+        while emu.u_applied[0] != 0.0 and time.monotonic() < deadline:
+            time.sleep(TS / 10)
+        # the zero came with the host's last command, not from the device's watchdog (which
+        # would trip only 3 periods after it; observed right away, so load does not matter)
+        assert emu.u_applied[0] == 0.0 and emu.counters.commands_received > received
+        assert emu.counters.watchdog_trips == trips
         assert plant.close() is False
         with pytest.raises(PlantError, match="closed"):
             plant.step(0.0)
