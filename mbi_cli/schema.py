@@ -167,13 +167,7 @@ def list_of(check: Checker, what: str, min_len: int = 1) -> Checker:
             raise Invalid(
                 f"expected a list of {what} (at most {MAX_LIST_ITEMS}), got {len(value)} items"
             )
-        out = []
-        for i, item in enumerate(value):
-            try:
-                out.append(check(item))
-            except Invalid as exc:
-                raise Invalid(f"item {i}: {exc}") from None
-        return tuple(out)
+        return _each(check, value)
 
     return check_list
 
@@ -195,15 +189,20 @@ def vector(n: int, check: Checker, what: str) -> Checker:
     def check_vector(value: Any) -> tuple:
         if not isinstance(value, list) or len(value) != n:
             raise Invalid(f"expected a list of {n} {what}, {got(value)}")
-        out = []
-        for i, item in enumerate(value):
-            try:
-                out.append(check(item))
-            except Invalid as exc:
-                raise Invalid(f"item {i}: {exc}") from None
-        return tuple(out)
+        return _each(check, value)
 
     return check_vector
+
+
+def _each(check: Checker, items: list) -> tuple:
+    """``check`` applied to every item; an error names the item's index."""
+    out = []
+    for i, item in enumerate(items):
+        try:
+            out.append(check(item))
+        except Invalid as exc:
+            raise Invalid(f"item {i}: {exc}") from None
+    return tuple(out)
 
 
 class NamedValues(tuple):
