@@ -45,6 +45,7 @@ from mbi_cli.schema import (
     MAX_STEPS,
     MAX_TOTAL_STEPS,
     Context,
+    NamedValues,
     boolean,
     build,
     choice,
@@ -68,6 +69,7 @@ __all__ = [
     "EpisodeConfig",
     "EpisodeInitialConfig",
     "InverseConfig",
+    "PreprocessConfig",
     "ReferenceConfig",
     "RunConfig",
     "SuccessConfig",
@@ -147,6 +149,61 @@ class TeacherConfig:
     seed: int = setting(0, integer(0))
 
 
+def _velocity_pairs(value: Any) -> tuple:
+    """``reference.preprocess.velocity_of``: velocity name -> position name ({} = none)."""
+    if value == {}:
+        return NamedValues(())
+    return mapping_of(text_, "velocity name: position name")(value)
+
+
+def _preprocess_mode(value: Any) -> str:
+    """``reference.preprocess.mode``; YAML 1.1 reads a bare ``off`` as false: that is off."""
+    return choice("auto", "off", "explicit")("off" if value is False else value)
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Conditioning of the demonstrations before the reference model is fitted
+    (:mod:`mbi_cli.imitation.preprocess`): noise estimated per state and demonstration,
+    positions and velocities smoothed together (Rauch-Tung-Striebel on a kinematic model),
+    periodic positions unwrapped and wrapped back.
+
+    Attributes
+    ----------
+    mode : {"auto", "off", "explicit"}
+        ``auto``: noise and acceleration std estimated (maximum likelihood) for each
+        demonstration; ``off``: the demonstrations as recorded; ``explicit``: smoothed with
+        ``noise_std`` and ``accel_std``.
+    velocity_of : mapping velocity name -> position name, or None
+        Which state is the time derivative of which (the velocity in position units per
+        second). None: every ``NAME_dot`` whose ``NAME`` is a state; ``{}``: none (each
+        state smoothed alone).
+    noise_std : tuple of float, length n_state, or None
+        ``explicit``: measurement noise std of each state, its units (0 = exact).
+    accel_std : mapping position name -> float, or None
+        ``explicit``: std of the acceleration per period of each position (every state that
+        is no velocity), position unit/s^2; smaller smooths more.
+    rest_keep : int or None
+        Where a conditioned demonstration rests (5 samples or more with every velocity
+        within 2 noise std of 0) only its first ``rest_keep`` samples are kept; None: all.
+        Only demonstrations found (or said) to be noisy; see
+        :func:`mbi_cli.imitation.preprocess.rest_mask`.
+    """
+
+    mode: str = setting("auto", _preprocess_mode)
+    velocity_of: tuple | None = setting(
+        None, optional(_velocity_pairs, "each NAME_dot the velocity of NAME")
+    )
+    noise_std: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0), "numbers >= 0"), "estimated")
+    )
+    accel_std: tuple | None = setting(
+        None,
+        optional(mapping_of(number(0.0, lo_open=True), "position name: number > 0"), "estimated"),
+    )
+    rest_keep: int | None = setting(3, optional(integer(1, MAX_STEPS), "keep every sample"))
+
+
 @dataclass(frozen=True)
 class ReferenceConfig:
     """The reference model R: LLR over the demonstrated transitions (static memory).
@@ -166,6 +223,8 @@ class ReferenceConfig:
     rcond : float
         Dependence tolerance of the local fit, in [0, 1): an input direction that is, within
         it, a combination of the others among the neighbours gets slope 0.
+    preprocess : PreprocessConfig
+        Conditioning of the demonstrations (noise estimate, smoothing) before the fit.
     """
 
     k: int = setting(10, integer(1, MAX_K))
@@ -175,6 +234,7 @@ class ReferenceConfig:
     guard: bool = setting(False, boolean)
     ridge: float = setting(1e-12, number(0.0, 1.0, hi_open=True))
     rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
+    preprocess: PreprocessConfig = section(PreprocessConfig)
 
 
 @dataclass(frozen=True)
@@ -690,6 +750,7 @@ def _validate(cfg: Config, ctx: Context) -> None:
         spec.validate(cfg, ctx)
     _validate_initial(cfg, ctx, need)
     _validate_success(cfg, ctx)
+    _validate_preprocess(cfg, ctx, need)
     need("reference.weights", cfg.reference.weights, n, "one per state")
     need("inverse.weights", cfg.inverse.weights, 2 * n, "one per state, then one per state change")
     if cfg.inverse.n_max < cfg.inverse.k:
@@ -733,6 +794,26 @@ def _validate_initial(cfg: Config, ctx: Context, need) -> None:
                     (*path, "states"),
                     f"item {i}: expected {n} values (one per state), got {len(s)}",
                 )
+
+
+def _validate_preprocess(cfg: Config, ctx: Context, need) -> None:
+    """Names and lengths of ``reference.preprocess`` (pairings are checked when it runs)."""
+    pre, names = cfg.reference.preprocess, cfg.system.state_names
+    path = ("reference", "preprocess")
+    for key, pairs in (("velocity_of", pre.velocity_of), ("accel_std", pre.accel_std)):
+        for name, value in pairs or ():
+            for n in (name, value) if key == "velocity_of" else (name,):
+                if n not in names:
+                    raise ctx.error((*path, key), f"{n!r} is not a state ({', '.join(names)})")
+    if pre.noise_std is not None:
+        need("reference.preprocess.noise_std", pre.noise_std, len(names), "one per state")
+    if pre.mode == "explicit" and (pre.noise_std is None or pre.accel_std is None):
+        missing = "noise_std" if pre.noise_std is None else "accel_std"
+        raise ctx.error(
+            (*path, missing),
+            "required for mode: explicit (noise_std: one per state; accel_std: position "
+            "name: acceleration std per period)",
+        )
 
 
 def _validate_success(cfg: Config, ctx: Context) -> None:

@@ -11,8 +11,9 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
 from mbi_cli.plants import Plant, make_plant
 from mbi_cli.teachers import record_demos
+
+if TYPE_CHECKING:
+    from mbi_cli.imitation.preprocess import ConditioningReport
 
 PathLike = str | os.PathLike
 
@@ -119,13 +123,23 @@ def record(config: Config, out: PathLike, *, overwrite: bool = True) -> DemoSet:
 
 @dataclass
 class ReferenceReport:
-    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error."""
+    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error.
+
+    ``loo_rmse`` / ``loo_per_demo`` are those of the model as fitted (on the conditioned
+    demonstrations, see ``reference.preprocess``); ``loo_rmse_raw`` the same on the
+    demonstrations as recorded (None when conditioning is off). ``conditioning`` holds the
+    noise estimates per demonstration and state; ``warnings`` sentences for the user (e.g.
+    a demonstration whose start the reference model holds still).
+    """
 
     n_samples: int
     n_demos: int
     loo_rmse: dict | None
     loo_per_demo: list
     path: Path
+    loo_rmse_raw: dict | None = None
+    conditioning: ConditioningReport | None = None
+    warnings: list[str] = field(default_factory=list)
 
 
 def fit_reference(
@@ -153,10 +167,28 @@ def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> Reference
     spec = config.plant_spec
     if spec.check_demos is not None:  # e.g. the arm refuses demos outside its joint limits
         spec.check_demos(ds, config, str(demos_path))
-    model = _fit_reference_model(ds.demos, config)
-    loo = leave_one_demo_out(ds.demos, config)
+    from mbi_cli.imitation.preprocess import condition_demos, still_starts
+
+    demos, conditioning = condition_demos(ds.demos, config)
+    origin = conditioning.origin  # a demo that rests midway comes back in pieces
+    model = _fit_reference_model(demos, config, condition=False)
+    # each left-out demonstration predicted whole (its rest too), as without conditioning
+    loo = leave_one_demo_out(demos, config, groups=origin, targets=conditioning.whole or None)
+    raw = None if conditioning.mode == "off" else leave_one_demo_out(ds.demos, config)["rmse"]
+    firsts = [j for j, o in enumerate(origin) if j == 0 or origin[j - 1] != o]
+    warnings = [
+        f"{demos_path}: the reference field is ~0 at the start of demonstration {origin[j]} "
+        f"(|R(s_0)| = {ratio:.2g} x the demonstrations' mean step): imitation started "
+        "there would never leave it"
+        for j, ratio in still_starts(
+            model, demos, config.reference.weights, config.system.periodic_mask, starts=firsts
+        )
+    ]
     model.save(out, kind="reference", config_yaml=config.to_yaml())
-    return ReferenceReport(len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out)
+    return ReferenceReport(
+        len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out, raw, conditioning,
+        warnings,
+    )  # fmt: skip
 
 
 def load_reference(path: PathLike, config: Config) -> LLR:

@@ -34,6 +34,10 @@ def test_imitated_path_follows_the_demonstration(learned):
     s = result["summary"]
     assert s["ee_path_mean_m"] <= 0.02 and s["ee_path_p95_m"] <= 0.05
     assert 0.8 <= s["period_ratio"] <= 1.2
+    assert s["ee_coverage"] >= 0.9  # the whole loop, not a part of it
+    rows = result["arm"]["episodes"]
+    assert all(isinstance(r["success"], bool) for r in rows)
+    assert [r["success"] for r in rows] == [r["success"] for r in result["episodes"]]
     assert set(s["tracking_rmse"]) == {"alpha", "alpha_dot", "delta", "delta_dot", "phi",
                                        "phi_dot"}  # fmt: skip
     assert {p.name for p in plots} >= {"arm_joints.png", "arm_paths.png"}

@@ -372,6 +372,60 @@ def test_encoder_noise_is_seeded_and_has_the_stated_spread():
     np.testing.assert_allclose(meas[1:, 1::2], np.diff(meas[:, 0::2], axis=0) / a.Ts, atol=1e-9)
 
 
+def test_one_sample_of_measurement_delay():
+    plain, _ = _drive(EdroArm())
+    late, true = _drive(EdroArm(delay_samples=1))
+    np.testing.assert_array_equal(late[1:], plain[:-1])  # the same motion, seen a period late
+    # At reset the sensor's past is the arm moving at its initial velocity: one period back.
+    back = true[0].copy()
+    back[0::2] -= EdroArm().Ts * true[0, 1::2]
+    np.testing.assert_allclose(late[0], back, atol=1e-12)
+    with pytest.raises(InputError, match=r"delay_samples must be an integer >= 0"):
+        EdroArm(delay_samples=-1)
+
+
+def test_the_velocity_filter_is_a_first_order_low_pass_of_the_differences():
+    tau = 0.1
+    raw, _ = _drive(EdroArm())
+    filt, _ = _drive(EdroArm(velocity_filter_s=tau))
+    np.testing.assert_array_equal(filt[:, 0::2], raw[:, 0::2])  # angles untouched
+    b = 1.0 - math.exp(-0.05 / tau)
+    v = raw[0, 1::2].copy()  # settled on the initial velocity
+    for t in range(1, len(raw)):
+        v = v + b * (raw[t, 1::2] - v)
+        np.testing.assert_allclose(filt[t, 1::2], v, atol=1e-12)
+    assert (
+        np.abs(np.diff(filt[:, 1::2], axis=0)).sum() < np.abs(np.diff(raw[:, 1::2], axis=0)).sum()
+    )
+    with pytest.raises(InputError, match=r"velocity_filter_s must be a number > 0"):
+        EdroArm(velocity_filter_s=0.0)
+
+
+def test_the_teacher_reads_through_the_same_sensor():
+    from mbi_cli.config import load_config
+    from mbi_cli.errors import ConfigError
+    from mbi_cli.plants import make_plant
+    from mbi_cli.teachers import record_demos
+
+    (plain,) = record_demos(load_config("configs/edro.yaml"))
+    sensed = load_config("configs/edro.yaml", ["plant.sensor.delay_samples=1",
+                                               "plant.sensor.velocity_filter_s=0.1"])  # fmt: skip
+    (demo,) = record_demos(sensed)
+    np.testing.assert_array_equal(demo.state[1:, 0::2], plain.state[:-1, 0::2])  # a period late
+    np.testing.assert_array_equal(demo.state[0], plain.state[0])  # from rest
+    b = 1.0 - math.exp(-0.05 / 0.1)
+    v = np.zeros(3)
+    for t in range(1, len(demo.state)):
+        v = v + b * (plain.state[t - 1, 1::2] - v)
+        np.testing.assert_allclose(demo.state[t, 1::2], v, atol=1e-12)
+    arm = make_plant(sensed)
+    assert arm.sensor.delay_samples == 1 and arm.sensor.velocity_filter_s == 0.1
+    with pytest.raises(ConfigError, match=r"plant\.sensor\.delay_samples: expected an integer"):
+        load_config("configs/edro.yaml", ["plant.sensor.delay_samples=0.5"])
+    with pytest.raises(ConfigError, match=r"plant\.sensor\.velocity_filter_s: expected a number"):
+        load_config("configs/edro.yaml", ["plant.sensor.velocity_filter_s=0"])
+
+
 # -- kinematics ------------------------------------------------------------------------------
 
 

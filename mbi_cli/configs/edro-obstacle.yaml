@@ -49,6 +49,11 @@ plant:
     encoder_counts: null            # counts per joint revolution to quantise the angles (e.g.
                                     # 4096); null = off (assumed)
     noise_std: [0.0, 0.0, 0.0]      # additive Gaussian noise on alpha, delta, phi, rad; 0 = off
+    delay_samples: 0                # measurement delay, periods: the state seen at step t is
+                                    # that of step t - delay (a rig's link: typically 1); 0 = off.
+                                    # Not compensated by the loop yet: 1 breaks the imitation
+    velocity_filter_s: null         # time constant of a first-order low-pass on the differenced
+                                    # velocities, s; null = raw differences
   joint_limits:                     # joint ranges, rad (assumed); demonstrations must stay
                                     # inside them
     alpha: [-2.5, 2.5]              # base yaw
@@ -90,8 +95,14 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only; see
+                                    # configs/edro-figure8.yaml for a path that needs more)
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
+  preprocess:                       # demonstration conditioning before the fit (see
+                                    # mbi_cli/imitation/preprocess.py)
+    mode: off                       # the teacher's states are exact (sensor model off): nothing
+                                    # to condition (auto moves these differenced velocities by
+                                    # up to 0.06 rad/s and changes the obstacle experiment)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 40                             # nearest neighbours (paper)

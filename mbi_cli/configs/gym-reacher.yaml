@@ -62,6 +62,8 @@ reference:                          # reference model R: LLR over demonstrated (
   guard: false
   ridge: 1.0e-12                    # numerics only
   rcond: 1.0e-6                     # numerics only
+  preprocess:
+    mode: off                       # the demos are exact simulator states: nothing to condition
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 15                             # nearest neighbours (the paper's)

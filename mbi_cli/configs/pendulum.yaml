@@ -25,15 +25,23 @@ plant:
     K: 0.0536                       # motor torque constant, N m/A
     R: 9.5                          # motor resistance, ohm
   substeps: 5                       # RK4 steps per Ts (~1e-6 rad error over 5 s)
-  sensor:
-    noise_std: [0.0, 0.0]           # additive Gaussian noise per state (rad, rad/s); 0 = off (assumed)
-    encoder_counts: null            # counts/rev to quantise alpha (e.g. 4096); null = off (assumed:
-                                    # the paper's model has no sensor model)
+  sensor:                           # what the plant and the teacher's recording measure; every
+                                    # stage off by default (assumed: the paper's model has none)
+    noise_std: [0.0, 0.0]           # additive Gaussian noise on (alpha rad, alpha_dot rad/s); with
+                                    # velocity: difference the angle noise also reaches alpha_dot
+    encoder_counts: null            # counts/rev: alpha read as the nearest count (e.g. 1024);
+                                    # null = off
+    velocity: "true"                # alpha_dot: "true" (a tachometer) | difference (the wrapped
+                                    # backward difference of the measured angles over one period)
+    velocity_filter_s: 0.0          # time constant of a first-order low-pass on the differenced
+                                    # velocity, s; 0 = none
+    delay_steps: 0                  # measurement delay, sampling periods (1 = one sample late)
 
 teacher:                            # simulated demonstrator standing in for the hand (assumed)
   n_per_direction: 5                # 5 clockwise + 5 counter-clockwise swing-ups (paper)
   duration_s: 2.0                   # 2 s each = 66 transitions at Ts; 10 demos = 660 samples,
-                                    # the paper's reference memory size
+                                    # the paper's reference memory size. Durations are seconds
+                                    # at any Ts: the sample counts follow it (Ts 0.01: 2000)
   seed: 0                           # seed of the start states (and sensor noise, if on)
   initial:                          # start near hanging down, alpha = pi + U(-a, a)
     alpha_spread: 0.2               # a, rad
@@ -48,9 +56,28 @@ reference:                          # reference model R: LLR over demonstrated (
   ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
   rcond: 1.0e-6                     # input directions dependent within this tolerance among the
                                     # neighbours get slope 0 (numerics only)
+  preprocess:                       # demonstration conditioning before the fit (assumed; see
+                                    # mbi_cli/imitation/preprocess.py): noise estimated per state
+                                    # and demo, positions and velocities smoothed together (RTS)
+    mode: auto                      # auto | off | explicit. auto (chosen on the success rate it
+                                    # is reported with: noise (0.01 rad, 0.2 rad/s) in demos and
+                                    # plant, 200 random starts: 0.985-1.000 over 25 teacher seeds,
+                                    # 0.04-0.96 off; noise-free demos are found exact and kept as
+                                    # recorded, so results equal off's)
+    velocity_of: null               # velocity: position pairs; null = each NAME_dot is the
+                                    # velocity of NAME (here alpha_dot of alpha)
+    noise_std: null                 # explicit: noise std per state (rad, rad/s)
+    accel_std: null                 # explicit: acceleration std per period per position, e.g.
+                                    # {alpha: 30.0} rad/s^2 (auto estimates ~30 here)
+    rest_keep: 3                    # where a noisy demo rests (>= 5 samples, velocities within
+                                    # 2 noise std of 0) keep only its first 3 samples; null = all
+                                    # (measured, noise as above, seeds 100-104: 0.985-1.0 vs
+                                    # 0.735-1.0 with all kept)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
-  k: 15                             # nearest neighbours (paper)
+  k: 15                             # nearest neighbours (paper; at Ts = 0.05 use 10 with
+                                    # episode.duration_s 6.67: the first episode then swings up
+                                    # for 15 of 15 seeds, 3 of 15 with 15 and 4 s)
   n_max: 1000                       # memory size, samples (paper)
   gamma: 0.9                        # relevance forgetting factor in memory management (paper)
   weights: [1.0, 0.1, 1.0, 0.1]     # L1 weights over [alpha, alpha_dot, d_alpha, d_alpha_dot]
@@ -70,7 +97,8 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
 
 episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the
-                                    # 1 s balance that success requires (assumed)
+                                    # 1 s balance that success requires (assumed); 133 steps at
+                                    # Ts 0.03 (at 0.05 s the first episode needs as many steps)
   initial:
     kind: state                     # state: `state` every episode | box: each state named in
                                     # `box` uniform in its range | list | demo_start

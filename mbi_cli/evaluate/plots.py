@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import math
 import os
+import textwrap
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -421,8 +422,8 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
     s = result["summary"]
     rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
     by = s.get("success_by") if s["success_rate"] is not None and not crit else None
-    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}" + (f"\nsuccess: {by}" if by else ""),
-                 fontsize="medium")  # fmt: skip
+    by = "\n" + textwrap.fill(f"success: {by}", 90) if by else ""  # a plant's criterion
+    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}{by}", fontsize="medium")
     if len(rows) and idx.max() - idx.min() < 20:
         axes[-1].set_xticks(idx)
     return save_figure(fig, path)

@@ -58,14 +58,35 @@ def new_reference(config: Config) -> LLR:
     )
 
 
-def fit_reference(demos: Sequence[Demo], config: Config) -> LLR:
-    """The reference model R: every demonstrated transition stored as a sample."""
+def fit_reference(demos: Sequence[Demo], config: Config, *, condition: bool = True) -> LLR:
+    """The reference model R: every demonstrated transition stored as a sample.
+
+    The demonstrations are first conditioned as ``reference.preprocess`` says (see
+    :mod:`mbi_cli.imitation.preprocess`); ``condition=False`` stores them as given (they
+    were conditioned already).
+    """
+    if condition:
+        from mbi_cli.imitation.preprocess import condition_demos
+
+        demos, _ = condition_demos(demos, config)
     X, dS, _ = demo_transitions(demos, config.system.periodic_mask)
     return new_reference(config).add(X, dS)
 
 
-def leave_one_demo_out(demos: Sequence[Demo], config: Config) -> dict:
-    """One-step prediction error of R on each demonstration, R built from the others.
+def leave_one_demo_out(
+    demos: Sequence[Demo],
+    config: Config,
+    groups: Sequence[int] | None = None,
+    targets: Sequence[Demo] | None = None,
+) -> dict:
+    """One-step prediction error of R on each demonstration, R built from the others
+    (the demonstrations as given: condition them first to measure the conditioned model).
+
+    ``groups`` (one int per demo, 0..n-1) says which demonstration each is a piece of
+    (conditioning splits one where it rests); pieces of one are left out together.
+    ``targets`` (one per group): the transitions predicted for each left-out group, when
+    they are not its pieces (e.g. the whole conditioned demonstration, rests included, so
+    that the error is over as many transitions as without conditioning).
 
     Returns
     -------
@@ -76,14 +97,20 @@ def leave_one_demo_out(demos: Sequence[Demo], config: Config) -> dict:
     names = config.system.state_names
     periodic = config.system.periodic_mask
     X, dS, idx = demo_transitions(demos, periodic)
+    if groups is not None:
+        idx = np.asarray(groups)[idx]
     per_demo, errs = [], []
-    for i in range(len(demos)):
+    for i in range(int(idx.max()) + 1 if len(idx) else 0):
         train = idx != i
-        if not np.any(train):
+        if not np.any(train) or np.all(train):  # a lone demo, or one with nothing left
             per_demo.append(None)
             continue
         model = new_reference(config).add(X[train], dS[train])
-        e = model.predict(X[~train]) - dS[~train]
+        if targets is None:
+            e = model.predict(X[~train]) - dS[~train]
+        else:
+            Xt, dSt, _ = demo_transitions([targets[i]], periodic)
+            e = model.predict(Xt) - dSt
         errs.append(e)
         per_demo.append(np.sqrt(np.mean(e**2, axis=0)).tolist())
     if not errs:

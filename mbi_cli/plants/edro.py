@@ -35,10 +35,12 @@ Integration is MuJoCo's fixed-step RK4 with ``substeps`` steps per sampling peri
 of 5 ms match an independent hand-written model to ~1e-7 rad over 2 s), the voltage held
 constant over each period (zero-order hold).
 
-Sensing follows the real arm: the joint angles come from encoders (optional quantisation to
-``encoder_counts`` counts per revolution and additive Gaussian noise, both off by default)
-and the velocities are differences of successive measured angles divided by ``Ts``. The
-plant returns this *measured* state; :attr:`EdroArm.true_state` is the exact one.
+Sensing follows the real arm (:class:`EdroSensor`, shared with the kinesthetic teacher): the
+joint angles come from encoders (optional quantisation to ``encoder_counts`` counts per
+revolution, then additive Gaussian noise), the velocities are differences of successive
+measured angles divided by ``Ts`` (optionally low-pass filtered), and the whole measured
+state may arrive ``delay_samples`` periods late; all off by default. The plant returns this
+*measured* state; :attr:`EdroArm.true_state` is the exact one.
 
 Obstacles are boxes (:class:`Obstacle`) that appear at a given time into each episode:
 until then their collision flags are off; from then on MuJoCo computes their contact with
@@ -64,6 +66,7 @@ __all__ = [
     "EdroArm",
     "EdroInitialSpec",
     "EdroParams",
+    "EdroSensor",
     "JointLimits",
     "Obstacle",
     "arm_box_clearance",
@@ -291,6 +294,177 @@ def check_obstacle(obstacle: Obstacle, params: EdroParams, where: str = "obstacl
         raise InputError(
             f"{where}: {box} encloses the shoulder at {sh.tolist()}; the arm could not move"
         )
+
+
+# -- sensor --------------------------------------------------------------------------------
+
+
+class EdroSensor:
+    """The arm's joint sensing as a real rig has it; used by the plant and the teacher alike.
+
+    Each sampling instant the three joint angles are read by encoders and turned into a
+    measured state ``[alpha, alpha_dot, delta, delta_dot, phi, phi_dot]``:
+
+    1. quantisation to ``encoder_counts`` counts per revolution (round to the nearest count);
+    2. additive Gaussian noise of ``noise_std`` rad per angle;
+    3. velocity = (reading_t - reading_t-1) / Ts, then, with ``velocity_filter_s``, a
+       first-order low-pass ``v_t = v_t-1 + b (raw_t - v_t-1)``, ``b = 1 - exp(-Ts / tau)``;
+    4. the measured state is delivered ``delay_samples`` periods late (a transport delay:
+       the controller at step t sees the state of step t - delay).
+
+    Parameters
+    ----------
+    Ts : float
+        Sampling period, s.
+    encoder_counts : int or None
+        Counts per joint revolution; None = no quantisation.
+    noise_std : sequence of 3 floats or None
+        Standard deviation of the noise on each angle, rad; None or all 0 = none.
+    delay_samples : int
+        Measurement delay, sampling periods (>= 0).
+    velocity_filter_s : float or None
+        Time constant tau of the velocity low-pass, s (> 0); None = raw differences.
+    """
+
+    def __init__(
+        self,
+        Ts: float,
+        *,
+        encoder_counts: int | None = None,
+        noise_std: Sequence[float] | None = None,
+        delay_samples: int = 0,
+        velocity_filter_s: float | None = None,
+    ) -> None:
+        if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
+            raise InputError(f"Ts must be a positive number of seconds, got {Ts!r}")
+        self.Ts = float(Ts)
+        if encoder_counts is not None and (
+            isinstance(encoder_counts, bool)
+            or int(encoder_counts) != encoder_counts
+            or encoder_counts < 1
+        ):
+            raise InputError(
+                f"encoder_counts must be a positive integer or None, got {encoder_counts!r}"
+            )
+        self.encoder_counts = None if encoder_counts is None else int(encoder_counts)
+        std = None
+        if noise_std is not None:
+            std = np.asarray(noise_std, dtype=float)
+            if std.shape != (3,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+                raise InputError(
+                    f"noise_std must be 3 non-negative numbers (rad, per angle), got {noise_std!r}"
+                )
+            std = None if not np.any(std > 0) else std
+        self.noise_std: np.ndarray | None = std
+        if (
+            isinstance(delay_samples, bool)
+            or int(delay_samples) != delay_samples
+            or (delay_samples < 0)
+        ):
+            raise InputError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+        self.delay_samples = int(delay_samples)
+        if velocity_filter_s is not None and not (
+            isinstance(velocity_filter_s, int | float)
+            and math.isfinite(velocity_filter_s)
+            and velocity_filter_s > 0
+        ):
+            raise InputError(
+                f"velocity_filter_s must be a number > 0 (s) or None, got {velocity_filter_s!r}"
+            )
+        self.velocity_filter_s = None if velocity_filter_s is None else float(velocity_filter_s)
+        self._b = (
+            1.0 if self.velocity_filter_s is None else -math.expm1(-self.Ts / velocity_filter_s)
+        )
+        self._quantum = None if self.encoder_counts is None else _TWO_PI / self.encoder_counts
+        self._rng = np.random.default_rng()
+        self._noise = np.empty((0, 3))
+        self._noise_i = 0
+        self._prev = np.zeros(3)
+        self._vel = np.zeros(3)
+        self._queue: list[np.ndarray] = []
+
+    @property
+    def active(self) -> bool:
+        """Whether the sensor changes anything (measured state != true state at rest)."""
+        return (
+            self.encoder_counts is not None
+            or self.noise_std is not None
+            or self.delay_samples > 0
+            or self.velocity_filter_s is not None
+        )
+
+    def seed(self, rng: np.random.Generator) -> None:
+        """Draw the noise from ``rng`` from now on (its stream depends only on its seed)."""
+        self._rng = rng
+        self._noise = np.empty((0, 3))
+        self._noise_i = 0
+
+    def read_angles(self, q: np.ndarray) -> np.ndarray:
+        """One encoder reading of the angles ``q`` (3,): quantised, then noisy, shape (3,)."""
+        a = np.array(q, dtype=float)
+        if self._quantum is not None:
+            a = np.round(a / self._quantum) * self._quantum
+        if self.noise_std is not None:
+            if self._noise_i >= len(self._noise):
+                # Noise in blocks: one generator call per 1024 readings keeps step() cheap,
+                # and the stream is that of one standard_normal((n, 3)) call.
+                self._noise = self._rng.standard_normal((1024, 3))
+                self._noise_i = 0
+            a = a + self.noise_std * self._noise[self._noise_i]
+            self._noise_i += 1
+        return a
+
+    def reset(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """Start at true angles ``q`` (3,) moving at ``qdot`` (3,); the first measured state.
+
+        The past the sensor needs (the previous reading, the filter, the delay line) is that
+        of the arm having moved at ``qdot`` before: angles ``q - j Ts qdot`` at step -j, so
+        the measured state equals the true one when the sensor model is off.
+
+        Returns
+        -------
+        ndarray, shape (6,)
+        """
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        D = self.delay_samples
+        self._prev = self.read_angles(q - (D + 1) * self.Ts * qdot)
+        self._vel = qdot.copy()  # the filter has settled on the past's constant velocity
+        self._queue = []
+        out = self._push(q - D * self.Ts * qdot)
+        for j in range(D - 1, -1, -1):
+            out = self._push(q - j * self.Ts * qdot)
+        return out
+
+    def measure(self, q: np.ndarray) -> np.ndarray:
+        """Read the true angles ``q`` (3,) one period after the last reading; the measured
+        state delivered now, shape (6,)."""
+        return self._push(q)
+
+    def _push(self, q: np.ndarray) -> np.ndarray:
+        a = self.read_angles(q)
+        raw = (a - self._prev) / self.Ts
+        self._prev = a
+        # raw differences exactly when unfiltered (v + (raw - v) can differ from raw)
+        self._vel = raw if self._b == 1.0 else self._vel + self._b * (raw - self._vel)
+        s = np.empty(6)
+        s[_ANGLES] = a
+        s[_ANGLES + 1] = self._vel
+        self._queue.append(s)
+        # the delay line holds the last D + 1 measurements; the oldest is delivered
+        if len(self._queue) > self.delay_samples + 1:
+            del self._queue[0]
+        return self._queue[0].copy()
+
+    def measure_trajectory(self, q: np.ndarray, qdot0: np.ndarray | None = None) -> np.ndarray:
+        """Measured states of a whole true angle trajectory ``q`` (n, 3), one per Ts,
+        starting at ``q[0]`` with velocity ``qdot0`` (default 0, at rest); shape (n, 6)."""
+        q = np.asarray(q, dtype=float)
+        out = np.empty((len(q), 6))
+        out[0] = self.reset(q[0], np.zeros(3) if qdot0 is None else qdot0)
+        for i in range(1, len(q)):
+            out[i] = self._push(q[i])
+        return out
 
 
 # -- kinematics ----------------------------------------------------------------------------
@@ -682,8 +856,9 @@ class EdroArm:
 
     State ``[alpha, alpha_dot, delta, delta_dot, phi, phi_dot]``: joint angles in rad
     (not periodic: the joints have limits well inside (-pi, pi), and alpha too is kept
-    unwrapped) and joint velocities in rad/s, *measured* as the real arm does (angles from
-    the encoder model, velocities by differencing successive measured angles over ``Ts``).
+    unwrapped) and joint velocities in rad/s, *measured* as the real arm does
+    (:class:`EdroSensor`: angles from the encoder model, velocities by differencing
+    successive measured angles over ``Ts``, optionally filtered, optionally delayed).
     Input ``[u_alpha, u_delta, u_phi]``: motor voltages, V, clipped to [u_low, u_high]
     (+-12 V supply by default; ``info["saturated"]`` says when). Sampling period ``Ts``, s.
 
@@ -701,6 +876,10 @@ class EdroArm:
         Encoder resolution, counts per joint revolution; None = no quantisation.
     noise_std : sequence of 3 floats or None
         Standard deviation of additive Gaussian noise on each measured angle, rad.
+    delay_samples : int
+        Measurement delay, sampling periods (see :class:`EdroSensor`).
+    velocity_filter_s : float or None
+        Time constant of the velocity low-pass, s; None = raw differences.
     joint_limits : JointLimits, optional
         Joint ranges (mechanical stops when ``joint_stops``).
     joint_stops : bool
@@ -736,6 +915,8 @@ class EdroArm:
         u_high: float | Sequence[float] = 12.0,
         encoder_counts: int | None = None,
         noise_std: Sequence[float] | None = None,
+        delay_samples: int = 0,
+        velocity_filter_s: float | None = None,
         joint_limits: JointLimits | None = None,
         joint_stops: bool = True,
         obstacles: Sequence[Obstacle] = (),
@@ -759,23 +940,15 @@ class EdroArm:
                 f"input limits must satisfy u_low < u_high, got {self.u_low}, {self.u_high}"
             )
         self.periodic = np.zeros(6, dtype=bool)
-        if encoder_counts is not None and (
-            isinstance(encoder_counts, bool)
-            or int(encoder_counts) != encoder_counts
-            or encoder_counts < 1
-        ):
-            raise InputError(
-                f"encoder_counts must be a positive integer or None, got {encoder_counts!r}"
-            )
-        self.encoder_counts = None if encoder_counts is None else int(encoder_counts)
-        if noise_std is not None:
-            std = np.asarray(noise_std, dtype=float)
-            if std.shape != (3,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-                raise InputError(
-                    f"noise_std must be 3 non-negative numbers (rad, per angle), got {noise_std!r}"
-                )
-            noise_std = None if not np.any(std > 0) else std
-        self.noise_std: np.ndarray | None = noise_std
+        self.sensor = EdroSensor(
+            self.Ts,
+            encoder_counts=encoder_counts,
+            noise_std=noise_std,
+            delay_samples=delay_samples,
+            velocity_filter_s=velocity_filter_s,
+        )
+        self.encoder_counts = self.sensor.encoder_counts
+        self.noise_std: np.ndarray | None = self.sensor.noise_std
         self.joint_limits = joint_limits if joint_limits is not None else JointLimits()
         self.joint_stops = bool(joint_stops)
         self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
@@ -816,13 +989,10 @@ class EdroArm:
         self._ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "end_effector")
         self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._f6 = np.zeros(6)
-        self._q = None if self.encoder_counts is None else _TWO_PI / self.encoder_counts
         self._rng = np.random.default_rng()
-        self._noise = np.empty((0, 3))
-        self._noise_i = 0
+        self.sensor.seed(self._rng)
         self._active = [False] * len(self.obstacles)
         self._k = 0
-        self._prev = np.zeros(3)
         self._ready = False
         self._set_contacts()
 
@@ -844,17 +1014,16 @@ class EdroArm:
         Returns
         -------
         state : ndarray, shape (6,)
-            The measured initial state. The velocity sensor's previous reading is taken as
-            that of the angles one period earlier at the initial velocity, so the measured
-            velocity matches the true one when the sensor model is off.
+            The measured initial state. The sensor's past (previous reading, filter, delay
+            line) is taken as that of the arm moving at the initial velocity before, so the
+            measured state matches the true one when the sensor model is off.
         info : dict
             ``true_state`` (6,), ``saturated`` (False), ``contact_force`` (N),
             ``obstacles_active`` (tuple of bool), ``t`` (0.0).
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-            self._noise = np.empty((0, 3))
-            self._noise_i = 0
+            self.sensor.seed(self._rng)
         if state is None:
             state = (
                 self.initial.sample(self._rng)
@@ -876,9 +1045,8 @@ class EdroArm:
         self._set_contacts()
         mj.mj_forward(self.model, d)
         self._update_obstacles()
-        self._prev = self._read_angles(d.qpos - self.Ts * d.qvel)
         self._ready = True
-        measured = self._measure()
+        measured = self.sensor.reset(d.qpos, d.qvel)
         return measured, {
             "true_state": self.true_state,
             "saturated": False,
@@ -942,7 +1110,7 @@ class EdroArm:
                 mj.mj_forward(m, d)
                 force = self._contact_force()
                 peak = max(peak, force)
-        return self._measure(), {
+        return self.sensor.measure(d.qpos), {
             "saturated": saturated,
             "u": ua,
             "contact_force": force,
@@ -1002,29 +1170,6 @@ class EdroArm:
         return sd.qfrc_bias.copy() / self.params.gain
 
     # -- internals ------------------------------------------------------------------------
-
-    def _read_angles(self, q: np.ndarray) -> np.ndarray:
-        """One encoder reading of the angles ``q`` (3,): quantised, then noisy."""
-        a = np.array(q, dtype=float)
-        if self._q is not None:
-            a = np.round(a / self._q) * self._q
-        if self.noise_std is not None:
-            if self._noise_i >= len(self._noise):
-                # Noise in blocks: one generator call per 1024 readings keeps step() cheap,
-                # and the stream depends only on the seed.
-                self._noise = self._rng.standard_normal((1024, 3))
-                self._noise_i = 0
-            a = a + self.noise_std * self._noise[self._noise_i]
-            self._noise_i += 1
-        return a
-
-    def _measure(self) -> np.ndarray:
-        a = self._read_angles(self.data.qpos)
-        s = np.empty(6)
-        s[_ANGLES] = a
-        s[_ANGLES + 1] = (a - self._prev) / self.Ts
-        self._prev = a
-        return s
 
     def _set_contacts(self) -> None:
         m = self.model

@@ -1,11 +1,21 @@
-"""Metrics of EdRo arm runs: end-effector path, period, domain, contact.
+"""Metrics of EdRo arm runs: end-effector path both ways, period, domain, contact; success.
 
 Definitions (each per episode; the run summary takes the *last* episode, i.e. after
-learning):
+learning). "After the first period" drops the first demonstration period (the start from
+rest) of the episode and of the demonstration alike:
 
-- ``ee_path_mean_m``, ``ee_path_p95_m``: distance from each imitated end-effector position,
-  after the first demonstration period of the episode, to the nearest point of the
-  demonstrated path (the polyline through the demonstrated end-effector positions), m;
+- ``ee_path_mean_m``, ``ee_path_p95_m`` (imitation -> demonstration): distance from each
+  imitated end-effector position, after the first demonstration period of the episode, to
+  the nearest point of the demonstrated path (the polyline through the demonstrated
+  end-effector positions), m. Small when the arm stays on the demonstrated path, but blind
+  to a part of it that the arm never visits;
+- ``ee_coverage``, ``ee_coverage_p95_m`` (demonstration -> imitation): the demonstrated path
+  after its first period, resampled every millimetre of its length, and the distance of
+  each of those points to the imitated path (the polyline through the imitated positions
+  after the first period); ``ee_coverage`` is the share of the demonstrated path's length
+  within ``COVERAGE_TOL_M`` (1 cm) of the imitated path, ``ee_coverage_p95_m`` the 95th
+  percentile of that distance, m. A skipped lobe or a shortcut lowers the coverage however
+  close the imitation stays to the demonstration;
 - ``period_ratio``: period of the imitated motion / period of the demonstration, both
   estimated the same way (first autocorrelation peak of the mean-removed end-effector
   coordinates, after the first period);
@@ -17,6 +27,23 @@ learning):
 - with contact forces logged (an obstacle): ``contact_peak_n``, ``contact_mean_n`` (mean over
   steps in contact), ``contact_time_s``, and ``travel_after_contact_m`` (end-effector path
   length after the first contact).
+
+**Success** (:func:`arm_success`, ``success`` of each episode; ``mbi evaluate``'s verdict
+for arm runs): the arm redid the demonstrated path, all of it, at about its pace. After the
+first period,
+
+- ``ee_coverage >= 0.95``: at least 95 % of the demonstrated path's length lies within
+  1 cm of the imitated path (nothing skipped or cut short; equivalently the
+  demonstration -> imitation distance has its 95th percentile within 1 cm),
+- ``ee_path_p95_m <= 0.02``: 95 % of the imitated positions lie within 2 cm of the
+  demonstrated path (no excursions, no shortcuts across it), and ``ee_path_mean_m <= 0.01``,
+- ``0.8 <= period_ratio <= 1.2``: one loop takes 0.8-1.2 times the demonstrated period.
+
+(assumed: the paper reports paths, not a pass mark. 1 cm is about twice the imitation's
+typical distance on the shipped paths and a fifth of a figure-eight lobe's width; the pace
+band is that of the arm issue. 2 cm leaves room for the corners of a path, where LLR cuts
+the curve slightly, but not for a shortcut through the middle of a figure-eight.) An episode
+too short to have anything after the first period fails.
 """
 
 from __future__ import annotations
@@ -31,6 +58,19 @@ from mbi_cli.evaluate.metrics import _num
 from mbi_cli.io.runs import RunLog
 
 CONTACT_THRESHOLD_N = 1e-6  #: a step is "in contact" when the force exceeds this
+COVERAGE_TOL_M = 0.010  #: a demonstrated point is covered within this distance, m
+COVERAGE_STEP_M = 0.001  #: the demonstrated path is resampled every this length, m
+SUCCESS_COVERAGE = 0.95  #: least ``ee_coverage`` of a successful episode
+SUCCESS_PATH_P95_M = 0.020  #: largest ``ee_path_p95_m`` of a successful episode, m
+SUCCESS_PATH_MEAN_M = 0.010  #: largest ``ee_path_mean_m`` of a successful episode, m
+SUCCESS_PERIOD_RATIO = (0.8, 1.2)  #: allowed ``period_ratio`` of a successful episode
+
+#: The criterion in words, for tables, plots and the JSON summary.
+SUCCESS_TEXT = (
+    f"coverage >= {SUCCESS_COVERAGE:g} within {1000 * COVERAGE_TOL_M:g} mm, path "
+    f"p95 <= {1000 * SUCCESS_PATH_P95_M:g} mm and mean <= {1000 * SUCCESS_PATH_MEAN_M:g} mm, "
+    f"period ratio in [{SUCCESS_PERIOD_RATIO[0]:g}, {SUCCESS_PERIOD_RATIO[1]:g}]"
+)
 
 
 def run_config(run: RunLog) -> Config | None:
@@ -63,6 +103,87 @@ def polyline_distance(points: np.ndarray, paths: list[np.ndarray]) -> np.ndarray
             d = np.sqrt(((p - closest) ** 2).sum(-1)).min(axis=1)
             best[lo : lo + 256] = np.minimum(best[lo : lo + 256], d)
     return best
+
+
+def resample_path(path: np.ndarray, step: float = COVERAGE_STEP_M) -> np.ndarray:
+    """Points every ``step`` metres along a polyline ``(m, 3)`` (and its last point).
+
+    Returns
+    -------
+    ndarray, shape (k, 3)
+        Evenly spaced by arc length, so that a share of these points is a share of length.
+        A polyline of one point (or of zero length) gives its first point.
+    """
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return path[:1].copy()
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    ell = np.concatenate([[0.0], np.cumsum(seg)])
+    if ell[-1] <= 0:
+        return path[:1].copy()
+    m = int(np.floor(ell[-1] / step + 1e-9))  # whole steps (rounding must not add one)
+    at = step * np.arange(m + 1)
+    if ell[-1] - at[-1] > 1e-9 * step:
+        at = np.append(at, ell[-1])
+    return np.stack([np.interp(at, ell, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+def path_coverage(
+    demonstrated: list[np.ndarray],
+    imitated: list[np.ndarray],
+    tol: float = COVERAGE_TOL_M,
+    step: float = COVERAGE_STEP_M,
+) -> tuple[float | None, float | None]:
+    """How much of the demonstrated path(s) the imitated path(s) pass near.
+
+    Parameters
+    ----------
+    demonstrated : list of ndarray, each (m_i, 3)
+        Demonstrated polylines, m (each resampled every ``step`` of its length).
+    imitated : list of ndarray, each (n_j, 3)
+        Imitated polylines, m.
+    tol : float
+        A demonstrated point is covered when an imitated polyline passes within ``tol``, m.
+    step : float
+        Resampling step, m.
+
+    Returns
+    -------
+    (coverage, p95)
+        Share of the demonstrated length within ``tol`` of the imitation, in [0, 1], and the
+        95th percentile of the demonstration -> imitation distance, m; (None, None) when
+        either side is empty.
+    """
+    imitated = [np.asarray(p, dtype=float) for p in imitated if len(p)]
+    # a single imitated point is a polyline of one zero-length segment
+    imitated = [p if len(p) > 1 else np.vstack([p, p]) for p in imitated]
+    pts = [resample_path(p, step) for p in demonstrated if len(p)]
+    if not imitated or not pts:
+        return None, None
+    d = polyline_distance(np.concatenate(pts), imitated)
+    return float(np.mean(d <= tol)), float(np.percentile(d, 95))
+
+
+def arm_success(row: dict[str, Any]) -> bool:
+    """Whether an episode's arm metrics pass the success criterion (module docstring).
+
+    Parameters
+    ----------
+    row : dict
+        One episode of :func:`arm_metrics` (``ee_coverage``, ``ee_path_p95_m``,
+        ``ee_path_mean_m``, ``period_ratio``; None anywhere fails).
+    """
+    cov, p95, mean, ratio = (row.get(k) for k in ("ee_coverage", "ee_path_p95_m",
+                                                   "ee_path_mean_m", "period_ratio"))  # fmt: skip
+    if cov is None or p95 is None or mean is None or ratio is None:
+        return False
+    lo, hi = SUCCESS_PERIOD_RATIO
+    return bool(
+        cov >= SUCCESS_COVERAGE
+        and p95 <= SUCCESS_PATH_P95_M
+        and mean <= SUCCESS_PATH_MEAN_M
+        and lo <= ratio <= hi
+    )
 
 
 def motion_period(x: np.ndarray, Ts: float, min_period_s: float = 0.5) -> float | None:
@@ -110,7 +231,8 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
     demo_ee = np.concatenate(demo_paths)
     demo_period = motion_period(demo_ee, Ts)
     skip = int(round(demo_period / Ts)) if demo_period else 0
-    demo_tail = np.concatenate([p[skip:] for p in demo_paths])
+    demo_tails = [p[skip:] if len(p) > skip + 2 else p for p in demo_paths]
+    demo_tail = np.concatenate(demo_tails)
     demo_extent = float(np.linalg.norm(np.ptp(demo_tail, axis=0)))
     w = np.asarray(cfg.reference.weights, dtype=float)
     episodes = []
@@ -119,6 +241,7 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
         ee = _ee(states, params)
         tail = ee[skip:] if len(ee) > skip + 2 else ee
         d = polyline_distance(tail, demo_paths) if len(tail) else np.array([])
+        coverage, coverage_p95 = path_coverage(demo_tails, [tail])
         period = motion_period(tail, Ts) if len(tail) > 8 else None
         dist_state = np.array(
             [np.min(np.abs(all_demo - s) @ w) for s in states] if len(states) else [np.nan]
@@ -127,6 +250,8 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
             "index": ep.index,
             "ee_path_mean_m": float(d.mean()) if d.size else None,
             "ee_path_p95_m": float(np.percentile(d, 95)) if d.size else None,
+            "ee_coverage": coverage,
+            "ee_coverage_p95_m": coverage_p95,
             "period_s": period,
             "period_ratio": (period / demo_period) if (period and demo_period) else None,
             "max_state_distance": float(np.nanmax(dist_state)) if len(states) else None,
@@ -148,11 +273,14 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
                 row["travel_after_contact_m"] = float(np.linalg.norm(seg, axis=1).sum())
             else:
                 row["travel_after_contact_m"] = None
+        row["success"] = arm_success(row)
         episodes.append(row)
     last = episodes[-1] if episodes else {}
     summary = {k: v for k, v in last.items() if k != "index"}
     summary["demo_period_s"] = demo_period
     summary["evaluated_episode"] = last.get("index")
+    summary["n_success"] = sum(1 for r in episodes if r["success"])
+    summary["success_criterion"] = SUCCESS_TEXT
     return {"summary": summary, "episodes": episodes}
 
 
@@ -171,18 +299,21 @@ def arm_table(arm: dict):
         collapse_padding=True,
         caption_justify="left",
     )
-    cols = ["ep", "mean\n\\[mm]", "p95\n\\[mm]", "period\nratio", "max state\ndistance",
-            "extent\nratio"]  # fmt: skip
+    cols = ["ep", "ok", "mean\n\\[mm]", "p95\n\\[mm]", "cover-\nage", "cov p95\n\\[mm]",
+            "period\nratio", "max state\ndistance", "extent\nratio"]  # fmt: skip
     if contact:
         cols += ["contact\npeak [N]", "contact\nmean [N]", "contact\n\\[s]", "travel\n\\[m]"]
     for c in cols:
-        table.add_column(c, justify="right")
+        table.add_column(c, justify="center" if c == "ok" else "right")
 
     def mm(v):
         return _num(None if v is None else 1000 * v, ".1f")
 
     for r in rows:
-        cells = [str(r["index"]), mm(r["ee_path_mean_m"]), mm(r["ee_path_p95_m"]),
+        ok = r.get("success")
+        verdict = "-" if ok is None else ("[green]yes[/]" if ok else "[red]no[/]")
+        cells = [str(r["index"]), verdict, mm(r["ee_path_mean_m"]), mm(r["ee_path_p95_m"]),
+                 _num(r.get("ee_coverage"), ".2f"), mm(r.get("ee_coverage_p95_m")),
                  _num(r["period_ratio"], ".2f"), _num(r["max_state_distance"], ".3f"),
                  _num(r["ee_extent_ratio"], ".2f")]  # fmt: skip
         if contact:
@@ -191,8 +322,12 @@ def arm_table(arm: dict):
                       _num(r.get("travel_after_contact_m"), ".3f")]  # fmt: skip
         table.add_row(*cells)
     s = arm["summary"]
+    n_ok = sum(1 for r in rows if r.get("success"))
     table.caption = (
-        f"summary = episode {s.get('evaluated_episode')} (the last); demonstration period "
-        f"{_num(s.get('demo_period_s'), '.2f')} s; distances to the demonstrated path"
+        f"arm success: {n_ok}/{len(rows)} episodes ({s.get('success_criterion', SUCCESS_TEXT)})\n"
+        f"mean, p95: imitation -> demonstrated path; coverage: share of the demonstrated path "
+        f"within {1000 * COVERAGE_TOL_M:g} mm of the imitated one, cov p95: demonstration -> "
+        f"imitation\nsummary = episode {s.get('evaluated_episode')} (the last); demonstration "
+        f"period {_num(s.get('demo_period_s'), '.2f')} s"
     )
     return table

@@ -1,7 +1,9 @@
-"""Plots of EdRo arm runs: joint trajectories (the paper's Fig. 10) and end-effector paths."""
+"""Plots of EdRo arm runs: joint trajectories (the paper's Fig. 10) and end-effector paths,
+the latter titled with the last episode's path metrics and success verdict."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -12,12 +14,13 @@ from mbi_cli.evaluate.plots import save_figure
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.runs import RunLog
 from mbi_cli.plants.edro import end_effector
-from mbi_cli.plants.edro_metrics import run_config
+from mbi_cli.plants.edro_metrics import SUCCESS_TEXT, arm_metrics, run_config
 
 
 def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Path]:
     """Write ``arm_joints.png`` (demonstration vs imitation, last episode) and
-    ``arm_paths.png`` (end-effector paths in 3-D); return their paths."""
+    ``arm_paths.png`` (end-effector paths in 3-D; with demonstrations, its title gives the
+    last episode's coverage, distance, period ratio and success); return their paths."""
     out = Path(out_dir)
     cfg = run_config(run)
     params = cfg.plant.params
@@ -68,7 +71,23 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("End-effector paths")
+    title = "End-effector paths"
+    arm = arm_metrics(run, [d.state for d in demos.demos]) if demos is not None else None
+    if arm is not None and arm["episodes"]:
+        r = arm["episodes"][-1]
+
+        def num(v, scale=1.0, spec=".2f"):
+            return "-" if v is None else format(scale * v, spec)
+
+        title += (
+            f"\nepisode {r['index']}: coverage {num(r['ee_coverage'])}, mean "
+            f"{num(r['ee_path_mean_m'], 1000, '.1f')} mm, "
+            f"p95 {num(r['ee_path_p95_m'], 1000, '.1f')} mm, "
+            f"period ratio {num(r['period_ratio'])}: "
+            f"{'success' if r['success'] else 'no success'}\n"
+            + textwrap.fill(f"(success: {SUCCESS_TEXT})", 80)
+        )
+    ax.set_title(title, fontsize="small")
     ax.legend(loc="upper left")
     p = out / "arm_paths.png"
     save_figure(fig, p, dpi=110)

@@ -123,7 +123,9 @@ class EdroParamsConfig:
 
 @dataclass(frozen=True)
 class EdroSensorConfig:
-    """The EdRo arm's encoders (velocities are always differenced measured angles).
+    """The EdRo arm's sensing, for the plant and the teacher alike
+    (:class:`~mbi_cli.plants.edro.EdroSensor`); velocities are always differenced measured
+    angles. Everything is off by default (the measured state is the true one).
 
     Attributes
     ----------
@@ -131,10 +133,21 @@ class EdroSensorConfig:
         Counts per joint revolution; None = no quantisation.
     noise_std : tuple of 3 floats
         Standard deviation of additive Gaussian noise on alpha, delta, phi, rad (0 = none).
+    delay_samples : int
+        Measurement delay, sampling periods: the state seen at step t is that of step
+        t - delay (0 = none; a real rig's serial round trip is typically 1). The imitation
+        loop does not compensate it yet (it learns each transition with the wrong input).
+    velocity_filter_s : float or None
+        Time constant of a first-order low-pass on the differenced velocities, s; None = the
+        raw differences.
     """
 
     encoder_counts: int | None = setting(None, optional(integer(1, 2**31), "no quantisation"))
     noise_std: tuple[float, ...] = setting((0.0, 0.0, 0.0), list_of(number(0.0), "numbers >= 0"))
+    delay_samples: int = setting(0, integer(0, 100))
+    velocity_filter_s: float | None = setting(
+        None, optional(number(0.0, MAX_DURATION_S, lo_open=True), "raw differences")
+    )
 
 
 @dataclass(frozen=True)
@@ -219,14 +232,47 @@ class CirclePathConfig:
     radius: float = setting(0.08, number(0.0, lo_open=True))
 
 
+#: The default waypoints: a figure-eight (Gerono lemniscate, 24 cm wide, lobes 6 cm high) in
+#: the tilted loop's plane (centre (0.28, 0, 0.30), tilted 30 degrees), 16 points from the
+#: right lobe's tip; it crosses itself at the centre. (assumed geometry)
+FIGURE_EIGHT: tuple[tuple[float, float, float], ...] = (
+    (0.280, 0.120, 0.300), (0.243, 0.111, 0.279), (0.228, 0.085, 0.270),
+    (0.243, 0.046, 0.279), (0.280, 0.000, 0.300), (0.317, -0.046, 0.321),
+    (0.332, -0.085, 0.330), (0.317, -0.111, 0.321), (0.280, -0.120, 0.300),
+    (0.243, -0.111, 0.279), (0.228, -0.085, 0.270), (0.243, -0.046, 0.279),
+    (0.280, 0.000, 0.300), (0.317, 0.046, 0.321), (0.332, 0.085, 0.330),
+    (0.317, 0.111, 0.321),
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class WaypointsPathConfig:
+    """Any closed path (``teacher.path.waypoints``): a periodic cubic spline through
+    end-effector points, traversed at constant speed (see
+    :class:`~mbi_cli.teachers.edro.WaypointPath`).
+
+    Attributes
+    ----------
+    points : tuple of (x, y, z)
+        At least 3 points, m, in the order the hand visits them; the path closes from the
+        last back to the first (which is where the hand starts). Each point and the spline
+        between them must be within reach and the joint limits (errors name the waypoint).
+        Default: a figure-eight in the tilted loop's plane.
+    """
+
+    points: tuple[tuple[float, float, float], ...] = setting(
+        FIGURE_EIGHT, list_of(vector(3, number(), "numbers (m)"), "points [x, y, z] (m)", 3)
+    )
+
+
 @dataclass(frozen=True)
 class EdroPathConfig:
     """The EdRo teacher's hand path (``teacher.path``; used only for ``plant.type: edro``).
 
     Attributes
     ----------
-    kind : {"tilted_loop", "circle"}
-        Which of the two geometries below the hand follows.
+    kind : {"tilted_loop", "circle", "waypoints"}
+        Which of the geometries below the hand follows.
     loops : float
         Times around the path in ``teacher.duration_s`` (a whole number closes the demo).
     ramp_s : float
@@ -235,14 +281,16 @@ class EdroPathConfig:
         Inverse-kinematics branch.
     tilted_loop : TiltedLoopConfig
     circle : CirclePathConfig
+    waypoints : WaypointsPathConfig
     """
 
-    kind: str = setting("tilted_loop", choice("tilted_loop", "circle"))
+    kind: str = setting("tilted_loop", choice("tilted_loop", "circle", "waypoints"))
     loops: float = setting(3.0, number(0.0, lo_open=True))
     ramp_s: float = setting(0.5, number(0.0))
     elbow: str = setting("up", choice("up", "down"))
     tilted_loop: TiltedLoopConfig = section(TiltedLoopConfig)
     circle: CirclePathConfig = section(CirclePathConfig)
+    waypoints: WaypointsPathConfig = section(WaypointsPathConfig)
 
 
 @dataclass(frozen=True)
@@ -299,6 +347,7 @@ def validate(cfg: Config, ctx: Context) -> None:
     # The demonstration must be feasible: within reach and the joint limits, no jumps.
     from mbi_cli.teachers.edro import edro_path_from_config, record_edro_demos
 
+    key = ("teacher", "path", path.kind) + (("points",) if path.kind == "waypoints" else ())
     try:
         record_edro_demos(
             plant.params,
@@ -311,7 +360,7 @@ def validate(cfg: Config, ctx: Context) -> None:
             joint_limits=plant.joint_limits,
         )
     except InputError as exc:
-        raise ctx.error(("teacher", "path", path.kind), str(exc)) from None
+        raise ctx.error(key, str(exc)) from None
 
 
 def make_plant(config: Config) -> EdroArm:
@@ -339,6 +388,8 @@ def make_plant(config: Config) -> EdroArm:
         u_high=s.u_high,
         encoder_counts=p.sensor.encoder_counts,
         noise_std=p.sensor.noise_std,
+        delay_samples=p.sensor.delay_samples,
+        velocity_filter_s=p.sensor.velocity_filter_s,
         joint_limits=p.joint_limits,
         joint_stops=p.joint_stops,
         obstacles=p.obstacles,
@@ -364,6 +415,8 @@ def record_demos(config: Config) -> list[Demo]:
             joint_limits=p.joint_limits,
             encoder_counts=p.sensor.encoder_counts,
             noise_std=p.sensor.noise_std,
+            delay_samples=p.sensor.delay_samples,
+            velocity_filter_s=p.sensor.velocity_filter_s,
             seed=t.seed,
         )
     except InputError as exc:
@@ -386,17 +439,10 @@ def check_demos(demos: DemoSet, config: Config, path: str) -> None:
             raise DataFormatError(f"{path}: {exc}") from None
 
 
-#: An arm episode succeeds when its end effector stays this close to the demonstrated path
-#: (mean, after the first period) at about the demonstrated pace. (assumed: the paper
-#: reports paths, not a pass mark; 10 mm is twice the 4-7 mm the imitation reaches.)
-SUCCESS_PATH_MEAN_M = 0.010
-SUCCESS_PERIOD_RATIO = (0.9, 1.1)
-
-
 def metrics(run: RunLog, demos: DemoSet | None, config: Config) -> dict | None:
-    """Path metrics (:func:`mbi_cli.plants.edro_metrics.arm_metrics`) with each episode's
-    success: path mean <= ``SUCCESS_PATH_MEAN_M`` and period ratio within
-    ``SUCCESS_PERIOD_RATIO``."""
+    """Path metrics and each episode's success
+    (:func:`mbi_cli.plants.edro_metrics.arm_metrics`: coverage of the demonstrated path,
+    distance to it and pace; the criterion is in that module's docstring)."""
     from mbi_cli.plants.edro_metrics import arm_metrics
 
     if demos is None:
@@ -404,17 +450,7 @@ def metrics(run: RunLog, demos: DemoSet | None, config: Config) -> dict | None:
             f"{run.source}: an arm run needs its demonstrations for the path metrics: give "
             "--demos FILE (or --use-run-paths to read the files the run log names)"
         )
-    arm = arm_metrics(run, [d.state for d in demos.demos])
-    if arm is None:
-        return None
-    lo, hi = SUCCESS_PERIOD_RATIO
-    for row in arm["episodes"]:
-        mean, ratio = row["ee_path_mean_m"], row["period_ratio"]
-        row["success"] = bool(
-            mean is not None and mean <= SUCCESS_PATH_MEAN_M and ratio is not None
-            and lo <= ratio <= hi
-        )  # fmt: skip
-    return arm
+    return arm_metrics(run, [d.state for d in demos.demos])
 
 
 def table(arm: dict) -> Any:

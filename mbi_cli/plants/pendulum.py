@@ -164,9 +164,22 @@ class Pendulum:
     ``Ts`` in s (0.03 by default).
 
     ``step`` returns the *measured* state: the true state passed through the optional
-    sensor model (the angle quantised to ``encoder_counts`` counts per revolution, then
-    additive Gaussian noise with ``noise_std`` per dimension). The true state stays
-    available as ``true_state``. With the sensor model off (the default) both agree.
+    sensor model, as a rig with an angle encoder has it (each stage off by default, so that
+    with the defaults measured = true state; the true state stays available as
+    ``true_state``):
+
+    1. the angle quantised to the centre of the nearest of ``encoder_counts`` counts per
+       revolution, plus Gaussian noise of std ``noise_std[0]``;
+    2. the velocity: the true one (``velocity="true"``, a tachometer), or the wrapped
+       backward difference of the measured angles over one period (``"difference"``,
+       optionally through a first-order low-pass of time constant ``velocity_filter_s``);
+       plus Gaussian noise of std ``noise_std[1]``;
+    3. ``delay_steps`` samples of delay: ``step`` returns the measurement taken that many
+       periods earlier (``reset`` fills the delay line with the initial measurement).
+
+    At ``reset`` the differenced velocity uses a virtual previous reading of the angle one
+    period earlier along the initial velocity, so that it starts near the true velocity
+    rather than at 0.
 
     Parameters
     ----------
@@ -182,6 +195,12 @@ class Pendulum:
         Standard deviation of the additive measurement noise, ``(rad, rad/s)``; None = off.
     encoder_counts : int or None
         Encoder resolution in counts per revolution; None = no quantisation.
+    velocity : {"true", "difference"}
+        How alpha_dot is measured (see above).
+    velocity_filter_s : float
+        Time constant of the low-pass on the differenced velocity, s; 0 = unfiltered.
+    delay_steps : int
+        Measurement delay in sampling periods (>= 0).
     initial : InitialStateSpec, callable or str
         Distribution of the true initial state used when ``reset`` gets no ``state``:
         an :class:`InitialStateSpec`, ``"hanging"`` or ``"uniform"`` (the default boxes
@@ -205,6 +224,9 @@ class Pendulum:
         u_high: float = 3.0,
         noise_std: Sequence[float] | None = None,
         encoder_counts: int | None = None,
+        velocity: str = "true",
+        velocity_filter_s: float = 0.0,
+        delay_steps: int = 0,
         initial: InitialState = "hanging",
     ) -> None:
         self.params = params if params is not None else PendulumParams()
@@ -233,6 +255,15 @@ class Pendulum:
                 f"encoder_counts must be a positive integer or None, got {encoder_counts!r}"
             )
         self.encoder_counts = None if encoder_counts is None else int(encoder_counts)
+        if velocity not in ("true", "difference"):
+            raise InputError(f"velocity must be 'true' or 'difference', got {velocity!r}")
+        if not (math.isfinite(velocity_filter_s) and velocity_filter_s >= 0):
+            raise InputError(f"velocity_filter_s must be >= 0 s, got {velocity_filter_s!r}")
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise InputError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+        self.velocity = velocity
+        self.velocity_filter_s = float(velocity_filter_s)
+        self.delay_steps = int(delay_steps)
 
         if isinstance(initial, str):
             initial = InitialStateSpec(kind=initial)  # type: ignore[arg-type]
@@ -253,6 +284,12 @@ class Pendulum:
         self._ul = float(u_low)
         self._uh = float(u_high)
         self._q = None if self.encoder_counts is None else _TWO_PI / self.encoder_counts
+        self._diff = velocity == "difference"
+        # exact discretisation of the first-order low-pass: v_f += (1 - e^(-Ts/tau)) (v - v_f)
+        self._lp = 1.0 if velocity_filter_s == 0 else 1.0 - math.exp(-Ts / velocity_filter_s)
+        self._prev_am = math.nan  # last measured angle (differencing)
+        self._vf = math.nan  # filtered differenced velocity
+        self._line: list[np.ndarray] = []  # delay line, oldest first
 
         self._rng = np.random.default_rng()
         self._noise = np.empty((0, 2))
@@ -301,7 +338,12 @@ class Pendulum:
         self._a = float(wrap_angle(float(s[0])))
         self._w = float(s[1])
         self._ready = True
-        return self._measure(), {"true_state": self.true_state, "saturated": False}
+        if self._diff:
+            self._prev_am = self._angle_reading(self._a - self._w * self.Ts)
+            self._vf = math.nan
+        z = self._measure_now()
+        self._line = [z] * self.delay_steps
+        return z.copy(), {"true_state": self.true_state, "saturated": False}
 
     def step(self, u: np.ndarray | float) -> tuple[np.ndarray, dict[str, Any]]:
         """Hold the voltage ``u`` for one period ``Ts`` and return the measured state.
@@ -368,10 +410,22 @@ class Pendulum:
         return np.array([self._a, self._w])
 
     def _measure(self) -> np.ndarray:
-        a, w = self._a, self._w
-        if self._q is not None:
-            # An absolute encoder reports the nearest count; the angle is its centre.
-            a = round(a / self._q) * self._q
+        """The state ``step`` returns: this period's measurement, delayed if configured."""
+        z = self._measure_now()
+        if not self.delay_steps:
+            return z
+        self._line.append(z)
+        return self._line.pop(0)
+
+    def _angle_reading(self, a: float) -> float:
+        """The encoder's reading of the true angle ``a`` (nearest count's centre), rad."""
+        if self._q is None:
+            return a
+        return round(a / self._q) * self._q
+
+    def _measure_now(self) -> np.ndarray:
+        a = self._angle_reading(self._a)
+        w = self._w
         if self.noise_std is not None:
             if self._noise_i >= len(self._noise):
                 # Draw noise in blocks: one generator call per 1024 steps keeps step() cheap,
@@ -381,9 +435,19 @@ class Pendulum:
             n = self._noise[self._noise_i]
             self._noise_i += 1
             a += self.noise_std[0] * n[0]
-            w += self.noise_std[1] * n[1]
+            w_noise = self.noise_std[1] * n[1]
+        else:
+            w_noise = 0.0
         if not -_PI <= a < _PI:  # quantisation or noise pushed it over the wrap point
             a = (a + _PI) % _TWO_PI - _PI
             if a >= _PI:
                 a = -_PI
-        return np.array([a, w])
+        if self._diff:
+            d = a - self._prev_am
+            if not -_PI <= d < _PI:  # the reading crossed the +-pi seam
+                d = (d + _PI) % _TWO_PI - _PI
+            self._prev_am = a
+            v = d / self.Ts
+            self._vf = v if self._vf != self._vf else self._vf + self._lp * (v - self._vf)
+            w = self._vf
+        return np.array([a, w + w_noise])

@@ -47,20 +47,43 @@ class PendulumParamsConfig:
     __mbi_convert__ = staticmethod(lambda values: PendulumParams(**values))
 
 
+def _velocity_mode(value):
+    """``plant.sensor.velocity``; a bare YAML ``true`` is the string "true"."""
+    return choice("true", "difference")("true" if value is True else value)
+
+
 @dataclass(frozen=True)
 class SensorConfig:
-    """Sensor model of the simulated pendulum (off by default: measured = true state).
+    """Sensor model of the simulated pendulum, used by the plant and the teacher's recording
+    alike (every stage off by default: measured = true state). Order: angle quantised, angle
+    noise; velocity true or differenced (then filtered), velocity noise; then the delay.
 
     Attributes
     ----------
     noise_std : tuple of 2 floats
-        Standard deviation of additive Gaussian noise per state dimension (0 = none).
+        Standard deviation of additive Gaussian noise on [alpha (rad), alpha_dot (rad/s)]
+        (0 = none). With ``velocity: difference`` the angle noise also reaches the velocity
+        through the differencing; ``noise_std[1]`` is added on top.
     encoder_counts : int or None
-        Angle encoder resolution in counts per revolution; None = no quantisation.
+        Angle encoder resolution in counts per revolution (the reading is the nearest
+        count's centre); None = no quantisation.
+    velocity : {"true", "difference"}
+        ``true``: alpha_dot is the true velocity (a tachometer); ``difference``: the wrapped
+        backward difference of the measured angles over one period, as a rig with only an
+        encoder computes it.
+    velocity_filter_s : float
+        Time constant of a first-order low-pass on the differenced velocity, s (0 = none).
+    delay_steps : int
+        Measurement delay in sampling periods: each step returns the state measured that
+        many periods earlier (0 = none; 1 = the usual one sample of a rig that reads its
+        sensors at the start of a period and acts at its end).
     """
 
     noise_std: tuple[float, ...] = setting((0.0, 0.0), list_of(number(0.0), "numbers >= 0"))
     encoder_counts: int | None = setting(None, optional(integer(1, 2**31), "no quantisation"))
+    velocity: str = setting("true", _velocity_mode)
+    velocity_filter_s: float = setting(0.0, number(0.0, 10.0))
+    delay_steps: int = setting(0, integer(0, 100))
 
 
 @dataclass(frozen=True)
@@ -116,6 +139,17 @@ class PendulumTeacherConfig(TeacherConfig):
     initial: TeacherInitialConfig = section(TeacherInitialConfig)
 
 
+def sensor_kwargs(sensor: SensorConfig) -> dict:
+    """The keyword arguments of :class:`Pendulum` (and the teacher) for a sensor section."""
+    return {
+        "noise_std": sensor.noise_std,
+        "encoder_counts": sensor.encoder_counts,
+        "velocity": sensor.velocity,
+        "velocity_filter_s": sensor.velocity_filter_s,
+        "delay_steps": sensor.delay_steps,
+    }
+
+
 def make_plant(config: Config) -> Pendulum:
     """The RK4 pendulum of ``config`` (initial states drawn as ``episode.initial`` says)."""
     from mbi_cli.imitation.initial import InitialStates
@@ -127,9 +161,8 @@ def make_plant(config: Config) -> Pendulum:
         substeps=p.substeps,
         u_low=s.u_low[0],
         u_high=s.u_high[0],
-        noise_std=p.sensor.noise_std,
-        encoder_counts=p.sensor.encoder_counts,
         initial=InitialStates(config).sample,
+        **sensor_kwargs(p.sensor),
     )
 
 
@@ -148,8 +181,7 @@ def record_demos(config: Config) -> list[Demo]:
         alpha_dot_spread=t.initial.alpha_dot_spread,
         substeps=p.substeps,
         u_max=min(-s.u_low[0], s.u_high[0]),
-        noise_std=p.sensor.noise_std,
-        encoder_counts=p.sensor.encoder_counts,
+        **sensor_kwargs(p.sensor),
     )
 
 

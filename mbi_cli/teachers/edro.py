@@ -6,8 +6,9 @@ the joint states are recorded. Here the hand is an ideal position source: it mov
 effector along a closed path in 3-D; the joint angles follow by inverse kinematics (one
 elbow branch throughout, so they are smooth and, after a whole number of loops, back where
 they started). The recorded state passes through the arm's sensor model exactly as the
-plant's does: the angles are read by the encoders (optional quantisation and noise) and the
-velocities are differences of successive readings over ``Ts``. No actions are recorded.
+plant's does (:class:`~mbi_cli.plants.edro.EdroSensor`: encoder quantisation and noise,
+velocities by differencing successive readings over ``Ts``, optional velocity filter and
+measurement delay). No actions are recorded.
 
 The hand starts at rest and speeds up smoothly over ``ramp_s`` seconds (a cubic smoothstep
 in speed), then keeps a constant speed along the path parameter; the recording stops after
@@ -15,26 +16,31 @@ exactly ``loops`` loops, with the hand still moving, so the last sample is at th
 point again and the demonstrated dynamics close on themselves (the reference model then
 keeps cycling). Before t = 0 the hand was at rest, so the first measured velocity is 0.
 
-Two paths (all lengths in m, in the world frame of :mod:`mbi_cli.plants.edro`):
+Three kinds of path (all lengths in m, in the world frame of :mod:`mbi_cli.plants.edro`):
 
 - ``tilted_loop``: an ellipse ``c + a cos(s) e1 + b sin(s) e2`` with ``e1`` the world y
   axis (sideways for the arm at alpha = 0) and ``e2 = (cos tau, 0, sin tau)``, the forward
   direction tilted up by ``tilt_deg``; it exercises all three joints.
 - ``circle``: a horizontal circle ``c + r (cos s e1 + sin s e2)`` with tau = 0.
+- ``waypoints`` (:class:`WaypointPath`): any closed path, a periodic cubic spline through a
+  list of end-effector points, traversed at constant speed (s proportional to arc length);
+  it may cross itself (a figure-eight).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
 from mbi_cli.errors import InputError
 from mbi_cli.plants.edro import (
+    JOINT_NAMES,
     EdroParams,
+    EdroSensor,
     JointLimits,
     check_joint_limits,
     end_effector,
@@ -47,6 +53,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EdroPath",
+    "HandPath",
+    "WaypointPath",
+    "check_waypoints",
     "demo_end_effector_path",
     "edro_path_from_config",
     "edro_teacher_start",
@@ -112,6 +121,209 @@ class EdroPath:
         return self.point(np.linspace(0.0, 2.0 * math.pi, n, endpoint=False))
 
 
+class HandPath(Protocol):
+    """What the teacher needs of a closed path: a label and its points, one loop per 2 pi."""
+
+    kind: str
+
+    def point(self, s: np.ndarray | float) -> np.ndarray:
+        """Points at parameters ``s`` (rad), shape ``np.shape(s) + (3,)``, m."""
+        ...
+
+    def sample(self, n: int = 720) -> np.ndarray:
+        """``n`` points evenly spaced in s over one loop, shape (n, 3), m."""
+        ...
+
+
+#: Table points per spline segment for the arc-length parameterisation and the checks.
+_PER_SEGMENT = 256
+
+
+@dataclass(frozen=True)
+class WaypointPath:
+    """A closed path through end-effector waypoints: a periodic cubic spline, constant speed.
+
+    The spline interpolates the points in order and back to the first, with continuous
+    position, tangent and curvature everywhere (also at the first point). Knots are spaced
+    by chord length (it overshoots less than uniform knots); the path parameter s is then
+    made proportional to arc length (s / 2 pi = the fraction of the loop's length travelled),
+    so the hand moves at constant speed along the path after its ramp. The path may cross
+    itself.
+
+    Attributes
+    ----------
+    points : tuple of (float, float, float)
+        The waypoints, m, at least 3 distinct consecutive ones; s = 0 is the first. A last
+        point equal to the first (an explicitly closed list) is dropped.
+    kind : str
+        Label of the path (the demos' ``direction``), "waypoints".
+    """
+
+    points: tuple[tuple[float, float, float], ...]
+    kind: str = "waypoints"
+    _knots: np.ndarray = field(init=False, repr=False, compare=False)
+    _u: np.ndarray = field(init=False, repr=False, compare=False)
+    _ell: np.ndarray = field(init=False, repr=False, compare=False)
+    _spline: object = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import CubicSpline
+
+        try:
+            P = np.asarray(self.points, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError("waypoints must be a list of [x, y, z] points (m)") from None
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise InputError(f"waypoints must be a list of [x, y, z] points, got shape {P.shape}")
+        if not np.all(np.isfinite(P)):
+            i = int(np.flatnonzero(~np.isfinite(P).all(axis=1))[0])
+            raise InputError(f"waypoint {i} {P[i].tolist()} is not finite")
+        if len(P) > 3 and np.allclose(P[-1], P[0], rtol=0.0, atol=1e-9):
+            P = P[:-1]  # an explicitly closed list: the spline closes it anyway
+        if len(P) < 3:
+            raise InputError(
+                f"a closed path needs at least 3 waypoints, got {len(P)}; the spline returns "
+                "from the last to the first by itself"
+            )
+        closed = np.vstack([P, P[:1]])
+        chord = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+        if np.any(chord < 1e-4):
+            i = int(np.argmax(chord < 1e-4))
+            raise InputError(
+                f"waypoints {i} and {(i + 1) % len(P)} coincide ({P[i].tolist()}, less than "
+                "0.1 mm apart); remove one"
+            )
+        knots = np.concatenate([[0.0], np.cumsum(chord)])
+        spline = CubicSpline(knots, closed, bc_type="periodic")
+        u = np.linspace(0.0, knots[-1], _PER_SEGMENT * len(P) + 1)
+        ell = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(spline(u), axis=0), axis=1))])
+        object.__setattr__(self, "points", tuple(tuple(float(v) for v in p) for p in P))
+        object.__setattr__(self, "_knots", knots)
+        object.__setattr__(self, "_u", u)
+        object.__setattr__(self, "_ell", ell)
+        object.__setattr__(self, "_spline", spline)
+
+    @property
+    def length(self) -> float:
+        """Length of one loop, m."""
+        return float(self._ell[-1])
+
+    @property
+    def center(self) -> tuple[float, float, float]:
+        """Mean of the waypoints, m."""
+        return tuple(np.mean(self.points, axis=0).tolist())
+
+    def _param(self, s: np.ndarray | float) -> np.ndarray:
+        """Spline parameter (chord-length knots) at path parameters ``s``."""
+        frac = np.mod(np.asarray(s, dtype=float) / (2.0 * math.pi), 1.0)
+        return np.interp(frac * self._ell[-1], self._ell, self._u)
+
+    def point(self, s: np.ndarray | float) -> np.ndarray:
+        """Points of the path at parameters ``s`` (rad; 2 pi per loop, proportional to arc
+        length), shape ``np.shape(s) + (3,)``, m."""
+        return np.asarray(self._spline(self._param(s)))
+
+    def sample(self, n: int = 720) -> np.ndarray:
+        """``n`` points evenly spaced along the path over one loop, shape (n, 3), m."""
+        return self.point(np.linspace(0.0, 2.0 * math.pi, n, endpoint=False))
+
+    def waypoint_s(self) -> np.ndarray:
+        """The path parameter of each waypoint, shape (n_points,), rad in [0, 2 pi)."""
+        ell = np.interp(self._knots[:-1], self._u, self._ell)
+        return 2.0 * math.pi * ell / self._ell[-1]
+
+    def segment(self, s: np.ndarray | float) -> np.ndarray:
+        """Index i of the spline segment (waypoint i to i + 1) holding each ``s``."""
+        u = self._param(s)
+        return np.clip(np.searchsorted(self._knots, u, side="right") - 1, 0, len(self.points) - 1)
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """The spline at its table points: ``(points (m, 3), segment index (m,))``."""
+        u = self._u[:-1]
+        seg = np.clip(np.searchsorted(self._knots, u, side="right") - 1, 0, len(self.points) - 1)
+        return np.asarray(self._spline(u)), seg
+
+
+def check_waypoints(
+    path: WaypointPath,
+    params: EdroParams | None = None,
+    elbow: Literal["up", "down"] = "up",
+    joint_limits: JointLimits | None = None,
+    *,
+    where: str = "waypoints",
+    min_radius: float = 0.02,
+) -> None:
+    """Raise :class:`InputError` naming the waypoint (or the stretch between two) where the
+    path leaves the arm's workspace or its joint limits.
+
+    Checked first at each waypoint, then along the spline between them (a cubic spline can
+    overshoot its points): the distance from the shoulder within ``[|L1 - L2|, L1 + L2]``,
+    the horizontal distance from the base's yaw axis at least ``min_radius`` (alpha is
+    undefined on the axis and turns fast near it), and the joint angles of the chosen elbow
+    branch within ``joint_limits``.
+
+    Parameters
+    ----------
+    path : WaypointPath
+    params : EdroParams, optional
+    elbow : {"up", "down"}
+    joint_limits : JointLimits, optional
+    where : str
+        Prefix of the message, e.g. ``"teacher.path.waypoints.points"``.
+    min_radius : float
+        Smallest allowed distance from the yaw axis, m.
+    """
+    prm = params if params is not None else EdroParams()
+    lim = (joint_limits if joint_limits is not None else JointLimits()).as_array()
+    l1, l2 = prm.upper_arm_length, prm.forearm_length
+    lo_r, hi_r = abs(l1 - l2), l1 + l2
+    n = len(path.points)
+
+    def first_problem(P: np.ndarray) -> tuple[int, str] | None:
+        """The first point of ``P`` (m, 3) that is wrong, and why (phrased to follow "is")."""
+        dist = np.linalg.norm(P - prm.shoulder, axis=1)
+        bad = (dist < lo_r - 1e-12) | (dist > hi_r + 1e-12)
+        if bad.any():
+            i = int(np.argmax(bad))
+            return i, (
+                f"out of reach: it is {dist[i]:.4f} m from the shoulder at "
+                f"{prm.shoulder.tolist()}, the arm reaches {lo_r:.4f} to {hi_r:.4f} m"
+            )
+        r = np.hypot(P[:, 0], P[:, 1])
+        if (r < min_radius).any():
+            i = int(np.argmax(r < min_radius))
+            return i, (
+                f"too close to the base's yaw axis: {r[i]:.4f} m from it (at least "
+                f"{min_radius:g} m; the base would have to turn abruptly there)"
+            )
+        q = inverse_kinematics(P, prm, elbow)
+        out = (q < lim[:, 0]) | (q > lim[:, 1])
+        if out.any():
+            i = int(np.argmax(out.any(axis=1)))
+            j = int(np.argmax(out[i]))
+            return i, (
+                f"outside the joint limits: joint {JOINT_NAMES[j]} would be {q[i, j]:.4f} rad, "
+                f"outside [{lim[j, 0]:g}, {lim[j, 1]:g}] (elbow {elbow})"
+            )
+        return None
+
+    waypoints = np.asarray(path.points)
+    found = first_problem(waypoints)
+    if found is not None:
+        i, why = found
+        raise InputError(f"{where}: waypoint {i} {np.round(waypoints[i], 4).tolist()} is {why}")
+    pts, seg = path.dense()
+    found = first_problem(pts)
+    if found is not None:
+        k, why = found
+        i = int(seg[k])
+        raise InputError(
+            f"{where}: between waypoints {i} and {(i + 1) % n} the spline passes "
+            f"{np.round(pts[k], 4).tolist()}, which is {why}; move those waypoints or add one "
+            "between them"
+        )
+
+
 def hand_phase(t: np.ndarray, duration: float, loops: float, ramp_s: float) -> np.ndarray:
     """The hand's path parameter s(t), rad: at rest before 0, smooth start, constant speed.
 
@@ -143,21 +355,10 @@ def hand_phase(t: np.ndarray, duration: float, loops: float, ramp_s: float) -> n
     return w0 * np.where(t < ramp_s, ramp, 0.5 * ramp_s + (t - ramp_s))
 
 
-def _read(q: np.ndarray, rng: np.random.Generator, counts: int | None, std: np.ndarray | None):
-    """Encoder readings of the angles ``q`` (n, 3): quantised, then noisy."""
-    a = np.array(q, dtype=float)
-    if counts is not None:
-        step = 2.0 * math.pi / counts
-        a = np.round(a / step) * step
-    if std is not None:
-        a = a + std * rng.standard_normal(a.shape)
-    return a
-
-
 def record_edro_demos(
     params: EdroParams | None = None,
     Ts: float = 0.05,
-    path: EdroPath | None = None,
+    path: HandPath | None = None,
     *,
     duration: float = 10.0,
     loops: float = 3.0,
@@ -168,6 +369,8 @@ def record_edro_demos(
     noise_std: Sequence[float] | None = None,
     seed: int = 0,
     max_step_rad: float = 0.5,
+    delay_samples: int = 0,
+    velocity_filter_s: float | None = None,
 ) -> list[Demo]:
     """Record the hand guiding the end effector ``loops`` times around ``path``.
 
@@ -177,8 +380,9 @@ def record_edro_demos(
         The arm (its geometry is what matters here).
     Ts : float
         Sampling period, s.
-    path : EdroPath, optional
-        Default: the tilted loop of ``configs/edro.yaml``.
+    path : EdroPath or WaypointPath (any :class:`HandPath`), optional
+        Default: the tilted loop of ``configs/edro.yaml``. A :class:`WaypointPath` is first
+        checked with :func:`check_waypoints` (errors name the waypoint).
     duration : float
         Demo length, s: ``floor(duration / Ts)`` transitions (10 s at 0.05 s: 201 states,
         200 transitions, the paper's ~200 samples).
@@ -189,8 +393,10 @@ def record_edro_demos(
         Inverse-kinematics branch.
     joint_limits : JointLimits, optional
         Every demonstrated angle must lie within them.
-    encoder_counts, noise_std, seed
-        Sensor model (as :class:`~mbi_cli.plants.edro.EdroArm`); ``seed`` seeds the noise.
+    encoder_counts, noise_std, delay_samples, velocity_filter_s
+        Sensor model (:class:`~mbi_cli.plants.edro.EdroSensor`, as the plant's).
+    seed : int
+        Seeds the sensor noise.
     max_step_rad : float
         Largest joint change allowed between two samples, rad (guards against a path that
         passes the yaw axis, where alpha would jump).
@@ -215,16 +421,18 @@ def record_edro_demos(
     n = int(math.floor(duration / Ts + 1e-9))
     if n < 2:
         raise InputError(f"duration {duration} s gives fewer than 2 periods of {Ts} s")
-    std = None
-    if noise_std is not None:
-        std = np.asarray(noise_std, dtype=float)
-        if std.shape != (3,) or np.any(~np.isfinite(std)) or np.any(std < 0):
-            raise InputError(f"noise_std must be 3 numbers >= 0 (rad), got {noise_std!r}")
-        if not np.any(std > 0):
-            std = None
-    t = Ts * np.arange(-1, n + 1)  # one sample before 0: the sensor's previous reading
-    s = hand_phase(t, n * Ts, loops, ramp_s)
+    sensor = EdroSensor(
+        Ts,
+        encoder_counts=encoder_counts,
+        noise_std=noise_std,
+        delay_samples=delay_samples,
+        velocity_filter_s=velocity_filter_s,
+    )
     where = f"teacher path {path.kind!r}"
+    if isinstance(path, WaypointPath):
+        check_waypoints(path, prm, elbow, joint_limits, where=where)
+    t = Ts * np.arange(-1, n + 1)  # one sample before 0: the hand at rest
+    s = hand_phase(t, n * Ts, loops, ramp_s)
     q = inverse_kinematics(path.point(s), prm, elbow, where=where)
     jumps = np.abs(np.diff(q, axis=0)).max(axis=0)
     if np.any(jumps > max_step_rad):
@@ -234,11 +442,8 @@ def record_edro_demos(
             f"two samples (the path passes too close to the base's axis or moves too fast)"
         )
     check_joint_limits(q[1:], joint_limits, where)
-    rng = np.random.default_rng(seed)
-    qm = _read(q, rng, encoder_counts, std)
-    state = np.empty((n + 1, 6))
-    state[:, 0::2] = qm[1:]
-    state[:, 1::2] = np.diff(qm, axis=0) / Ts
+    sensor.seed(np.random.default_rng(seed))
+    state = sensor.measure_trajectory(q[1:])  # at rest before 0
     return [
         Demo(
             t=Ts * np.arange(n + 1),
@@ -275,9 +480,12 @@ def demo_end_effector_path(demo: Demo, params: EdroParams | None = None) -> np.n
 # -- config glue ---------------------------------------------------------------------------
 
 
-def edro_path_from_config(config: Config) -> EdroPath:
-    """The :class:`EdroPath` selected by ``teacher.path`` of a config."""
+def edro_path_from_config(config: Config) -> EdroPath | WaypointPath:
+    """The path selected by ``teacher.path`` of a config (:class:`EdroPath` or, for
+    ``kind: waypoints``, :class:`WaypointPath`)."""
     p = config.teacher.path
+    if p.kind == "waypoints":
+        return WaypointPath(p.waypoints.points)
     if p.kind == "circle":
         c = p.circle
         return EdroPath("circle", c.center, (c.radius, c.radius), 0.0)

@@ -182,6 +182,9 @@ def record_pendulum_demos(
     u_max: float = 3.0,
     noise_std: Sequence[float] | None = None,
     encoder_counts: int | None = None,
+    velocity: str = "true",
+    velocity_filter_s: float = 0.0,
+    delay_steps: int = 0,
     alpha_tol: float = 0.1,
     hold_s: float = 0.3,
     max_attempts: int = 20,
@@ -210,9 +213,12 @@ def record_pendulum_demos(
         Seeds the start states and the sensor noise; equal seeds give equal demos.
     alpha_spread, alpha_dot_spread : float
         Half-widths of the start box around hanging rest, rad and rad/s.
-    substeps, noise_std, encoder_counts
-        Passed to :class:`~mbi_cli.plants.pendulum.Pendulum`; the recorded states are the
-        *measured* ones, the teacher acts on the true state (it is the hand).
+    substeps, noise_std, encoder_counts, velocity, velocity_filter_s, delay_steps
+        The sensor model, passed to :class:`~mbi_cli.plants.pendulum.Pendulum`; the
+        recorded states are the *measured* ones, the teacher acts on the true state (it is
+        the hand). A delayed sensor records the same measurements ``delay_steps`` periods
+        later: the rollout runs that much longer and the first delayed readings (copies of
+        the initial one) are dropped, so a demo still starts at its start state.
     u_max : float
         The teacher's voltage limit, V (also the plant's clipping limit).
     alpha_tol, hold_s : float
@@ -241,6 +247,9 @@ def record_pendulum_demos(
         u_high=u_max,
         noise_std=noise_std,
         encoder_counts=encoder_counts,
+        velocity=velocity,
+        velocity_filter_s=velocity_filter_s,
+        delay_steps=delay_steps,
     )
     teacher = PendulumTeacher(params, Ts, u_max=u_max)
     rng = np.random.default_rng(seed)
@@ -288,16 +297,21 @@ def _rollout(
     n_steps: int,
     noise_seed: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run one demo; return (true states, measured states), each shape (n_steps + 1, 2)."""
-    true = np.empty((n_steps + 1, 2))
-    measured = np.empty((n_steps + 1, 2))
+    """Run one demo; return (true states, measured states), each shape (n_steps + 1, 2).
+
+    ``measured[i]`` is the reading of ``true[i]``: with a delayed sensor the readings that
+    arrive ``plant.delay_steps`` periods later.
+    """
+    lag = getattr(plant, "delay_steps", 0)
+    true = np.empty((n_steps + 1 + lag, 2))
+    measured = np.empty((n_steps + 1 + lag, 2))
     measured[0], _ = plant.reset(seed=noise_seed, state=start)
     true[0] = plant.true_state
     teacher.reset(first_push)
-    for i in range(n_steps):
+    for i in range(n_steps + lag):
         measured[i + 1], _ = plant.step(teacher(true[i]))
         true[i + 1] = plant.true_state
-    return true, measured
+    return true[: n_steps + 1], measured[lag:]
 
 
 # -- time-optimal reference figure ---------------------------------------------------------
