@@ -345,10 +345,13 @@ def plot_episode(
         for i, (n, v) in enumerate(m["tracking_rmse"].items())
         if v is not None
     )
+    controller = run.meta.get("controller")
+    who = f" ({controller} controller)" if isinstance(controller, str) else ""
     fig.suptitle(
-        f"Episode {ep.index}{verdict}"
+        f"Episode {ep.index}{who}{verdict}"
         + (" (interrupted)" if ep.interrupted else "")
-        + (f"\ntracking RMSE: {rmse}" if rmse else ""),
+        # many states make a long line: wrapped, so the title is never clipped
+        + ("\n" + textwrap.fill(f"tracking RMSE: {rmse}", 95) if rmse else ""),
         fontsize="medium",
     )
     return save_figure(fig, path)

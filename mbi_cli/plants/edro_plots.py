@@ -28,22 +28,28 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
     Ts = run.Ts
     paths = []
 
-    fig = Figure(figsize=(11, 7), layout="constrained")
+    controller = run.meta.get("controller")
+    who = f", {controller} controller" if isinstance(controller, str) else ""
+    fig = Figure(figsize=(9, 7), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(3, 2, sharex="col", sharey="row")
+    axes = fig.subplots(3, 1, sharex=True)
     names = run.state_names
-    for row, j in enumerate(range(0, 6, 2)):
+    appear = _obstacle_times(cfg)
+    for row, j in enumerate(range(0, 6, 2)):  # the paper's Fig. 10, overlaid to compare
+        ax = axes[row]
         if demos is not None and demos.demos:
             d = demos.demos[0]
-            axes[row, 0].plot(d.t, d.state[:, j], color="0.3")
-        axes[row, 1].plot(np.arange(ep.n_steps + 1) * Ts, ep.state[:, j], color="tab:blue")
-        axes[row, 0].set_ylabel(f"{names[j]} [rad]")
-        for ax in axes[row]:
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_title("(a) demonstrated")
-    axes[0, 1].set_title(f"(b) imitated, episode {ep.index}")
-    axes[-1, 0].set_xlabel("time [s]")
-    axes[-1, 1].set_xlabel("time [s]")
+            ax.plot(d.t, d.state[:, j], color="0.3", lw=2.0, label="demonstrated")
+        ax.plot(np.arange(ep.n_steps + 1) * Ts, ep.state[:, j], color="tab:blue", lw=1.2,
+                label=f"imitated, episode {ep.index}")  # fmt: skip
+        for t in appear:
+            ax.axvline(t, color="tab:red", lw=1, ls="--",
+                       label="obstacle appears" if t == appear[0] else None)  # fmt: skip
+        ax.set_ylabel(f"{names[j]} [rad]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize="small")
+    axes[0].set_title(f"Joint angles: demonstration and imitation (episode {ep.index}{who})")
+    axes[-1].set_xlabel("time [s]")
     p = out / "arm_joints.png"
     save_figure(fig, p, dpi=110)
     paths.append(p)
@@ -56,10 +62,15 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
             e = end_effector(d.state[:, 0::2], params)
             ax.plot(*e.T, color="0.3", lw=2.5, label="demonstrated" if i == 0 else None)
     first = run.episodes[0]
-    e = end_effector(first.state[:, 0::2], params)
-    ax.plot(*e.T, color="tab:orange", lw=0.8, alpha=0.7, label=f"episode {first.index}")
+    if first is not ep:  # one episode: drawn once, not twice under the same name
+        e = end_effector(first.state[:, 0::2], params)
+        ax.plot(*e.T, color="tab:orange", lw=0.8, alpha=0.7, label=f"episode {first.index}")
     e = end_effector(ep.state[:, 0::2], params)
-    ax.plot(*e.T, color="tab:blue", lw=1.2, label=f"episode {ep.index}")
+    ax.plot(*e.T, color="tab:blue", lw=1.2, label=f"episode {ep.index}{who}")
+    for k, t in enumerate(appear):  # where the arm was when the obstacle appeared
+        i = min(int(round(t / Ts)), len(e) - 1)
+        ax.scatter(*e[i], color="tab:red", marker="X", s=60, depthshade=False,
+                   label="obstacle appears" if k == 0 else None)  # fmt: skip
     for ob in getattr(cfg.plant, "obstacles", ()) or ():
         c, h = np.asarray(ob.center), np.asarray(ob.half_size)
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
@@ -93,3 +104,8 @@ def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Pa
     save_figure(fig, p, dpi=110)
     paths.append(p)
     return paths
+
+
+def _obstacle_times(cfg) -> list[float]:
+    """When each configured obstacle appears in an episode, s (sorted, distinct)."""
+    return sorted({float(ob.appear_at_s) for ob in getattr(cfg.plant, "obstacles", ()) or ()})
