@@ -10,6 +10,7 @@ import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, NotFittedError
 from mbi_cli.io.hdf5 import (
+    annotate,
     atomic_h5,
     dataset_options,
     open_mbi,
@@ -576,10 +577,16 @@ class LLR:
         """Write the memory into the HDF5 group ``g`` (layout in ``docs/formats.md``)."""
         n = self._n
         comp = dataset_options(compress=n >= 1024)
-        g.create_dataset("inputs", data=self._X[:, :n].T, **comp)
-        g.create_dataset("outputs", data=self._Y[:n], **comp)
-        g.create_dataset("relevance", data=self._eps[:n], **comp)
-        g.create_dataset("ids", data=self._ids[:n], **comp)
+        what = {
+            "inputs": "sample inputs x_i, one column per input_names",
+            "outputs": "sample outputs y_i (adjusted by learning), one column per output_names",
+            "relevance": "running average of each sample's squared fit error (memory management)",
+            "ids": "insertion number of each sample (older = smaller)",
+        }
+        for name, data in (("inputs", self._X[:, :n].T), ("outputs", self._Y[:n]),
+                           ("relevance", self._eps[:n]), ("ids", self._ids[:n])):  # fmt: skip
+            annotate(g.create_dataset(name, data=data, **comp), what[name])
+        g.attrs["n_max_meaning"] = "memory size bound; -1 = unbounded"
         g.attrs["k"] = self.k
         g.attrs["weights"] = self.weights
         g.attrs["periodic"] = self.periodic
