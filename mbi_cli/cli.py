@@ -659,17 +659,20 @@ def _new_run_folder(root: Path) -> Path:
 
 @app.command()
 def reproduce(
-    experiment: str = typer.Argument(..., help="fig1 or pendulum."),
+    experiment: str = typer.Argument(..., help="fig1, pendulum or arm."),
     out: Path = typer.Option(
         None, "--out", "-o", help="Folder for the figures and RESULTS.md (default runs/<name>)."
     ),
-    seeds: int = typer.Option(3, "--seeds", min=1, help="Repetitions (pendulum)."),
+    seeds: int = typer.Option(
+        None, "--seeds", min=1, help="Repetitions (default: pendulum 3, arm 1)."
+    ),
 ) -> None:
     """Reproduce one of the paper's experiments: figures (PNG) and a Markdown table.
 
     fig1: LLR memory management and sample adjustment in 1-D (Fig. 1). pendulum: the swing-up
     of Section V-A over --seeds seeds (first episode from hanging rest, 200 random starts,
-    swing-up times against the teacher and the time-optimal bang-bang input).
+    swing-up times against the teacher and the time-optimal bang-bang input). arm: Section
+    V-B (tilted loop, figure-eight, an obstacle against the PD tracker).
     """
     from mbi_cli.reproduce import EXPERIMENTS
     from mbi_cli.reproduce import reproduce as run
@@ -680,7 +683,7 @@ def reproduce(
         )
     folder = out or Path("runs") / experiment
     with console.status(f"reproducing {experiment} ..."):
-        text = run(experiment, folder, seeds=seeds)
+        text = run(experiment, folder, **({} if seeds is None else {"seeds": seeds}))
     typer.echo(text)
     console.print(f"[green]wrote[/] {folder / 'RESULTS.md'} and its figures")
 

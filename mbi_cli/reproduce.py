@@ -1,4 +1,4 @@
-"""The paper's experiments as one command each: ``mbi reproduce fig1 | pendulum [--out DIR]``.
+"""The paper's experiments as one command each: ``mbi reproduce fig1 | pendulum | arm``.
 
 Each writes its figures (PNG) and a Markdown table of the numbers (``RESULTS.md``) into the
 output folder, and returns the table's text:
@@ -154,8 +154,86 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
     )  # fmt: skip
 
 
+def arm(out: Path, seeds: int = 1, episodes: int = 10, **_: object) -> str:
+    """Section V-B into ``out``: the arm imitating the tilted loop and the figure-eight (last
+    of ``episodes`` learning episodes), then meeting an unexpected obstacle with the learned
+    inverse model against the time-indexed PD tracker; returns the Markdown."""
+    import shutil
+
+    from mbi_cli import pipeline
+    from mbi_cli.config import load_config
+
+    def learn(config: str, name: str, seed: int) -> tuple[Path, dict]:
+        folder = out / f"{name}-seed{seed}"
+        cfg = load_config(config, [f"teacher.seed={seed}", f"run.seed={seed}"])
+        o = pipeline.run_all(cfg, folder, episodes=episodes)
+        return folder, o.evaluation
+
+    keys = ("ee_path_mean_m", "ee_path_p95_m", "ee_coverage", "period_ratio")
+    rows, obstacle = [], []
+    for seed in range(seeds):
+        for config, name in (("edro", "loop"), ("edro-figure8", "figure8")):
+            folder, ev = learn(config, name, seed)
+            last = ev["arm"]["episodes"][-1]
+            judged = [e["success"] for e in ev["episodes"] if e["success"] is not None]
+            cells = [_fmt_arm(last.get(k), 1000 if k.endswith("_m") else 1) for k in keys]
+            rows.append([name, str(seed), *cells, "yes" if last.get("success") else "no",
+                         f"{sum(judged)}/{len(judged)}"])  # fmt: skip
+            if seed == 0:
+                for png in ("arm_joints.png", "arm_paths.png"):
+                    shutil.copyfile(folder / "plots" / png, out / f"{name}-{png}")
+            if name == "loop":
+                ob = load_config("edro-obstacle", [f"run.seed={seed}"])
+                for ctl in ("mbi", "tracking"):
+                    run = folder / f"obstacle-{ctl}.h5"
+                    pipeline.imitate_files(
+                        ob, folder / "reference.h5", folder / f"obstacle-{ctl}-inverse.h5"
+                        if ctl == "mbi" else None, run, inverse_path=folder / "inverse.h5",
+                        episodes=1, controller=ctl, demos_path=folder / "demos.h5",
+                    )  # fmt: skip
+                    r, _ = pipeline.evaluate(run, None, folder / "demos.h5")
+                    e = r["arm"]["episodes"][0]
+                    obstacle.append([ctl, str(seed)] + [
+                        _fmt_arm(e.get(k)) for k in ("contact_peak_n", "contact_mean_n",
+                                                     "contact_time_s", "travel_after_contact_m")
+                    ])  # fmt: skip
+    return (
+        f"## EdRo arm (Section V-B), {episodes} learning episodes\n\n"
+        + _table(
+            [
+                "path",
+                "seed",
+                "mean [mm]",
+                "p95 [mm]",
+                "coverage",
+                "period ratio",
+                "last episode ok",
+                "episodes ok",
+            ],
+            rows,
+        )  # fmt: skip
+        + "\n\nAn obstacle appears 5 s into the episode (one episode after learning):\n\n"
+        + _table(
+            [
+                "controller",
+                "seed",
+                "peak force [N]",
+                "mean force in contact [N]",
+                "contact [s]",
+                "travel after contact [m]",
+            ],
+            obstacle,
+        )  # fmt: skip
+        + "\n\n![loop](loop-arm_paths.png) ![figure-eight](figure8-arm_paths.png)\n"
+    )
+
+
+def _fmt_arm(v, scale: float = 1.0) -> str:
+    return "-" if v is None else f"{scale * v:.3g}"
+
+
 #: name -> function(out_dir, **options) -> Markdown
-EXPERIMENTS: dict[str, Callable[..., str]] = {"fig1": fig1, "pendulum": pendulum}
+EXPERIMENTS: dict[str, Callable[..., str]] = {"fig1": fig1, "pendulum": pendulum, "arm": arm}
 
 
 def reproduce(name: str, out: str | os.PathLike, **options: object) -> str:

@@ -35,3 +35,17 @@ def test_pendulum_reproduces_the_swing_up(tmp_path, monkeypatch):
     assert rate >= 0.98
     assert (tmp_path / "out" / "first_episode.png").is_file()
     assert list((tmp_path / "cache" / "mbi").glob("bang-bang-*.json"))  # computed once, kept
+
+
+@pytest.mark.slow
+def test_arm_reproduces_the_paths_and_the_obstacle(tmp_path):
+    from mbi_cli.reproduce import reproduce
+
+    md = reproduce("arm", tmp_path)
+    rows = {ln.split(" | ")[0].strip("| "): ln.split(" | ") for ln in md.splitlines()
+            if ln.startswith(("| loop", "| figure8", "| mbi", "| tracking"))}  # fmt: skip
+    assert float(rows["figure8"][4]) >= 0.95 and rows["figure8"][6] == "yes"
+    assert rows["loop"][6] == "yes"
+    # imitation presses less against the box than the clock-driven tracker
+    assert float(rows["mbi"][3]) < float(rows["tracking"][3])
+    assert (tmp_path / "figure8-arm_paths.png").is_file()
