@@ -145,6 +145,13 @@ def record(
     if plant in (None, "sim"):
         with console.status("recording demonstrations from the simulated teacher..."):
             ds = pipeline.record(cfg, out, overwrite=force)
+        for i, d in enumerate(ds.demos[:20]):  # one line per demonstration, as by hand
+            console.print(
+                f"demonstration {i + 1}: {len(d.state)} states"
+                + (f" ({d.direction})" if d.direction else "")
+            )
+        if len(ds.demos) > 20:
+            console.print(f"... and {len(ds.demos) - 20} more")
     else:
         ds = _record_by_hand(cfg, plant, out, duration, demos, force)
         if ds is None:
