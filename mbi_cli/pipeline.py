@@ -431,25 +431,8 @@ def evaluate(
 
 
 def _run_config(run: RunLog, overrides: list[str] | None = None) -> Config | None:
-    """The config a run was made with (None when the log has none that still validates);
-    ``overrides`` apply on top, and are then required to validate."""
-    from mbi_cli.config import config_from_yaml_text
-    from mbi_cli.errors import MbiError
-
-    if not run.config_yaml.strip():
-        if overrides:
-            raise ConfigError(f"{run.source}: --set needs the run's config, and it stores none")
-        return None
-    from mbi_cli.plants.registry import stored_config
-
-    source = f"{run.source} (its config)"
-    with stored_config():  # text from inside a file: its plant is not made to check it
-        if overrides:  # the user asked for them: their errors are errors
-            return config_from_yaml_text(run.config_yaml, source=source, overrides=overrides)
-        try:
-            return config_from_yaml_text(run.config_yaml, source=source)
-        except MbiError:
-            return None
+    """The config a run was made with (see :meth:`RunLog.stored_config`)."""
+    return run.stored_config(overrides or ())
 
 
 def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:

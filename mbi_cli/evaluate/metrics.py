@@ -234,19 +234,9 @@ def upright_analysis(
 def criterion_of_run(run: RunLog) -> SuccessBands | None:
     """The success criterion a run was made with (its config's ``success``), or, for a run
     log without a readable config, the first periodic state within +-0.1 over 1 s."""
-    from mbi_cli.errors import MbiError
-
-    if run.config_yaml:
-        try:
-            from mbi_cli.config import config_from_yaml_text
-            from mbi_cli.plants.registry import stored_config
-
-            with stored_config():
-                cfg = config_from_yaml_text(run.config_yaml, source=f"{run.source} (its config)")
-        except MbiError:
-            cfg = None
-        if cfg is not None:
-            return SuccessBands.from_config(cfg.success, run.state_names)
+    cfg = run.stored_config()
+    if cfg is not None:
+        return SuccessBands.from_config(cfg.success, run.state_names)
     angle = angle_dimension(run.state_names, run.periodic)
     if angle is None:
         return None

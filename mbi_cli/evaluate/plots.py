@@ -177,15 +177,8 @@ def plot_phase_plane(
 
 def _input_limits(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
     """Input limits from the run's config YAML, when it has one that parses."""
-    if not run.config_yaml.strip():
-        return None
-    try:
-        from mbi_cli.config import config_from_yaml_text
-        from mbi_cli.plants.registry import stored_config
-
-        with stored_config():
-            cfg = config_from_yaml_text(run.config_yaml, source=run.source)
-    except Exception:  # a config this mbi cannot read only costs the limit lines
+    cfg = run.stored_config()
+    if cfg is None:  # a config this mbi cannot read only costs the limit lines
         return None
     lo, hi = np.asarray(cfg.system.u_low), np.asarray(cfg.system.u_high)
     return (lo, hi) if lo.shape == (run.n_input,) else None

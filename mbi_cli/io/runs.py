@@ -323,6 +323,37 @@ class RunLog:
             ep.interrupted for ep in self.episodes
         )
 
+    def stored_config(self, overrides: Sequence[str] = ()) -> Config | None:
+        """The config the run was made with, validated without making its plant (the text
+        comes from inside a file, see ``mbi_cli.plants.registry.stored_config``).
+
+        None when the log holds none or it no longer validates (a file of another version).
+        With ``overrides`` (``dotted.key=value``) the user asked for something: their errors,
+        and a missing config, raise ConfigError. Without them the result is kept, so the
+        metrics, the plots and a plant's hooks parse it once per run log.
+        """
+        from mbi_cli.config import config_from_yaml_text
+        from mbi_cli.errors import ConfigError
+        from mbi_cli.plants.registry import stored_config
+
+        source = f"{self.source} (its config)"
+        if overrides:
+            if not self.config_yaml.strip():
+                raise ConfigError(f"{self.source}: --set needs the run's config, it stores none")
+            with stored_config():
+                return config_from_yaml_text(self.config_yaml, source=source, overrides=overrides)
+        cache = self.__dict__.setdefault("_stored_config", [])
+        if not cache:
+            cfg = None
+            if self.config_yaml.strip():
+                try:
+                    with stored_config():
+                        cfg = config_from_yaml_text(self.config_yaml, source=source)
+                except MbiError:
+                    cfg = None
+            cache.append(cfg)
+        return cache[0]
+
 
 def write_run(path: str | os.PathLike, run: RunLog) -> None:
     """Write a run log to ``path`` atomically (the old file survives any failure).

@@ -52,8 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from mbi_cli.config import Config, config_from_yaml_text
-from mbi_cli.errors import DataFormatError
+from mbi_cli.config import Config
 from mbi_cli.evaluate.metrics import _num
 from mbi_cli.io.runs import RunLog
 
@@ -74,13 +73,8 @@ SUCCESS_TEXT = (
 
 
 def run_config(run: RunLog) -> Config | None:
-    """The config a run log was made with, or None when it holds none."""
-    if not run.config_yaml.strip():
-        return None
-    try:
-        return config_from_yaml_text(run.config_yaml, source=f"{run.source} (config)")
-    except Exception as exc:  # a file written by another version: say which and go on
-        raise DataFormatError(f"{run.source}: its stored config does not load: {exc}") from None
+    """The config a run log was made with, or None (see :meth:`RunLog.stored_config`)."""
+    return run.stored_config()
 
 
 def _ee(states: np.ndarray, params) -> np.ndarray:
