@@ -26,7 +26,7 @@ import dataclasses
 import os
 import re
 import stat
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -817,7 +817,10 @@ def _validate_preprocess(cfg: Config, ctx: Context, need) -> None:
 
 
 def _validate_success(cfg: Config, ctx: Context) -> None:
-    suc, names = cfg.success, cfg.system.state_names
+    _check_success(cfg.success, cfg.system.state_names, ctx)
+
+
+def _check_success(suc: SuccessConfig, names: Sequence[str], ctx: Context) -> None:
     if suc.kind == "bands":
         if not suc.bands:
             raise ctx.error(
@@ -953,6 +956,49 @@ def config_from_yaml_text(
     cfg = _resolve(build(Config, data, (), ctx), ctx)
     _validate(cfg, ctx)
     return dataclasses.replace(cfg, source=source)
+
+
+def success_from_yaml_text(
+    text: str, state_names: Sequence[str], source: str = "<string>", overrides: Iterable[str] = ()
+) -> SuccessConfig:
+    """The ``success`` section of a config on its own, the rest neither read nor validated.
+
+    For judging a run whose stored config no longer validates (its plant is not installed,
+    say) by a criterion the user gives on purpose: only ``success.*`` overrides are allowed,
+    and the section must end up a whole criterion (``kind: bands`` with its bands), checked
+    against ``state_names`` (the run's states).
+
+    Raises
+    ------
+    ConfigError
+        An override outside ``success``, a bad value, a band on an unknown state, or no
+        criterion (``kind: none``) after the overrides.
+    """
+    data = _load_yaml(text, source) if text.strip() else {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level: expected a mapping of sections, {got(data)}")
+    section = data.get("success")
+    data = {"success": copy.deepcopy(section) if isinstance(section, dict) else section}
+    origins: dict[tuple[str, ...], str] = {}
+    for item in overrides:
+        parts, value = parse_override(item)
+        if parts[0] != "success":
+            raise ConfigError(
+                f"--set {_shown(item)}: only success.* keys can be set on a run whose own "
+                "config does not validate"
+            )
+        _apply_override(data, parts, value, item)
+        origins[parts] = _shown(item)
+    ctx = Context(source, origins)
+    suc = build(SuccessConfig, data.get("success"), ("success",), ctx)
+    _check_success(suc, state_names, ctx)
+    if suc.kind != "bands":
+        raise ctx.error(
+            ("success",),
+            "no criterion to judge by: give a whole one, e.g. --set success.kind=bands "
+            f"--set 'success.bands.{state_names[0]}=[-0.1, 0.1]' --set success.hold_s=1",
+        )
+    return suc
 
 
 #: Where the configs that ship with mbi live (``mbi configs`` lists them).

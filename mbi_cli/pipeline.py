@@ -389,15 +389,18 @@ def evaluate(
     ``"all"``; default the first). ``reference_path`` (or, with ``follow_meta``, the
     reference the run names): its field is drawn on the phase plane.
     """
-    from mbi_cli.evaluate.metrics import SuccessBands, evaluate_run
+    from mbi_cli.evaluate.metrics import criterion_of_run, evaluate_run
 
     run = read_run(run_path)
     overrides = list(overrides)
-    cfg = _run_config(run, overrides)
-    if cfg is not None:
-        result = evaluate_run(run, SuccessBands.from_config(cfg.success, run.state_names))
-    else:
-        result = evaluate_run(run)
+    # judged by its own criterion, by one given on purpose (success.* overrides), or not at
+    # all (a log with no config): never by a guess
+    criterion = criterion_of_run(run, overrides)
+    try:
+        cfg = _run_config(run, overrides)
+    except ConfigError:  # criterion_of_run accepted a whole criterion given on purpose
+        cfg = None
+    result = evaluate_run(run, criterion)
     if demos_path is None and follow_meta and run.meta.get("demos"):
         demos = _read_named(run, "demos", read_demos)
     else:
@@ -417,13 +420,12 @@ def evaluate(
         from mbi_cli.evaluate.plots import plot_run
 
         folder = check_folder(plots, "plots folder")
-        crit = "config" if cfg is None else SuccessBands.from_config(cfg.success, run.state_names)
         ref = None
         if reference_path is not None:
             ref = LLR.load(reference_path, kinds=("reference",))
         elif follow_meta and run.meta.get("reference"):
             ref = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
-        paths = plot_run(run, folder, demos=demos, result=result, criterion=crit,
+        paths = plot_run(run, folder, demos=demos, result=result, criterion=criterion,
                          episodes=episodes, reference=ref)  # fmt: skip
         if spec is not None and spec.plots is not None:
             paths += spec.plots(run, folder, demos, cfg)
@@ -455,6 +457,13 @@ def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
     s["success_rate"] = s["n_success"] / len(judged) if judged else None
     how = (extra.get("summary") or {}).get("success_criterion")  # the plant's, in words
     s["success_by"] = f"the {plant} plant's metrics" + (f": {how}" if how else "")
+    judged_by = (extra.get("summary") or {}).get("judged_by")
+    if judged_by:  # the quantities behind each verdict, for the learning curve
+        s["success_judged_by"] = judged_by
+        by_index = {r["index"]: r for r in rows}
+        for row in result["episodes"]:
+            plant_row = by_index.get(row["index"], {})
+            row["judged"] = {q["key"]: plant_row.get(q["key"]) for q in judged_by}
 
 
 def _read_named(run: RunLog, key: str, read: Callable):

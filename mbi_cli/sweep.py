@@ -36,8 +36,10 @@ failed), in grid order, columns ``run`` (folder name), one column per grid key,
 ``summary``: one row per grid point, the grid values, ``n_ok``, ``n_failed``, and for each of
 ``success_rate``, ``median_time_to_success_s``, ``tracking_rmse.<state>``,
 ``final_memory_size`` and ``wall_s``: ``<metric>.mean``, ``.ci_low``, ``.ci_high`` (95 %
-confidence interval of the mean over seeds, Student's t; NaN with fewer than 2 values) and
-``.n`` (runs with a value: a run without success has no time to success). Each group's
+confidence interval of the mean over seeds, Student's t; NaN with fewer than 2 values; for
+``success_rate`` the pooled rate, successes over episodes of all the point's runs, with
+Wilson's score interval, which stays within [0, 1]) and ``.n`` (runs with a value: a run
+without success has no time to success). Each group's
 attribute ``columns`` (JSON) maps the column names, in order, to their types: numbers are
 datasets (``<f8``, ``<i8``; ``bool`` grid values stored as 0/1 int8, all with Fletcher-32
 checksums), text columns (``str``: run, status, error, text grid values) are h5py string
@@ -872,6 +874,31 @@ def _ci(values: Any) -> tuple[float, float, float, int]:
     return mean, mean - half, mean + half, n
 
 
+def _wilson(n_success: Any, episodes: Any) -> tuple[float, float, float, int]:
+    """Pooled success rate of the runs and its 95 % Wilson score interval.
+
+    ``n_success`` and ``episodes`` per run (a run without a verdict has n_success -1 and is
+    left out). The rate is successes / episodes over all the runs (the mean of the runs'
+    rates when they have the same number of episodes); the interval treats the episodes as
+    Bernoulli trials, so it stays within [0, 1] (Student's t on rates went above 1). Returns
+    (rate, low, high, runs with a verdict); NaN without any episode.
+    """
+    import numpy as np
+
+    k_runs = np.asarray(n_success, dtype=float)
+    n_runs = np.asarray(episodes, dtype=float)
+    judged = (k_runs >= 0) & (n_runs > 0)
+    k, n = float(k_runs[judged].sum()), float(n_runs[judged].sum())
+    runs = int(np.count_nonzero(judged))
+    if n == 0:
+        return math.nan, math.nan, math.nan, runs
+    z = 1.959963984540054  # the normal's 97.5 % quantile
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return p, max(0.0, centre - half), min(1.0, centre + half), runs
+
+
 def _summary(table, runs, axes, metrics) -> dict:
     import numpy as np
 
@@ -900,7 +927,11 @@ def _summary(table, runs, axes, metrics) -> dict:
         for m in metrics:
             values = np.asarray(table[m], dtype=float)[ok]
             values = values[values >= 0] if m == "final_memory_size" else values  # -1: none
-            for part, x in zip(("mean", "ci_low", "ci_high", "n"), _ci(values), strict=True):
+            if m == "success_rate":  # a proportion: Wilson's interval, never outside [0, 1]
+                stat = _wilson(table["n_success"][ok], table["episodes"][ok])
+            else:
+                stat = _ci(values)
+            for part, x in zip(("mean", "ci_low", "ci_high", "n"), stat, strict=True):
                 cols[f"{m}.{part}"].append(x)
     out = {}
     for name, col in cols.items():
@@ -1011,7 +1042,8 @@ def _cell(mean: float, lo: float, hi: float) -> str:
 
 def summary_table(result: SweepResult) -> Any:
     """The summary for a terminal (rich): a line of counts, then per grid point the runs and
-    the mean ±95 % CI half-width of the success rate, time to success and tracking RMSE of
+    the success rate [its 95 % Wilson interval], the mean ±95 % CI half-width of the time to
+    success and tracking RMSE of
     the states the success bands name (all metrics are in the file). Fits 80 columns for a
     grid of two keys; ``n`` reads ``ok+failed!`` where runs failed."""
     from rich.console import Group
@@ -1034,10 +1066,15 @@ def summary_table(result: SweepResult) -> Any:
         cells.append(n)
         for m in ["success_rate", "median_time_to_success_s",
                   *(_rmse_column(st) for st in result.shown_states)]:  # fmt: skip
-            cells.append(_cell(s[f"{m}.mean"][i], s[f"{m}.ci_low"][i], s[f"{m}.ci_high"][i]))
+            lo, hi = s[f"{m}.ci_low"][i], s[f"{m}.ci_high"][i]
+            if m == "success_rate" and math.isfinite(lo):  # Wilson's is not symmetric
+                cells.append(f"{s[f'{m}.mean'][i]:.2f} [{lo:.2f}, {hi:.2f}]")
+            else:
+                cells.append(_cell(s[f"{m}.mean"][i], lo, hi))
         t.add_row(*cells)
     head = (
         f"{result.n_planned} runs: {result.n_skipped} done before, {result.n_run} now, "
-        f"{result.n_failed} failed; mean ±95% CI over seeds"
+        f"{result.n_failed} failed; mean ±95% CI over seeds (success: pooled rate [Wilson "
+        "95% interval])"
     )
     return Group(Text(head), t)

@@ -118,3 +118,21 @@ def test_bad_arm_inputs_are_refused(tmp_path, learned):
         f["demos/demo_000/state"][40, 2] = 2.9  # the shoulder far past its limit
     with pytest.raises(DataFormatError, match=r"bent.h5.*demo_000.*delta"):
         pipeline.fit_reference(bent, cfg, tmp_path / "y.h5")
+
+
+def test_the_learning_curve_shows_what_an_arm_episode_is_judged_by(learned, tmp_path):
+    # before: "time to success" of a periodic task (0 s for successes, 0.05 s for failures)
+    from PIL import Image
+
+    from mbi_cli.plants.edro_metrics import JUDGED_BY
+
+    _, demos, _, _, run = learned
+    result, plots = pipeline.evaluate(run, tmp_path, demos)
+    keys = [q["key"] for q in JUDGED_BY]
+    assert [q["key"] for q in result["summary"]["success_judged_by"]] == keys
+    for row, arm in zip(result["episodes"], result["arm"]["episodes"], strict=True):
+        assert row["judged"] == {k: arm[k] for k in keys}
+        assert row["success"] == arm["success"]
+    curve = next(p for p in plots if p.name == "learning_curve.png")
+    # one RMSE panel per state (6) and one per judged quantity (4): 2.2 in each at 120 dpi
+    assert Image.open(curve).size[1] == round((2.2 * (6 + len(keys)) + 0.6) * 120)

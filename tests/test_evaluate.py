@@ -38,7 +38,15 @@ def _episode(alpha, index: int = 0, desired=None, u=None, step_time=None, flags=
     )
 
 
-def _run(*episodes, meta=None) -> RunLog:
+#: The stored config of the hand-built runs: the pendulum's layout, judged |alpha| <= 0.1 for
+#: 1 s (a run log without a config is not judged at all)
+CONFIG = f"""
+system: {{Ts: {TS}}}
+success: {{kind: bands, bands: {{alpha: [-0.1, 0.1]}}, hold_s: 1.0}}
+"""
+
+
+def _run(*episodes, meta=None, config_yaml: str = CONFIG) -> RunLog:
     return RunLog(
         episodes=list(episodes),
         Ts=TS,
@@ -48,6 +56,7 @@ def _run(*episodes, meta=None) -> RunLog:
         input_names=("u",),
         input_units=("V",),
         meta=meta or {},
+        config_yaml=config_yaml,
     )
 
 

@@ -259,7 +259,7 @@ def test_ctrl_c_exits_130_with_the_table_of_the_finished_runs(serial, tmp_path):
         args += ["--grid", g]
     for s in TINY:
         args += ["--set", s]
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = dict(os.environ)  # the same mbi_cli as this process (installed or source)
     # a session of its own: Ctrl-C in a terminal signals the whole group, workers included
     proc = subprocess.Popen([*MBI, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mbi_cli.errors import InputError
+from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.imitation.log import (
     BOOTSTRAP,
     DEADLINE_MISS,
@@ -231,16 +231,33 @@ def upright_analysis(
     return band_analysis(ep, Ts, crit)
 
 
-def criterion_of_run(run: RunLog) -> SuccessBands | None:
-    """The success criterion a run was made with (its config's ``success``), or, for a run
-    log without a readable config, the first periodic state within +-0.1 over 1 s."""
-    cfg = run.stored_config()
-    if cfg is not None:
-        return SuccessBands.from_config(cfg.success, run.state_names)
-    angle = angle_dimension(run.state_names, run.periodic)
-    if angle is None:
-        return None
-    return SuccessBands(((angle, -0.1, 0.1),), 1.0, (run.state_names[angle],))
+def criterion_of_run(run: RunLog, overrides: Sequence[str] = ()) -> SuccessBands | None:
+    """The success criterion a run was made with: its stored config's ``success``.
+
+    None when the log stores no config (such a run is not judged: no criterion is guessed).
+    ``overrides`` (``dotted.key=value``) apply to the stored config; when that config does not
+    validate here (its plant is not installed, say), overrides that are all ``success.*`` and
+    make a whole criterion judge the run on purpose, the rest of the config unread.
+
+    Raises
+    ------
+    ConfigError
+        The stored config does not validate (and no whole criterion was given), or an
+        override is bad.
+    """
+    from mbi_cli.config import success_from_yaml_text
+
+    try:
+        cfg = run.stored_config(overrides)
+    except ConfigError:
+        keys = [o.partition("=")[0].strip() for o in overrides]
+        if not keys or not all(k.startswith("success.") for k in keys):
+            raise
+        suc = success_from_yaml_text(
+            run.config_yaml, run.state_names, f"{run.source} (its config)", overrides
+        )
+        return SuccessBands.from_config(suc, run.state_names)
+    return None if cfg is None else SuccessBands.from_config(cfg.success, run.state_names)
 
 
 def _frac(mask: np.ndarray) -> float | None:

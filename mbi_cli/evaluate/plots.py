@@ -29,7 +29,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from mbi_cli.errors import DataFormatError, InputError
+from mbi_cli.errors import ConfigError, DataFormatError, InputError
 from mbi_cli.evaluate.metrics import (
     SuccessBands,
     angle_dimension,
@@ -94,7 +94,11 @@ def _prepare(run: RunLog, dim: int, values: np.ndarray) -> np.ndarray:
 
 
 def plot_phase_plane(
-    run: RunLog, path: str | os.PathLike, demos: DemoSet | None = None, reference=None
+    run: RunLog,
+    path: str | os.PathLike,
+    demos: DemoSet | None = None,
+    reference=None,
+    criterion: SuccessBands | None | str = "config",
 ) -> Path:
     """Write the phase plane (first periodic state against the next) of all episodes, the
     demos and, for a 2-state system, the reference model's field (the paper's Fig. 4).
@@ -105,6 +109,7 @@ def plot_phase_plane(
     path : PNG file to write
     demos : DemoSet, optional, drawn in grey underneath
     reference : LLR, optional; the field R(s) - s drawn as arrows over a grid (d = 2 only)
+    criterion : success criterion whose bands are shaded, as given to :func:`evaluate_run`
 
     Returns
     -------
@@ -148,7 +153,8 @@ def plot_phase_plane(
     if reference is not None and run.n_state == 2 and reference.n_inputs == 2:
         _draw_field(ax, run, reference, xd, yd)
         handles.append(Line2D([], [], color="tab:cyan", lw=1.2, label=r"reference $R(s)-s$"))
-    goal = _goal_box(criterion_of_run(run), xd, yd)
+    crit = criterion_of_run(run) if isinstance(criterion, str) else criterion
+    goal = _goal_box(crit, xd, yd)
     if goal is not None:  # where success requires the state to stay, on x, y or both
         from matplotlib.patches import Patch, Rectangle
 
@@ -177,8 +183,11 @@ def plot_phase_plane(
 
 def _input_limits(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
     """Input limits from the run's config YAML, when it has one that parses."""
-    cfg = run.stored_config()
-    if cfg is None:  # a config this mbi cannot read only costs the limit lines
+    try:
+        cfg = run.stored_config()
+    except ConfigError:  # judged by a criterion given on purpose: only the lines are lost
+        return None
+    if cfg is None:
         return None
     lo, hi = np.asarray(cfg.system.u_low), np.asarray(cfg.system.u_high)
     return (lo, hi) if lo.shape == (run.n_input,) else None
@@ -351,7 +360,10 @@ def plot_episode(
 
 
 def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | None = None) -> Path:
-    """Write tracking RMSE (per state dimension) and time to success against the episode.
+    """Write tracking RMSE (per state dimension) and what success is judged by against the
+    episode: the time to success for a band criterion, or, for a run its plant's metrics
+    judge (the arm: coverage, path error, period ratio), each of those quantities with the
+    band a success must be in.
 
     Parameters
     ----------
@@ -366,11 +378,15 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
     path = Path(path)
     result = evaluate_run(run) if result is None else result
     rows = result["episodes"]
+    s = result["summary"]
+    crit = s.get("success_criterion")
+    judged_by = [] if crit else list(s.get("success_judged_by") or [])
     idx = np.array([r["index"] for r in rows], dtype=float)
     d = run.n_state
+    n_panels = d + max(1, len(judged_by))
     marker = "o" if len(rows) <= 60 else None
-    fig = Figure(figsize=(8.0, 2.2 * (d + 1) + 0.6), layout="constrained")
-    axes = fig.subplots(d + 1, 1, sharex=True, squeeze=False)[:, 0]
+    fig = Figure(figsize=(8.0, 2.2 * n_panels + 0.6), layout="constrained")
+    axes = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
     for j, name in enumerate(run.state_names):
         ax = axes[j]
         v = np.array(
@@ -381,17 +397,33 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
             ax.set_yscale("log")
         ax.set_ylabel(_label(f"RMSE {name}", run.units[j]))
         ax.grid(True, which="both", alpha=0.3)
-    ax = axes[d]
-    y_top = None
     judged = np.array([r["success"] is not None for r in rows], dtype=bool)
     ok = np.array([bool(r["success"]) for r in rows], dtype=bool)
+    if judged_by:
+        for i, (ax, q) in enumerate(zip(axes[d:], judged_by, strict=True)):
+            _judged_panel(ax, q, rows, idx, judged, ok, legend=i == 0)
+    else:
+        _time_to_success_panel(axes[d], result, idx, judged, ok)
+    axes[-1].set_xlabel("episode")
+    rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
+    by = s.get("success_by") if s["success_rate"] is not None and not crit else None
+    by = "\n" + textwrap.fill(f"success: {by}", 90) if by else ""  # a plant's criterion
+    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}{by}", fontsize="medium")
+    if len(rows) and idx.max() - idx.min() < 20:
+        axes[-1].set_xticks(idx)
+    return save_figure(fig, path)
+
+
+def _time_to_success_panel(ax, result: dict, idx, judged, ok) -> None:
+    """Time to success of the successes, a cross above them for each failure."""
+    rows = result["episodes"]
+    crit = result["summary"].get("success_criterion")
+    y_top = None
     t_up = np.array(
         [np.nan if r.get("time_to_success_s") is None else r["time_to_success_s"] for r in rows]
     )
-    t_up[ok & np.isnan(t_up)] = 0.0  # judged by a plant's metrics: no time to success
     ax.plot(idx[ok], t_up[ok], "o", ms=4, color="tab:green", label="succeeded: time to success")
-    crit = result["summary"].get("success_criterion")
-    why = f"not in the bands for the last {crit['hold_s']:g} s" if crit else "the plant's metrics"
+    why = f"not in the bands for the last {crit['hold_s']:g} s" if crit else "not judged"
     if (judged & ~ok).any():
         top = np.nanmax(t_up) if ok.any() else 1.0
         fail_y = top * 1.1 + 0.05
@@ -410,19 +442,42 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
             label="median over successes",
         )
     ax.set_ylabel("time to success [s]")
-    ax.set_xlabel("episode")
     ax.grid(True, alpha=0.3)
     if rows:
-        ax.legend(loc="best", fontsize="small", framealpha=0.9)
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
         ax.set_ylim(0, y_top)
-    s = result["summary"]
-    rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
-    by = s.get("success_by") if s["success_rate"] is not None and not crit else None
-    by = "\n" + textwrap.fill(f"success: {by}", 90) if by else ""  # a plant's criterion
-    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}{by}", fontsize="medium")
-    if len(rows) and idx.max() - idx.min() < 20:
-        axes[-1].set_xticks(idx)
-    return save_figure(fig, path)
+
+
+def _judged_panel(ax, q: dict, rows: list[dict], idx, judged, ok, legend: bool) -> None:
+    """One quantity a plant judges success by: its value per episode (green where the
+    episode succeeded, red where it failed) and the band a success must be in."""
+    scale = float(q.get("scale") or 1.0)
+    v = np.array(
+        [np.nan if (r.get("judged") or {}).get(q["key"]) is None
+         else scale * r["judged"][q["key"]] for r in rows], dtype=float,
+    )  # fmt: skip
+    ax.plot(idx, v, lw=0.8, color="0.6")
+    ax.plot(idx[ok], v[ok], "o", ms=4, color="tab:green", label="succeeded")
+    bad = judged & ~ok
+    ax.plot(idx[bad], v[bad], "x", ms=6, color="tab:red", label="failed")
+    lo, hi = q.get("low"), q.get("high")
+    for bound in (lo, hi):
+        if bound is not None:
+            ax.axhline(scale * bound, color="tab:green", lw=0.8, ls="--")
+    finite = v[np.isfinite(v)]
+    if finite.size and finite.min() > 0 and finite.max() > 30 * finite.min():
+        ax.set_yscale("log")  # a first episode metres off must not flatten the rest
+    if lo is not None or hi is not None:
+        bottom, top = ax.get_ylim()  # an open side of the band reaches the axis' edge
+        ax.axhspan(
+            scale * lo if lo is not None else bottom, scale * hi if hi is not None else top,
+            color="tab:green", alpha=0.08, lw=0, label="success band",
+        )  # fmt: skip
+        ax.set_ylim(bottom, top)
+    ax.set_ylabel(_label(q["label"], q.get("unit") or ""))
+    ax.grid(True, which="both", alpha=0.3)
+    if rows and legend:
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
 
 
 def _pick_episode(run: RunLog, episode: int | None) -> EpisodeLog:
@@ -492,7 +547,7 @@ def plot_run(
     else:
         chosen = []
     if run.n_state >= 2:
-        paths.append(plot_phase_plane(run, out / "phase_plane.png", demos, reference))
+        paths.append(plot_phase_plane(run, out / "phase_plane.png", demos, reference, criterion))
     for ep in chosen:
         paths.append(plot_episode(run, ep, out / f"episode_{ep.index:03d}.png", criterion))
     if chosen:

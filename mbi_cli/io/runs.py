@@ -327,10 +327,16 @@ class RunLog:
         """The config the run was made with, validated without making its plant (the text
         comes from inside a file, see ``mbi_cli.plants.registry.stored_config``).
 
-        None when the log holds none or it no longer validates (a file of another version).
-        With ``overrides`` (``dotted.key=value``) the user asked for something: their errors,
-        and a missing config, raise ConfigError. Without them the result is kept, so the
-        metrics, the plots and a plant's hooks parse it once per run log.
+        None only when the log stores no config (a run log built in Python without one).
+        With ``overrides`` (``dotted.key=value``) the user asked for something: a missing
+        config is a ConfigError too. The result is kept per run log (without overrides), so
+        the metrics, the plots and a plant's hooks parse it once.
+
+        Raises
+        ------
+        ConfigError
+            The stored config does not validate here (e.g. its plant is not installed, or it
+            was written by another version): what the run is judged by would be a guess.
         """
         from mbi_cli.config import config_from_yaml_text
         from mbi_cli.errors import ConfigError
@@ -344,14 +350,20 @@ class RunLog:
                 return config_from_yaml_text(self.config_yaml, source=source, overrides=overrides)
         cache = self.__dict__.setdefault("_stored_config", [])
         if not cache:
-            cfg = None
+            cfg: Config | MbiError | None = None
             if self.config_yaml.strip():
                 try:
                     with stored_config():
                         cfg = config_from_yaml_text(self.config_yaml, source=source)
-                except MbiError:
-                    cfg = None
+                except MbiError as e:  # kept, so every later caller gets the same error
+                    cfg = e
             cache.append(cfg)
+        if isinstance(cache[0], MbiError):
+            raise ConfigError(
+                f"{cache[0]} -- the run's own config does not validate here, so neither does "
+                "its success criterion (install what it names, or judge it another way on "
+                "purpose: --set success.kind=bands --set 'success.bands.NAME=[low, high]')"
+            )
         return cache[0]
 
 

@@ -72,6 +72,20 @@ SUCCESS_TEXT = (
 )
 
 
+#: What an arm episode is judged by, for plots (``mbi evaluate``'s learning curve): each
+#: quantity of an episode row with its unit scale and the band a success must be in.
+JUDGED_BY = (
+    {"key": "ee_coverage", "label": "coverage", "unit": "", "scale": 1.0,
+     "low": SUCCESS_COVERAGE, "high": None},
+    {"key": "ee_path_mean_m", "label": "path mean", "unit": "mm", "scale": 1000.0,
+     "low": None, "high": SUCCESS_PATH_MEAN_M},
+    {"key": "ee_path_p95_m", "label": "path p95", "unit": "mm", "scale": 1000.0,
+     "low": None, "high": SUCCESS_PATH_P95_M},
+    {"key": "period_ratio", "label": "period ratio", "unit": "", "scale": 1.0,
+     "low": SUCCESS_PERIOD_RATIO[0], "high": SUCCESS_PERIOD_RATIO[1]},
+)  # fmt: skip
+
+
 def run_config(run: RunLog) -> Config | None:
     """The config a run log was made with, or None (see :meth:`RunLog.stored_config`)."""
     return run.stored_config()
@@ -275,6 +289,7 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
     summary["evaluated_episode"] = last.get("index")
     summary["n_success"] = sum(1 for r in episodes if r["success"])
     summary["success_criterion"] = SUCCESS_TEXT
+    summary["judged_by"] = [dict(q) for q in JUDGED_BY]
     return {"summary": summary, "episodes": episodes}
 
 
