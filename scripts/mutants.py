@@ -112,6 +112,102 @@ MUTANTS = (
         "",
         ("tests/test_hw_recording.py",),
     ),
+    Mutant(
+        "rest-keep-extra",
+        "rest_mask keeps one sample more than rest_keep at the start of each rest",
+        "mbi_cli/imitation/preprocess.py",
+        "mask[start + keep : stop] = False",
+        "mask[start + keep + 1 : stop] = False",
+        ("tests/test_preprocess_rests.py",),
+    ),
+    Mutant(
+        "rest-min-plus-one",
+        "a rest needs one still sample more than _REST_RUN (6, not 5)",
+        "mbi_cli/imitation/preprocess.py",
+        "if stop - start >= _REST_RUN:",
+        "if stop - start > _REST_RUN:",
+        ("tests/test_preprocess_rests.py",),
+    ),
+    Mutant(
+        "rest-min-minus-one",
+        "a rest needs one still sample fewer than _REST_RUN (4, not 5)",
+        "mbi_cli/imitation/preprocess.py",
+        "if stop - start >= _REST_RUN:",
+        "if stop - start >= _REST_RUN - 1:",
+        ("tests/test_preprocess_rests.py",),
+    ),
+    Mutant(
+        "sweep-no-teacher-seed",
+        "mbi sweep sets only run.seed from --seeds, not teacher.seed (same demos in every run)",
+        "mbi_cli/sweep.py",
+        'seed_keys = ["run.seed"] + (["teacher.seed"] if hasattr(base.teacher, "seed") else [])',
+        'seed_keys = ["run.seed"]',
+        ("tests/test_sweep_seeds.py",),
+    ),
+    Mutant(
+        "lockstep-episode0-state",
+        "lockstep's scan step queries the models at episode 0's state for every episode",
+        "mbi_cli/imitation/lockstep.py",
+        "        s = S[r]\n        st = kernels.control_step(",
+        "        s = S[0]\n        st = kernels.control_step(",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-index-state0",
+        "lockstep's index step (inverse searched through its k-d tree) reads episode 0's state",
+        "mbi_cli/imitation/lockstep.py",
+        "        s = S[r]\n        st = kdindex.control_step(",
+        "        s = S[0]\n        st = kdindex.control_step(",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-ignore-done",
+        "lockstep ignores a plant's info['done']: the episode runs on to the full length",
+        "mbi_cli/imitation/lockstep.py",
+        'if info.get("done", False) and done[k] < n_steps:',
+        "if False:",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-done-at-end",
+        "lockstep marks plant_done also when the plant says done on the episode's last step",
+        "mbi_cli/imitation/lockstep.py",
+        'if info.get("done", False) and done[k] < n_steps:',
+        'if info.get("done", False) and done[k] <= n_steps:',
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-one-noise-seed",
+        "lockstep resets every episode's plant with episode 0's seed (one sensor noise for all)",
+        "mbi_cli/imitation/lockstep.py",
+        "    for k, plant in enumerate(plants):\n        plant.reset(seed=plant_seed(seed, k))",
+        "    for k, plant in enumerate(plants):\n        plant.reset(seed=plant_seed(seed, 0))",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-error-uninterrupted",
+        "lockstep ends an episode whose plant failed without marking it interrupted",
+        "mbi_cli/imitation/lockstep.py",
+        "interrupted[k], active[k] = True, False",
+        "active[k] = False",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "lockstep-error-goes-on",
+        "lockstep keeps stepping an episode after its plant failed (PlantError)",
+        "mbi_cli/imitation/lockstep.py",
+        "interrupted[k], active[k] = True, False",
+        "interrupted[k] = True",
+        ("tests/test_lockstep_branches.py",),
+    ),
+    Mutant(
+        "no-free-space-check",
+        "write_atomic without its free-space pre-check (writes until the disk is full)",
+        "mbi_cli/io/outputs.py",
+        "if free is not None and free < len(data) + _SPARE_BYTES:",
+        "if False:",
+        ("tests/test_outputs_space.py",),
+    ),
 )
 
 
@@ -170,9 +266,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-x", "--first", action="store_true", help="stop each run at its first failure")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     a = ap.parse_args(argv)
+    w = max(len(m.name) for m in MUTANTS)  # the name column
     if a.list:
         for m in MUTANTS:
-            print(f"{m.name:<18} {m.path}: {m.what}\n{'':<18} tests: {' '.join(m.tests)}")
+            print(f"{m.name:<{w}} {m.path}: {m.what}\n{'':<{w}} tests: {' '.join(m.tests)}")
         return 0
     unknown = set(a.names) - {m.name for m in MUTANTS}
     if unknown:
@@ -212,13 +309,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {m.name}: {rows[-1][2]} ({rows[-1][4]:.0f} s)", flush=True)
             shutil.rmtree(work)
 
-    print(f"\n{'mutant':<18} {'result':<11} {'s':>4}  tests run -> failing tests")
+    print(f"\n{'mutant':<{w}} {'result':<11} {'s':>4}  tests run -> failing tests")
     for m, files, result, detail, wall in rows:
         names = " ".join(Path(f).name for f in files) or "-"
-        print(f"{m.name:<18} {result:<11} {wall:>4.0f}  {names}")
+        print(f"{m.name:<{w}} {result:<11} {wall:>4.0f}  {names}")
         if detail:
             for item in detail.split(", "):
-                print(f"{'':<36}-> {item.removeprefix('tests/')}")
+                print(f"{'':<{w + 18}}-> {item.removeprefix('tests/')}")
     bad = [r for r in rows if r[2] != "caught"]
     return 1 if bad else 0
 
