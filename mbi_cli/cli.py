@@ -499,6 +499,8 @@ def imitate(
         else ""
     )
     console.print(f"[green]saved[/] {model}run log {outcome.run_out}: {res.message}")
+    for warning in outcome.warnings:
+        err_console.print(f"[yellow]warning[/]: {escape(warning)}")
     if res.interrupted:
         err_console.print("[yellow]interrupted[/]: the data above were saved intact")
         raise typer.Exit(130)
@@ -641,6 +643,8 @@ def run_cmd(
         console.print(f"{name}: {getattr(outcome, name)}")
     for p in outcome.plots:
         console.print(f"plot: {p}")
+    for warning in [*rep.warnings, *outcome.imitation.warnings]:
+        err_console.print(f"[yellow]warning[/]: {escape(warning)}")
     if outcome.imitation.result.interrupted:
         raise typer.Exit(130)
 

@@ -365,10 +365,25 @@ class SuccessConfig:
         ``bands``: every state named in ``bands`` within its [low, high] (periodic states
         wrapped into [-pi, pi) first) at every measured state of the episode's last
         ``hold_s`` seconds; "time to success" is the first step from which that holds to the
-        end. ``none``: no criterion (a plant's own metrics may still judge success).
+        end. ``none``: no criterion (a plant's own metrics may still judge success), unless
+        ``goal`` is set.
     bands : mapping state name -> (low, high), or None
     hold_s : float
-        How long the bands must hold at the end of an episode, s (> 0).
+        How long the bands must hold at the end of an episode, s (> 0). Not used with
+        ``goal: terminated``.
+    goal : {"none", "terminated"}
+        ``terminated``: for goal-reaching tasks, whose plant ends the episode at the goal
+        (a Gymnasium environment such as MountainCarContinuous-v0 that *terminates* there):
+        an episode the plant terminated is a success, at the time it terminated; one that
+        ran its ``episode.duration_s``, that the plant's time limit truncated, or that was
+        cut short is not. With ``kind: bands`` its last state must also lie in the bands
+        (to tell a goal from another terminal state, e.g. a fallen pole); ``hold_s`` is not
+        used. Only for plants that report terminal states (Gymnasium). ``none``: as
+        ``kind`` says.
+    count_started_in_band : bool
+        An episode that starts inside its success bands and stays there learned nothing:
+        by default it is reported as started in band and not counted as a success;
+        ``true`` counts it (time to success 0).
     """
 
     kind: str = setting("none", choice("bands", "none"))
@@ -376,6 +391,8 @@ class SuccessConfig:
         None, optional(mapping_of(interval, "state name: [low, high]"), "none")
     )
     hold_s: float = setting(1.0, number(0.0, MAX_DURATION_S, lo_open=True))
+    goal: str = setting("none", choice("none", "terminated"))
+    count_started_in_band: bool = setting(False, boolean)
 
 
 @dataclass(frozen=True)
@@ -699,7 +716,11 @@ def _resolve(cfg: Config, ctx: Context) -> Config:
     sys_ = cfg.system
     n, m = sys_.n_state, len(sys_.u_low)
     if sys_.Ts is None:
-        raise ctx.error(("system", "Ts"), "required: the sampling period, s")
+        hint = ctx.plant_spec.sampling_hint
+        why = hint(cfg) if hint is not None else None
+        raise ctx.error(
+            ("system", "Ts"), "required: the sampling period, s" + (f"; {why}" if why else "")
+        )
     if n == 0:
         raise ctx.error(("system", "state_names"), "required: the names of the state dimensions")
     if m == 0:
@@ -817,7 +838,14 @@ def _validate_preprocess(cfg: Config, ctx: Context, need) -> None:
 
 
 def _validate_success(cfg: Config, ctx: Context) -> None:
-    _check_success(cfg.success, cfg.system.state_names, ctx)
+    suc = cfg.success
+    if suc.goal == "terminated" and not ctx.plant_spec.terminates:
+        raise ctx.error(
+            ("success", "goal"),
+            f"terminated: the {ctx.plant_spec.name} plant never ends an episode in a terminal "
+            "state, so no episode could succeed; expected none (use kind: bands)",
+        )
+    _check_success(suc, cfg.system.state_names, ctx)
 
 
 def _check_success(suc: SuccessConfig, names: Sequence[str], ctx: Context) -> None:
@@ -897,6 +925,19 @@ def _apply_override(data: dict, parts: tuple[str, ...], value: Any, text: str) -
     node[parts[-1]] = value
 
 
+def _key_paths(data: Any, prefix: tuple[str, ...] = ()) -> set[tuple[str, ...]]:
+    """Every key path of a YAML mapping (sections and their keys), e.g. ``("episode",
+    "duration_s")``."""
+    out: set[tuple[str, ...]] = set()
+    if isinstance(data, dict):
+        for key, value in data.items():
+            path = (*prefix, str(key))
+            out.add(path)
+            if len(path) < MAX_DEPTH:
+                out |= _key_paths(value, path)
+    return out
+
+
 def _merged(defaults: Any, data: Any, schema: Any) -> Any:
     """``data`` over ``defaults``, following ``schema``: sections merged key by key, every
     setting (a mapping-valued one too, e.g. ``success.bands``) replaced whole."""
@@ -940,7 +981,7 @@ def config_from_yaml_text(
         parts, value = parse_override(item)
         _apply_override(data, parts, value, item)
         origins[parts] = _shown(item)
-    ctx = Context(source, origins)
+    ctx = Context(source, origins, _key_paths(data))
     spec = _spec_for(data.get("plant"), ("plant",), ctx)
     ctx.plant_spec = spec
     schema = {"plant": spec.section, "teacher": spec.teacher_section or TeacherConfig}

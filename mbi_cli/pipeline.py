@@ -26,6 +26,7 @@ from mbi_cli.imitation.models import (
     check_demos_fit_config,
     check_inverse,
     check_reference,
+    degenerate_demos,
     leave_one_demo_out,
     new_inverse,
     new_reference,
@@ -113,9 +114,19 @@ def record_hand(
 
 
 def record(config: Config, out: PathLike, *, overwrite: bool = True) -> DemoSet:
-    """Record the simulated teacher's demonstrations (states only) into ``out``."""
+    """Record the simulated teacher's demonstrations (states only) into ``out``.
+
+    Raises ConfigError (nothing written) when they are degenerate (all the same path, or
+    nothing moves: see :func:`mbi_cli.imitation.models.degenerate_demos`).
+    """
     with claim_outputs({"demonstrations": out}, overwrite=overwrite):
         demos = record_demos(config)
+        why = degenerate_demos(demos, config.system.periodic_mask)
+        if why is not None:
+            raise ConfigError(
+                f"{config.source}: teacher: the demonstrations it recorded for {out} (not "
+                f"written) are degenerate: {why}"
+            )
         demo_set = DemoSet.from_config(demos, config, source=str(out))
         write_demos(out, demo_set)
     return demo_set
@@ -158,6 +169,9 @@ def fit_reference(
 def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> ReferenceReport:
     ds = read_demos(demos_path)
     check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
+    why = degenerate_demos(ds.demos, config.system.periodic_mask)
+    if why is not None:
+        raise DataFormatError(f"{demos_path}: degenerate demonstrations: {why}")
     n = sum(len(d.state) - 1 for d in ds.demos)
     if n < config.reference.k:
         raise DataFormatError(
@@ -214,12 +228,34 @@ def load_inverse(path: PathLike, config: Config) -> LLR:
 
 @dataclass
 class ImitationOutcome:
-    """What :func:`imitate_files` produced."""
+    """What :func:`imitate_files` produced; ``warnings``: sentences for the user, also in the
+    run log's ``meta["warnings"]``."""
 
     result: ImitationResult
     run: RunLog
     inverse_out: Path
     run_out: Path
+    warnings: list[str] = field(default_factory=list)
+
+
+def run_warnings(config: Config) -> list[str]:
+    """What a run of ``config`` should tell its user up front: a run without a success
+    criterion (``success.kind: none``, no goal, and no plant metrics that judge) gets no
+    verdict, which a table without one would let pass unnoticed."""
+    from mbi_cli.evaluate.metrics import SuccessBands
+
+    out = []
+    if (
+        SuccessBands.from_config(config.success, config.system.state_names) is None
+        and config.plant_spec.metrics is None
+    ):
+        out.append(
+            f"{config.source}: no success criterion (success.kind: none, no success.goal): "
+            "no episode is judged a success or a failure; set success.kind: bands with "
+            "success.bands and success.hold_s, or success.goal: terminated for a "
+            "goal-reaching environment"
+        )
+    return out
 
 
 def imitate_files(
@@ -308,7 +344,9 @@ def _imitate_files(
             f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
             "from (lost, corrupt or late frames)"
         )
+    warnings = run_warnings(config)
     meta = {
+        **({"warnings": warnings} if warnings else {}),
         "reference": str(reference_path),
         "inverse": None if inverse_path is None else str(inverse_path),
         "inverse_out": None if inverse_out is None else str(inverse_out),
@@ -339,7 +377,7 @@ def _imitate_files(
         raise PlantError(f"{result.plant_error} -- stopped after {n_steps} steps; {saved}")
     if nothing_learned:
         raise PlantError(f"{result.message}; check the link (mbi evaluate {run_out}); {saved}")
-    return ImitationOutcome(result, run, inverse_out, run_out)
+    return ImitationOutcome(result, run, inverse_out, run_out, warnings)
 
 
 def _plant_label(plant_spec) -> str:
@@ -454,6 +492,7 @@ def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
             row["success"] = bool(verdicts[row["index"]]) and not row["interrupted"]
     judged = [r for r in result["episodes"] if r["success"] is not None]
     s["n_success"] = sum(1 for r in judged if r["success"])
+    s["n_judged"] = len(judged)
     s["success_rate"] = s["n_success"] / len(judged) if judged else None
     how = (extra.get("summary") or {}).get("success_criterion")  # the plant's, in words
     s["success_by"] = f"the {plant} plant's metrics" + (f": {how}" if how else "")

@@ -268,10 +268,22 @@ def section(
 class Context:
     """Where values came from, so errors name the file or the override that set them."""
 
-    def __init__(self, source: str, overrides: Mapping[tuple[str, ...], str]) -> None:
+    def __init__(
+        self,
+        source: str,
+        overrides: Mapping[tuple[str, ...], str],
+        given: Iterable[tuple[str, ...]] = (),
+    ) -> None:
         self.source = source
         self.overrides = dict(overrides)
         self.plant_spec: Any = None  # the PlantSpec of the config being built
+        # key paths the file or an override set (not a default), for checks that a default
+        # cannot stand in for a value the user must choose
+        self.given_paths = frozenset(given)
+
+    def given(self, path: tuple[str, ...]) -> bool:
+        """Whether the file or an override set the key ``path`` (a default did not)."""
+        return tuple(path) in self.given_paths
 
     def origin(self, path: tuple[str, ...]) -> str:
         best: tuple[str, ...] | None = None

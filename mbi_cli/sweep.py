@@ -30,14 +30,15 @@ with the config of its grid point and seed:
 
 The table (``sweep.h5``, kind ``sweep``): group ``runs``, one row per finished run (ok or
 failed), in grid order, columns ``run`` (folder name), one column per grid key,
-``seed``, ``status``, ``success_rate``, ``n_success``, ``median_time_to_success_s``,
+``seed``, ``status``, ``success_rate``, ``n_success``, ``n_judged`` (episodes with a verdict:
+not those that started in their success band), ``median_time_to_success_s``,
 ``tracking_rmse.<state>`` per state, ``final_memory_size``, ``n_steps``, ``episodes``,
 ``wall_s``, ``error``. Missing numbers are NaN (floats) or -1 (integer columns). Group
 ``summary``: one row per grid point, the grid values, ``n_ok``, ``n_failed``, and for each of
 ``success_rate``, ``median_time_to_success_s``, ``tracking_rmse.<state>``,
 ``final_memory_size`` and ``wall_s``: ``<metric>.mean``, ``.ci_low``, ``.ci_high`` (95 %
 confidence interval of the mean over seeds, Student's t; NaN with fewer than 2 values; for
-``success_rate`` the pooled rate, successes over episodes of all the point's runs, with
+``success_rate`` the pooled rate, successes over judged episodes of all the point's runs, with
 Wilson's score interval, which stays within [0, 1]) and ``.n`` (runs with a value: a run
 without success has no time to success). Each group's
 attribute ``columns`` (JSON) maps the column names, in order, to their types: numbers are
@@ -823,6 +824,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
                 "status": str(rec.get("status")),
                 "success_rate": _num(s.get("success_rate")),
                 "n_success": _count(s.get("n_success")),
+                "n_judged": _count(s.get("n_judged")),
                 "median_time_to_success_s": _num(s.get("median_time_to_success_s")),
                 **{_rmse_column(st): _num(rmse.get(st)) for st in states},
                 "final_memory_size": _count(s.get("final_memory_size")),
@@ -832,7 +834,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
                 "error": str(rec.get("error") or ""),
             }
         )
-    names = ["run", *keys, "seed", "status", "success_rate", "n_success",
+    names = ["run", *keys, "seed", "status", "success_rate", "n_success", "n_judged",
              "median_time_to_success_s", *(_rmse_column(st) for st in states),
              "final_memory_size", "n_steps", "episodes", "wall_s", "error"]  # fmt: skip
     table = {}
@@ -843,7 +845,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
             table[name] = _column(col, axis.values)
         elif name in ("run", "status", "error"):
             table[name] = np.array(col, dtype=object)
-        elif name in ("seed", "n_success", "final_memory_size", "n_steps", "episodes"):
+        elif name in ("seed", "n_success", "n_judged", "final_memory_size", "n_steps", "episodes"):
             table[name] = np.array(col, dtype=np.int64)
         else:
             table[name] = np.array(col, dtype=float)
@@ -877,11 +879,11 @@ def _ci(values: Any) -> tuple[float, float, float, int]:
 def _wilson(n_success: Any, episodes: Any) -> tuple[float, float, float, int]:
     """Pooled success rate of the runs and its 95 % Wilson score interval.
 
-    ``n_success`` and ``episodes`` per run (a run without a verdict has n_success -1 and is
-    left out). The rate is successes / episodes over all the runs (the mean of the runs'
-    rates when they have the same number of episodes); the interval treats the episodes as
-    Bernoulli trials, so it stays within [0, 1] (Student's t on rates went above 1). Returns
-    (rate, low, high, runs with a verdict); NaN without any episode.
+    ``n_success`` and ``episodes`` (the judged ones, ``n_judged``) per run; a run without a
+    verdict (-1 in either) is left out. The rate is successes / judged episodes over all the
+    runs (the mean of the runs' rates when they judged as many episodes); the interval
+    treats the episodes as Bernoulli trials, so it stays within [0, 1] (Student's t on rates
+    went above 1). Returns (rate, low, high, runs with a verdict); NaN without any episode.
     """
     import numpy as np
 
@@ -928,7 +930,7 @@ def _summary(table, runs, axes, metrics) -> dict:
             values = np.asarray(table[m], dtype=float)[ok]
             values = values[values >= 0] if m == "final_memory_size" else values  # -1: none
             if m == "success_rate":  # a proportion: Wilson's interval, never outside [0, 1]
-                stat = _wilson(table["n_success"][ok], table["episodes"][ok])
+                stat = _wilson(table["n_success"][ok], table["n_judged"][ok])
             else:
                 stat = _ci(values)
             for part, x in zip(("mean", "ci_low", "ci_high", "n"), stat, strict=True):

@@ -105,13 +105,13 @@ def test_success_and_time_to_upright_exactly():
 
 
 def test_starting_upright_and_too_short_episodes():
-    ok, t_up = upright_analysis(_episode(np.zeros(31)), TS, 0)
-    assert ok and t_up == 0.0
+    # upright from s_0 on learned nothing: no success (tests/test_verdict_started_in_band.py)
+    assert upright_analysis(_episode(np.zeros(31)), TS, 0) == (False, None)
     # 0.5 s upright is not a 1.0 s hold
-    assert upright_analysis(_episode(np.zeros(6)), TS, 0) == (False, None)
+    assert upright_analysis(_episode(np.r_[3.0, np.zeros(5)]), TS, 0) == (False, None)
     assert upright_analysis(_episode(np.zeros(1)), TS, 0) == (False, None)
     # a looser criterion passes what the default fails
-    short = _run(_episode(np.zeros(6)))
+    short = _run(_episode(np.r_[3.0, np.zeros(5)]))
     assert evaluate_run(short, hold_s=0.4)["episodes"][0]["success"] is True
     assert evaluate_run(short)["episodes"][0]["success"] is False
 

@@ -36,7 +36,8 @@ def _records(rates_by_seed, episodes=10):
     for seed, rate in enumerate(rates_by_seed):
         run = {"name": f"k=10-seed{seed}", "params": {"inverse.k": 10}, "seed": seed}
         summary = {"success_rate": rate, "n_success": round(rate * episodes),
-                   "episodes": episodes, "median_time_to_success_s": 1.0 + 0.1 * seed,
+                   "n_judged": episodes, "episodes": episodes,
+                   "median_time_to_success_s": 1.0 + 0.1 * seed,
                    "tracking_rmse": {"alpha": 0.01 * (seed + 1), "alpha_dot": 0.1}}  # fmt: skip
         runs.append(run)
         records.append((run, {"status": "ok", "evaluation": {"summary": summary}, "wall_s": 1}))

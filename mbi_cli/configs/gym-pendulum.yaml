@@ -95,6 +95,11 @@ success:
   bands:
     theta: [-0.1, 0.1]              # upright: |theta| <= 0.1 rad (assumed, as the paper's pendulum)
   hold_s: 1.0                       # over the episode's last 1 s (assumed)
+  goal: none                        # terminated: an episode the env terminated (not truncated) is
+                                    # a success when it terminated, for envs that end episodes at
+                                    # their goal (MountainCarContinuous-v0); Pendulum-v1 never does
+  count_started_in_band: false      # an episode that starts upright and stays learned nothing:
+                                    # reported as "start", not counted as a success (true counts)
 
 run:
   episodes: 10                      # learning episodes; the inverse memory carries over

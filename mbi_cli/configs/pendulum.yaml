@@ -114,6 +114,10 @@ success:                            # when an episode counts as a success (mbi e
   bands:
     alpha: [-0.1, 0.1]              # upright: |alpha| <= 0.1 rad (assumed)
   hold_s: 1.0                       # s (assumed)
+  goal: none                        # none | terminated: for plants that end an episode at its
+                                    # goal (Gymnasium, e.g. MountainCarContinuous-v0); not here
+  count_started_in_band: false      # an episode that starts upright and stays learned nothing:
+                                    # reported as "start", not counted as a success (true counts)
 
 run:
   episodes: 10                      # episodes of Algorithm 3; the inverse memory carries over

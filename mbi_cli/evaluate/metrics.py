@@ -16,7 +16,16 @@ desired next states ``R(s_t)`` (``desired``, shape (T, d)) and inputs ``u`` (T, 
   (``tau_j >= tau_T - hold_s``, 1e-6 Ts tolerance), the episode lasted at least ``hold_s``
   and it was not cut short (an interrupted episode is not a success);
 - ``time_to_success_s`` is ``tau_j - tau_0`` for the first j from which the bands hold to
-  the end (j may be 0); None when the episode fails;
+  the end; None when the episode fails;
+- an episode whose bands hold at every measured state ``s_0 .. s_T`` **started in band**
+  (``started_in_band``): it learned nothing, so it is not judged (``success`` None, left out
+  of the success rate) unless ``success.count_started_in_band`` says so (then a success,
+  time to success 0);
+- with ``success.goal: terminated`` (goal-reaching tasks whose plant ends the episode at
+  the goal) an episode succeeds when the plant terminated it (``EpisodeLog.end``; not
+  truncated, not cut short, not run to its length) and, with bands, its last state lies
+  in them; ``time_to_success_s`` is ``tau_T - tau_0``, when it terminated; ``hold_s`` is
+  not used;
 - a plant's own metrics (its ``PlantSpec.metrics``, e.g. the arm's path error) may judge
   success instead, per episode;
 - ``rms_input``: root mean square of all input entries; ``saturated_fraction``,
@@ -25,9 +34,12 @@ desired next states ``R(s_t)`` (``desired``, shape (T, d)) and inputs ``u`` (T, 
   exceeded Ts; ``step_time_median_ms``/``step_time_p99_ms``: median and 99th percentile
   (linear interpolation) of the compute time per step, ms.
 
-The summary pools all steps of all episodes for the step-wise quantities and takes the
-median of ``time_to_success_s`` over successful episodes. Everything is plain Python
-(float, int, bool, str, None; never NaN), ready for ``json.dumps``.
+The summary pools all steps of all episodes for the step-wise quantities, takes the
+median of ``time_to_success_s`` over successful episodes and counts the episodes that
+started in band (``n_started_in_band``); the success rate is successes over the judged
+episodes (``n_judged``: all but those that started in band, unless they count).
+Everything is plain Python (float, int, bool, str, None; never NaN), ready for
+``json.dumps``.
 """
 
 from __future__ import annotations
@@ -57,10 +69,12 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SuccessBands",
+    "Verdict",
     "angle_dimension",
     "band_analysis",
     "criterion_of_run",
     "episode_metrics",
+    "episode_verdict",
     "evaluate_run",
     "summary_table",
     "tracking_errors",
@@ -140,83 +154,173 @@ def _state_times(ep: EpisodeLog, Ts: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SuccessBands:
-    """A success criterion: state index -> (low, high) bands that must hold for ``hold_s``.
+    """A success criterion: state index -> (low, high) bands that must hold for ``hold_s``,
+    or, with ``goal="terminated"``, an episode the plant terminated (in the bands, if any).
 
     Attributes
     ----------
     bands : tuple of (int, float, float)
-        (state index, low, high) per banded state.
+        (state index, low, high) per banded state (may be empty with a goal).
     hold_s : float
-        s (> 0).
+        s (> 0); not used with a goal.
     names : tuple of str
         The banded states' names (for messages and the summary).
+    goal : {None, "terminated"}
+        ``"terminated"``: the config's ``success.goal: terminated``.
+    count_started_in_band : bool
+        Count an episode that started in its bands (and stayed) as a success.
     """
 
     bands: tuple[tuple[int, float, float], ...]
     hold_s: float = 1.0
     names: tuple[str, ...] = ()
+    goal: str | None = None
+    count_started_in_band: bool = False
+
+    def __post_init__(self) -> None:
+        if self.goal not in (None, "terminated"):
+            raise InputError(f"SuccessBands.goal: expected None or 'terminated', {self.goal!r}")
+        if not self.bands and self.goal is None:
+            raise InputError("SuccessBands: expected bands, or goal='terminated'")
 
     def describe(self) -> dict[str, Any]:
-        """JSON-ready form: ``{"bands": {name: [low, high]}, "hold_s": s}``."""
+        """JSON-ready form: ``{"bands": {name: [low, high]}, "hold_s": s}``, plus
+        ``"goal": "terminated"`` and ``"count_started_in_band": true`` where set."""
         names = self.names or tuple(str(j) for j, _, _ in self.bands)
-        return {
+        out: dict[str, Any] = {
             "bands": {n: [lo, hi] for n, (_, lo, hi) in zip(names, self.bands, strict=True)},
             "hold_s": self.hold_s,
         }
+        if self.goal is not None:
+            out["goal"] = self.goal
+        if self.count_started_in_band:
+            out["count_started_in_band"] = True
+        return out
 
     @classmethod
     def from_config(cls, success: Any, state_names: Sequence[str]) -> SuccessBands | None:
-        """From a config's ``success`` section (None for ``kind: none``)."""
-        if success is None or success.kind != "bands" or not success.bands:
+        """From a config's ``success`` section (None for ``kind: none`` without a goal)."""
+        if success is None:
+            return None
+        goal = None if getattr(success, "goal", "none") == "none" else success.goal
+        banded = success.kind == "bands" and bool(success.bands)
+        if not banded and goal is None:
             return None
         names = list(state_names)
         bands = []
-        for name, (lo, hi) in success.bands:
+        for name, (lo, hi) in success.bands if banded else ():
             if name not in names:
                 raise InputError(f"success.bands: {name!r} is not a state ({names})")
             bands.append((names.index(name), float(lo), float(hi)))
-        return cls(tuple(bands), float(success.hold_s), tuple(n for n, _ in success.bands))
+        return cls(
+            tuple(bands),
+            float(success.hold_s),
+            tuple(n for n, _ in success.bands) if banded else (),
+            goal,
+            bool(getattr(success, "count_started_in_band", False)),
+        )
 
 
-def band_analysis(
-    ep: EpisodeLog, Ts: float, criterion: SuccessBands, periodic: np.ndarray | None = None
-) -> tuple[bool, float | None]:
-    """Success and time to success of one episode (definitions in the module docstring).
+@dataclass(frozen=True)
+class Verdict:
+    """How one episode is judged (see the module docstring).
 
-    Parameters
+    Attributes
     ----------
-    ep : the episode; ``state`` (T+1, d), ``t`` (T,)
-    Ts : sampling period, s
-    criterion : the bands and hold time
-    periodic : (d,) bool; periodic states are wrapped before the comparison
-
-    Returns
-    -------
-    (success, time_to_success_s)
-        ``time_to_success_s`` is None when the episode fails.
+    success : bool
+    time_to_success_s : float or None
+        None unless ``success``.
+    started_in_band : bool
+        The bands held at every measured state, the first included.
     """
-    T = ep.n_steps
-    hold_s = criterion.hold_s
-    if T == 0 or ep.interrupted:
-        return False, None
-    tau = _state_times(ep, Ts)
-    tol = 1e-6 * Ts
-    if tau[T] - tau[0] < hold_s - tol:
-        return False, None
-    state = np.asarray(ep.state, dtype=float)
+
+    success: bool
+    time_to_success_s: float | None = None
+    started_in_band: bool = False
+
+
+_FAILED = Verdict(False)
+
+
+def _in_bands(
+    state: np.ndarray, criterion: SuccessBands, periodic: np.ndarray | None
+) -> np.ndarray:
+    """Whether each state (rows of ``state``) lies in every band, shape (rows,)."""
     ok = np.ones(state.shape[0], dtype=bool)
     for j, lo, hi in criterion.bands:
         x = state[:, j]
         if periodic is None or periodic[j]:
             x = np.asarray(wrap_angle(x))
         ok &= (x >= lo) & (x <= hi)
-    window = np.flatnonzero(tau >= tau[T] - hold_s - tol)
-    window = window[window >= 1]
-    if not ok[window].all():
-        return False, None
-    out = np.flatnonzero(~ok)
-    first = int(out[-1]) + 1 if out.size else 0
-    return True, float(tau[first] - tau[0])
+    return ok
+
+
+def episode_verdict(
+    ep: EpisodeLog, Ts: float, criterion: SuccessBands, periodic: np.ndarray | None = None
+) -> Verdict:
+    """Success, time to success and whether the episode started in band (definitions in the
+    module docstring).
+
+    Parameters
+    ----------
+    ep : the episode; ``state`` (T+1, d), ``t`` (T,), ``end``
+    Ts : sampling period, s
+    criterion : the bands and hold time, or the goal
+    periodic : (d,) bool; periodic states are wrapped before the comparison
+
+    Returns
+    -------
+    Verdict
+    """
+    T = ep.n_steps
+    if T == 0 or ep.interrupted:
+        return _FAILED
+    tau = _state_times(ep, Ts)
+    state = np.asarray(ep.state, dtype=float)
+    ok = _in_bands(state, criterion, periodic)
+    started = bool(criterion.bands) and bool(ok.all())
+    if criterion.goal == "terminated":
+        if ep.end != "terminated" or not ok[T]:
+            return _FAILED
+        t_ok = float(tau[T] - tau[0])
+    else:
+        tol = 1e-6 * Ts
+        hold_s = criterion.hold_s
+        if tau[T] - tau[0] < hold_s - tol:
+            return _FAILED
+        window = np.flatnonzero(tau >= tau[T] - hold_s - tol)
+        window = window[window >= 1]
+        if not ok[window].all():
+            return _FAILED
+        out = np.flatnonzero(~ok)
+        t_ok = float(tau[int(out[-1]) + 1] - tau[0]) if out.size else 0.0
+    if started:
+        if criterion.count_started_in_band:
+            return Verdict(True, 0.0, True)
+        return Verdict(False, None, True)
+    return Verdict(True, t_ok)
+
+
+def band_analysis(
+    ep: EpisodeLog, Ts: float, criterion: SuccessBands, periodic: np.ndarray | None = None
+) -> tuple[bool, float | None]:
+    """Success and time to success of one episode (:func:`episode_verdict`'s first two).
+
+    Parameters
+    ----------
+    ep : the episode; ``state`` (T+1, d), ``t`` (T,)
+    Ts : sampling period, s
+    criterion : the bands and hold time (or goal)
+    periodic : (d,) bool; periodic states are wrapped before the comparison
+
+    Returns
+    -------
+    (success, time_to_success_s)
+        ``time_to_success_s`` is None when the episode fails. An episode that started in
+        its bands and stayed is no success unless ``criterion.count_started_in_band``.
+    """
+    v = episode_verdict(ep, Ts, criterion, periodic)
+    return v.success, v.time_to_success_s
 
 
 def upright_analysis(
@@ -304,15 +408,20 @@ def episode_metrics(
         np.asarray(ep.flags),
         run.Ts,
     )
-    if criterion is None:
-        success, t_up = None, None
-    else:
-        success, t_up = band_analysis(ep, run.Ts, criterion, run.periodic)
+    success: bool | None = None  # not judged without a criterion
+    t_ok, started = None, False
+    if criterion is not None:
+        v = episode_verdict(ep, run.Ts, criterion, run.periodic)
+        success, t_ok, started = v.success, v.time_to_success_s, v.started_in_band
+        if started and not criterion.count_started_in_band:
+            success = None  # neither a success nor a failure of learning: not judged
     memory = np.asarray(ep.memory_size)
     return {
         "index": int(ep.index),
         "success": success,
-        "time_to_success_s": _f(t_up),
+        "time_to_success_s": _f(t_ok),
+        "started_in_band": started,
+        "end": ep.end,
         "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
         "rms_input": stats.pop("rms_input"),
         "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
@@ -355,8 +464,10 @@ def evaluate_run(
         ``bootstrap_fraction``, ``not_learned_fraction``, ``step_time_median_ms``,
         ``step_time_p99_ms``, ``deadline_misses``, ``n_steps``, ``interrupted``,
         ``final_memory_size``, ``success_criterion``, ``state_units``, ``input_units``,
-        ``Ts``, ``source``, ``meta``. Episode keys: ``index``, ``success``,
-        ``time_to_success_s``, ``tracking_rmse``, ``rms_input``, ``rms_input_by_name``,
+        ``Ts``, ``source``, ``meta``, ``n_started_in_band``, ``ends`` (how many episodes
+        ended how, see ``EpisodeLog.end``; "unknown": not recorded). Episode keys:
+        ``index``, ``success``, ``time_to_success_s``, ``started_in_band``, ``end``,
+        ``tracking_rmse``, ``rms_input``, ``rms_input_by_name``,
         ``saturated_fraction``, ``guard_fraction``, ``bootstrap_fraction``,
         ``not_learned_fraction``, ``deadline_misses``, ``step_time_median_ms``,
         ``step_time_p99_ms``, ``n_steps``, ``duration_s``, ``final_memory_size``,
@@ -401,7 +512,12 @@ def evaluate_run(
     stats = _step_stats(errors, u, step_time, flags, run.Ts)
 
     n_success = sum(1 for r in rows if r["success"])
+    n_judged = sum(1 for r in rows if r["success"] is not None)  # not: started in band
     times = [r["time_to_success_s"] for r in rows if r["success"]]
+    ends: dict[str, int] = {}
+    for r in rows:
+        key = r["end"] or "unknown"
+        ends[key] = ends.get(key, 0) + 1
     final_memory = next(
         (r["final_memory_size"] for r in reversed(rows) if r["final_memory_size"] is not None),
         None,
@@ -409,8 +525,11 @@ def evaluate_run(
     summary = {
         "episodes": len(rows),
         "n_success": n_success if criterion is not None else None,
-        "success_rate": _f(n_success / len(rows)) if rows and criterion is not None else None,
+        "n_judged": n_judged if criterion is not None else None,
+        "success_rate": _f(n_success / n_judged) if n_judged and criterion is not None else None,
         "median_time_to_success_s": _f(np.median(times)) if times else None,
+        "n_started_in_band": sum(1 for r in rows if r["started_in_band"]),
+        "ends": ends,
         "tracking_rmse": _named(stats.pop("rmse"), run.state_names),
         "rms_input": stats.pop("rms_input"),
         "rms_input_by_name": _named(stats.pop("rms_u"), run.input_names),
@@ -441,7 +560,9 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f}%"
 
 
-def _ok(success: bool | None) -> str:
+def _ok(success: bool | None, started_in_band: bool = False) -> str:
+    if started_in_band:  # learned nothing: said so whether or not it counts
+        return "[green]start[/]" if success else "[yellow]start[/]"
     return "-" if success is None else ("[green]yes[/]" if success else "[red]no[/]")
 
 
@@ -465,7 +586,9 @@ def summary_table(result: dict, max_rows: int = 20, wide: bool = False) -> Table
     Returns
     -------
     rich.table.Table
-        Columns: episode (``*`` = interrupted), success (yes/no), time to success, tracking
+        Columns: episode (``*`` = interrupted), success (yes/no; "start": started in its
+        success bands and stayed, counted only with ``count_started_in_band``), time to
+        success, tracking
         RMSE per state, RMS input, saturated and bootstrap share, compute time per step
         (median/p99), steps, inverse memory size at the end ("mem"); the "all" row holds the
         summary (success rate, median time to success over successes, pooled values).
@@ -540,15 +663,19 @@ def summary_table(result: dict, max_rows: int = 20, wide: bool = False) -> Table
             table.add_row("...", *[""] * (len(table.columns) - 1))
             continue
         label = f"{r['index']}" + ("*" if r["interrupted"] else "")
-        table.add_row(label, *cells(r, _ok(r["success"])), end_section=last)
+        ok = _ok(r["success"], bool(r.get("started_in_band")))
+        table.add_row(label, *cells(r, ok), end_section=last)
 
     rate = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f}%"
     all_row = dict(s, time_to_success_s=s["median_time_to_success_s"])
     table.add_row("all", *cells(all_row, rate), style="bold")
 
     crit = s.get("success_criterion")
-    if s["success_rate"] is None:
-        verdict = "no success criterion (the config's success.kind is none)"
+    if s["n_success"] is None:
+        verdict = (
+            "[yellow]no success criterion[/] (the config's success.kind is none, no "
+            "success.goal): no episode is judged"
+        )
     elif crit is None:  # judged by the plant's own metrics
         verdict = f"{s['n_success']}/{s['episodes']} episodes successful ({s.get('success_by')})"
     else:
@@ -556,11 +683,26 @@ def summary_table(result: dict, max_rows: int = 20, wide: bool = False) -> Table
             f"{escape(n)} in [{lo:g}, {hi:g}] {escape(units.get(n, ''))}".rstrip()
             for n, (lo, hi) in crit["bands"].items()
         )
-        verdict = (
-            f"{s['n_success']}/{s['episodes']} episodes successful: {bands} over the last "
-            f"{crit['hold_s']:g} s"
+        verdict = f"{s['n_success']}/{s['n_judged']} episodes successful: "
+        if crit.get("goal") == "terminated":
+            verdict += "the plant terminated them (their goal)" + (
+                f", {bands} at the end" if bands else ""
+            )
+        else:
+            verdict += f"{bands} over the last {crit['hold_s']:g} s"
+    started = s.get("n_started_in_band") or 0
+    if started and s["n_success"] is not None:
+        counted = bool(crit and crit.get("count_started_in_band"))
+        verdict += f"; {started} started in the bands and stayed (start): " + (
+            "counted as successes" if counted else "not judged"
         )
     notes = [verdict]
+    ends = s.get("ends") or {}
+    if set(ends) - {"duration", "unknown"}:
+        notes.append(
+            "episode ends: "
+            + ", ".join(f"{n} {end}" for end, n in sorted(ends.items(), key=lambda kv: -kv[1]))
+        )
     if hidden:
         notes.append(f"... {hidden} episodes not shown (--json lists all)")
     if hidden_states:

@@ -334,14 +334,18 @@ def plot_episode(
     axes[-1].set_xlabel("time [s]")
     if m["success"] is None or crit is None:
         verdict = ""
+    elif m["started_in_band"]:
+        verdict = ": started in the success bands and stayed" + (
+            "" if m["success"] else " (not counted as a success)"
+        )
     elif m["success"]:
         verdict = f": successful after {m['time_to_success_s']:.2f} s"
+    elif not T:
+        verdict = ": no steps recorded"
+    elif crit.goal == "terminated":
+        verdict = f": not terminated at its goal (ended: {ep.end or 'not recorded'})"
     else:
-        verdict = (
-            f": not in the success bands for the last {crit.hold_s:g} s"
-            if T
-            else ": no steps recorded"
-        )
+        verdict = f": not in the success bands for the last {crit.hold_s:g} s"
     rmse = ", ".join(
         f"{n} {v:.3g} {run.units[i]}"
         for i, (n, v) in enumerate(m["tracking_rmse"].items())
@@ -423,15 +427,27 @@ def _time_to_success_panel(ax, result: dict, idx, judged, ok) -> None:
         [np.nan if r.get("time_to_success_s") is None else r["time_to_success_s"] for r in rows]
     )
     ax.plot(idx[ok], t_up[ok], "o", ms=4, color="tab:green", label="succeeded: time to success")
-    why = f"not in the bands for the last {crit['hold_s']:g} s" if crit else "not judged"
+    why = "not judged"
+    if crit and crit.get("goal") == "terminated":
+        why = "not terminated at the goal"
+    elif crit:
+        why = f"not in the bands for the last {crit['hold_s']:g} s"
+    started = np.array([bool(r.get("started_in_band")) for r in rows], dtype=bool)
     if (judged & ~ok).any():
         top = np.nanmax(t_up) if ok.any() else 1.0
         fail_y = top * 1.1 + 0.05
-        bad = judged & ~ok
-        ax.plot(
-            idx[bad], np.full(bad.sum(), fail_y), "x", ms=6, color="tab:red",
-            label=f"failed ({why})",
-        )  # fmt: skip
+        bad = judged & ~ok & ~started
+        if bad.any():
+            ax.plot(
+                idx[bad], np.full(bad.sum(), fail_y), "x", ms=6, color="tab:red",
+                label=f"failed ({why})",
+            )  # fmt: skip
+        idle = judged & ~ok & started
+        if idle.any():  # started in the bands: not a failure of learning, nor a success
+            ax.plot(
+                idx[idle], np.full(idle.sum(), fail_y), "s", ms=5, color="tab:orange",
+                mfc="none", label="started in the bands (not counted)",
+            )  # fmt: skip
         y_top = fail_y * 1.1
     if result["summary"]["median_time_to_success_s"] is not None:
         ax.axhline(

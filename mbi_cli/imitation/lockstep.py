@@ -25,7 +25,14 @@ from numba import njit
 from mbi_cli import signals
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.imitation.log import DEADLINE_MISS, GUARD, NOT_LEARNED, SATURATED, EpisodeLog
+from mbi_cli.imitation.log import (
+    DEADLINE_MISS,
+    GUARD,
+    NOT_LEARNED,
+    SATURATED,
+    EpisodeLog,
+    episode_end,
+)
 from mbi_cli.imitation.loop import (
     EXTRA_KEYS,
     _as_number,
@@ -228,6 +235,7 @@ def imitate_frozen(
     active = np.ones(N, dtype=np.bool_)
     interrupted = np.zeros(N, dtype=bool)
     ep_info: list[dict] = [{} for _ in range(N)]
+    last_info: list[dict | None] = [None] * N
     extras: list[dict[str, np.ndarray]] = [{} for _ in range(N)]
     out = (np.zeros((N, d)), np.zeros((N, d)), np.zeros((N, n_u)), np.zeros(N, np.bool_),
            np.zeros(N, np.bool_))  # fmt: skip
@@ -259,6 +267,7 @@ def imitate_frozen(
                         interrupted[k], active[k] = True, False
                         ep_info[k]["plant_error"] = str(exc)
                         continue
+                    last_info[k] = info
                     f = int(fl[k])
                     if info.get("deadline_miss", False):
                         f |= DEADLINE_MISS
@@ -300,6 +309,7 @@ def imitate_frozen(
                 interrupted=bool(interrupted[k]),
                 extras={key: _finish_extra(key, v[:n]) for key, v in extras[k].items()},
                 info=ep_info[k],
+                end=episode_end(bool(interrupted[k]), last_info[k]),
             )
         )
     return logs

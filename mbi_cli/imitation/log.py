@@ -21,6 +21,26 @@ FLAG_NAMES = {
     NOT_LEARNED: "not_learned",
 }
 
+#: How an episode ended (``EpisodeLog.end``): it ran its ``episode.duration_s``; the plant
+#: reported a terminal state (a Gymnasium environment's ``terminated``: its goal reached or,
+#: for others, a failure such as a fallen pole); the plant's own time limit cut it
+#: (``truncated``); the plant ended it without saying which; Ctrl-C or a plant failure.
+ENDS = ("duration", "terminated", "truncated", "plant", "interrupted")
+
+
+def episode_end(interrupted: bool, last_info: dict | None) -> str:
+    """``EpisodeLog.end`` of an episode from whether it was cut short and the ``info`` of
+    its last step (None: no step); a plant's ``done`` on the last step counts as its end."""
+    if interrupted:
+        return "interrupted"
+    if last_info and last_info.get("done", False):
+        if last_info.get("terminated", False):
+            return "terminated"
+        if last_info.get("truncated", False):
+            return "truncated"
+        return "plant"
+    return "duration"
+
 
 @dataclass
 class EpisodeLog:
@@ -52,6 +72,10 @@ class EpisodeLog:
     extras : dict of str -> (T,) float
         Per-step numbers the plant reported, e.g. ``contact_force`` (N, arm simulator),
         ``state_age_s`` (s, serial plants).
+    end : str or None
+        How the episode ended, one of :data:`ENDS` (``"terminated"``: the plant, e.g. a
+        Gymnasium environment, reported a terminal state after the last step); None: not
+        recorded (a run log written before mbi recorded it).
     """
 
     index: int
@@ -65,6 +89,7 @@ class EpisodeLog:
     interrupted: bool = False
     info: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
+    end: str | None = None
 
     @property
     def n_steps(self) -> int:

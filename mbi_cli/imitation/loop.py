@@ -40,6 +40,7 @@ from mbi_cli.imitation.log import (
     NOT_LEARNED,
     SATURATED,
     EpisodeLog,
+    episode_end,
 )
 from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
@@ -183,7 +184,10 @@ def run_episode(
 
     A plant may end the episode early: ``info["done"] = True`` from ``step`` ends it after
     that step (whose transition is still learned), and the log's ``info["plant_done"]`` says
-    so. The episode is then shorter than ``n_steps`` but not ``interrupted``.
+    so. The episode is then shorter than ``n_steps`` but not ``interrupted``. The log's
+    ``end`` says how the episode ended (see :func:`mbi_cli.imitation.log.episode_end`; the
+    plant's ``info["terminated"]`` / ``["truncated"]`` tell a terminal state from a time
+    limit).
     """
     n, m = plant.n_state, plant.n_input
     Ts = plant.Ts
@@ -199,6 +203,7 @@ def run_episode(
     prev_s = prev_u = None
     done = 0
     interrupted = measured = False
+    last_info: dict | None = None
     pc = time.perf_counter
     try:
         s, _ = plant.reset(state=initial_state)  # a link can die here too
@@ -212,6 +217,7 @@ def run_episode(
             if elapsed > Ts:
                 fl |= DEADLINE_MISS
             s_next, info = plant.step(u)
+            last_info = info
             if info.get("deadline_miss", False):
                 fl |= DEADLINE_MISS
             if info.get("saturated", False):
@@ -263,6 +269,7 @@ def run_episode(
         interrupted=interrupted,
         extras={k: _finish_extra(k, v[:done]) for k, v in extras.items()},
         info=ep_info,
+        end=episode_end(interrupted, last_info),
     )
 
 

@@ -181,3 +181,49 @@ def check_demos_fit_config(state_names: Sequence[str], Ts: float, config: Config
             f"{path}: demonstrations were recorded at Ts={Ts:g} s, config has "
             f"system.Ts={config.system.Ts:g} s"
         )
+
+
+def degenerate_demos(demos: Sequence[Demo], periodic: np.ndarray) -> str | None:
+    """Why the demonstrations cannot teach a reference model, or None when they can.
+
+    Degenerate: every transition is ~0 (nothing moves: the reference field would be 0
+    everywhere), or there are several demonstrations and all are the same path (the reference
+    memory holds one path many times and the leave-one-demo-out error, each left-out demo
+    predicted by its copies, is ~0 whatever the model is worth). "~0" and "the same" mean
+    within 1e-9 of the largest absolute state value (1 at least).
+
+    Parameters
+    ----------
+    demos : the demonstrations, ``state`` (T_i + 1, d) each
+    periodic : (d,) bool
+
+    Returns
+    -------
+    str or None
+        A sentence (no file name: the caller says where the demonstrations come from).
+    """
+    states = [np.asarray(d.state, dtype=float) for d in demos]
+    states = [s for s in states if s.ndim == 2 and len(s)]
+    if not states:
+        return None
+    scale = max(1.0, max(float(np.max(np.abs(s))) for s in states))
+    tol = 1e-9 * scale
+    steps = [np.abs(wrapped_diff(s[1:], s[:-1], periodic)) for s in states if len(s) > 1]
+    largest = max((float(st.max()) for st in steps if st.size), default=0.0)
+    if largest <= tol:
+        return (
+            f"every transition of the {len(states)} demonstration(s) is ~0 (largest state "
+            f"change per step {largest:.2g}): nothing moves, so there is nothing to imitate"
+        )
+    first = states[0]
+    if len(states) > 1 and all(s.shape == first.shape for s in states):
+        spread = max(float(np.max(np.abs(wrapped_diff(s, first, periodic)))) for s in states)
+        if spread <= tol:
+            return (
+                f"all {len(states)} demonstrations are the same path (largest difference "
+                f"{spread:.2g}): they start in the same state and the teacher is "
+                "deterministic, so the reference model learns one path and its "
+                "leave-one-demo-out error (~0) says nothing; start them in different states "
+                "(e.g. teacher.start.spread) or record one"
+            )
+    return None

@@ -18,7 +18,10 @@ Layout (HDF5)::
                                                 (1 saturated, 2 guard, 4 bootstrap,
                                                 8 deadline miss, 16 not learned)
     /episodes/ep_000/memory_size (T,) int64     inverse memory size after each step
-                               attributes: index (int), interrupted (bool), info (JSON text)
+                               attributes: index (int), interrupted (bool), info (JSON text),
+                                 end (how it ended: duration, terminated, truncated,
+                                 plant or interrupted; absent in older files: read
+                                 as None, not recorded)
     /episodes/ep_000/extras/<name> (T,) float64  optional per-step numbers the plant reported,
                                                 e.g. contact_force (N), state_age_s (s)
     /episodes/ep_001/...
@@ -71,7 +74,7 @@ import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, MbiError
-from mbi_cli.imitation.log import FLAG_NAMES, EpisodeLog
+from mbi_cli.imitation.log import ENDS, FLAG_NAMES, EpisodeLog
 from mbi_cli.io.hdf5 import (
     annotate,
     atomic_h5,
@@ -232,7 +235,8 @@ class RunLog:
     meta : dict
         JSON-serialisable facts about the run, e.g. ``reference`` (file), ``inverse`` (file
         it started from or None), ``inverse_out``, ``seed``, ``interrupted`` (bool),
-        ``message``.
+        ``message``, ``warnings`` (sentences the run printed, e.g. that it has no success
+        criterion).
     input_units : tuple of str, length n_u (default: empty strings)
     source : str
         File the log was read from ("<memory>" when built in memory).
@@ -415,6 +419,13 @@ def write_run(path: str | os.PathLike, run: RunLog) -> None:
             g.attrs["index"] = int(ep.index)
             g.attrs["interrupted"] = bool(ep.interrupted)
             g.attrs["info"] = info_text
+            if ep.end is not None:
+                if ep.end not in ENDS:
+                    raise InputError(
+                        f"{path}: {name}: EpisodeLog.end is {ep.end!r}, expected one of "
+                        f"{', '.join(ENDS)} or None"
+                    )
+                g.attrs["end"] = ep.end
             if ep.extras:
                 xg = g.create_group("extras")
                 for xname, values in ep.extras.items():
@@ -464,6 +475,7 @@ _META_TYPES: dict[str, tuple[type, ...]] = {
     "interrupted": (bool,),
     "seed": (int, type(None)),
     "link": (dict,),
+    "warnings": (list,),
 }
 
 
@@ -550,6 +562,11 @@ def read_run(path: str | os.PathLike) -> RunLog:
                     f"{where}: 'memory_size' and 'step_time' must not be negative"
                 )
             info = _load_json(read_attr(g, "info", path, default="{}"), where, "info")
+            end = attr_str(g, "end", path, default=None)  # absent: an older file
+            if end is not None and end not in ENDS:
+                raise DataFormatError(
+                    f"{where}: attribute 'end' is {end[:40]!r}, expected one of {', '.join(ENDS)}"
+                )
             extras = {}
             if "extras" in g:
                 xg = g["extras"]
@@ -564,6 +581,7 @@ def read_run(path: str | os.PathLike) -> RunLog:
                     interrupted=attr_bool(g, "interrupted", path),
                     info=info,
                     extras=extras,
+                    end=end,
                     **arrays,
                 )
             )

@@ -52,13 +52,19 @@ Semantics:
 - **Episode end.** ``step`` returns ``info["terminated"]``, ``info["truncated"]`` and
   ``info["done"]`` (either of them). The imitation loop ends an episode after a step with
   ``done`` (its transition is still learned); stepping on raises PlantError until
-  ``reset``. A terminated episode (e.g. the pole fell) is judged by the success bands like
-  any other: it fails when its last states are outside them. Validation refuses an
-  ``episode.duration_s`` longer than the environment's time limit (raise it with
-  ``make_kwargs.max_episode_steps``), so truncation does not cut episodes short unnoticed;
-  a demo ends early where the environment ends it.
+  ``reset``; the run log records how each episode ended (``EpisodeLog.end``: terminated,
+  truncated, duration). A terminated episode (e.g. the pole fell) is judged by the success
+  bands like any other: it fails when its last states are outside them. For a
+  goal-reaching task, whose environment terminates at the goal (MountainCarContinuous-v0),
+  ``success.goal: terminated`` makes a terminated episode a success at the time it
+  terminated (a truncated one is not). Validation refuses an ``episode.duration_s``
+  longer than the environment's time limit (raise it with ``make_kwargs.max_episode_steps``),
+  so truncation does not cut episodes short unnoticed; a demo ends early where the
+  environment ends it. ``episode.duration_s`` and ``teacher.duration_s`` are required:
+  the core's defaults are a pendulum's seconds, an arbitrary number of steps here.
 - **Ts** is the environment's ``dt`` where it has one (validation checks ``system.Ts``
-  against it); otherwise one ``step`` simply is one period ``system.Ts``.
+  against it); otherwise one ``step`` simply is one period ``system.Ts``, which the config
+  must then state (nothing can check it: the environment's own velocities are per step).
 
 Teachers (``teacher.kind``), acting on the true simulator (they are the hand):
 
@@ -902,6 +908,19 @@ def _validate_observation(config: Config, ctx: Context, info: EnvInfo) -> None:
 
 def _validate_durations(config: Config, ctx: Context, info: EnvInfo) -> None:
     limit, ts = info.max_episode_steps, config.system.Ts
+    # The core's defaults (a 4 s episode, 2 s demos) are a pendulum's; for an environment
+    # they are an arbitrary number of steps (4 at Ts = 1 s): the config must say.
+    own = f"; {info.env_id} truncates after {limit} steps ({limit * ts:g} s)" if limit else ""
+    for path, value, what in (
+        (("episode", "duration_s"), config.episode.duration_s, "the length of an episode"),
+        (("teacher", "duration_s"), config.teacher.duration_s, "the length of a demonstration"),
+    ):
+        if not ctx.given(path):
+            raise ctx.error(
+                path,
+                f"required for plant.type gymnasium: {what}, s (the default {value:g} s "
+                f"would be {int(round(value / ts))} steps of system.Ts = {ts:g} s{own})",
+            )
     if limit is None:
         return
     # Only episodes: a config that imports its demonstrations need not size the teacher,
@@ -1136,6 +1155,27 @@ def demo_start(config: Config) -> np.ndarray:
     return np.zeros(config.system.n_state) if s is None else np.asarray(s, dtype=float)
 
 
+def sampling_hint(config: Config) -> str | None:
+    """What the environment says of ``system.Ts`` (for the error when a config gives none):
+    its ``dt``, or that it has none and the config must choose."""
+    from mbi_cli.plants.registry import probing_allowed
+
+    env_id = config.plant.env_id
+    if env_id is None or not probing_allowed():
+        return None
+    try:
+        info = probe_env(env_id, config.plant.make_kwargs)
+    except ConfigError:
+        return None  # validation names the environment's problem once Ts is set
+    if info.dt is not None:
+        return f"{env_id} steps dt = {info.dt:g} s: set system.Ts: {info.dt:g}"
+    return (
+        f"{env_id} has no dt (its step lasts no stated time): set system.Ts to the period "
+        "one step stands for; episode.duration_s, teacher.duration_s and success.hold_s "
+        "count in it"
+    )
+
+
 SPEC = register(
     PlantSpec(
         name="gymnasium",
@@ -1147,5 +1187,7 @@ SPEC = register(
         record_demos=record_demos,
         validate=validate,
         demo_start=demo_start,
+        terminates=True,
+        sampling_hint=sampling_hint,
     )
 )

@@ -111,6 +111,12 @@ class PlantSpec:
         Extra plots.
     serial_protocol : str
         The serial protocol of this kind of rig when ``serial.protocol: auto``.
+    terminates : bool
+        Whether its ``step`` may end an episode in a terminal state (``info["terminated"]``,
+        as a Gymnasium environment at its goal); ``success.goal: terminated`` needs it.
+    sampling_hint : callable ``(config) -> str or None``, optional
+        A sentence on the plant's own sampling period (e.g. a simulator's step), added to
+        the error when the config gives no ``system.Ts``.
     """
 
     name: str
@@ -128,6 +134,8 @@ class PlantSpec:
     table: Callable[[dict], Any] | None = None
     plots: Callable[[RunLog, Path, DemoSet | None, Config], list[Path]] | None = None
     serial_protocol: str = "mbi-line"
+    terminates: bool = False
+    sampling_hint: Callable[[Config], str | None] | None = None
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.section):
