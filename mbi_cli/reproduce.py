@@ -81,7 +81,7 @@ def bang_bang_time(params, Ts: float, u_max: float) -> float:
 def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -> str:
     """Section V-A into ``out``; returns the Markdown of its numbers."""
     from mbi_cli.config import load_config
-    from mbi_cli.evaluate.metrics import SuccessBands, band_analysis
+    from mbi_cli.evaluate.metrics import SuccessBands, band_analysis, success_rate
     from mbi_cli.evaluate.plots import plot_episode, plot_phase_plane
     from mbi_cli.imitation.lockstep import imitate_frozen
     from mbi_cli.imitation.loop import imitate, initial_states
@@ -112,14 +112,15 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
         starts = initial_states(box, 200, 1000 + seed)  # the same starts imitate draws below
         frozen = imitate_frozen(functools.partial(make_plant, box), ref, inv, box, starts,
                                 seed=1000 + seed)  # fmt: skip
-        frozen_rate = np.mean([ok(e)[0] for e in frozen])
+        periodic = cfg.system.periodic_mask
+        frozen_rate, _ = success_rate(frozen, Ts, crit, periodic)
         rand = imitate(plant, ref, inv, box, episodes=200, seed=1000 + seed)
         rv = [ok(e) for e in rand.episodes]
         t_random += [t for s, t in rv if s]
         up = sum(s for s, _ in verdicts)
-        rate = np.mean([s for s, _ in rv])
-        rows.append([str(seed), "yes" if verdicts[0][0] else "no", f"{up}/10", f"{rate:.3f}",
-                     f"{frozen_rate:.3f}"])  # fmt: skip
+        rate, judged = success_rate(rand.episodes, Ts, crit, periodic)
+        rows.append([str(seed), "yes" if verdicts[0][0] else "no", f"{up}/10",
+                     f"{rate:.3f} of {judged}", f"{frozen_rate:.3f}"])  # fmt: skip
         if seed == 0:
             log = RunLog.from_config(c, learn.episodes, {"seed": seed})
             plot_episode(log, learn.episodes[0], out / "first_episode.png", crit)
@@ -149,7 +150,8 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
         f"## Pendulum swing-up (Section V-A), {seeds} seed{'s' if seeds != 1 else ''}\n\n"
         + _table(["seed", "first episode up", "learning episodes up", "200 random starts",
                   "200 random starts, model frozen"], rows)
-        + "\n\n" + times
+        + "\n\nRandom starts: the success rate of the judged episodes (a start already upright "
+        "that stays there is not judged, see mbi evaluate).\n\n" + times
         + "\n\n![first episode](first_episode.png) ![random starts](random_starts.png)\n"
     )  # fmt: skip
 

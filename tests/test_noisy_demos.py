@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
-from mbi_cli.evaluate.metrics import upright_analysis
+from mbi_cli.evaluate.metrics import SuccessBands, success_rate, upright_analysis
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.plants import make_plant
@@ -41,7 +40,9 @@ def learn(seed: int, sets: list[str], n_random: int = 200, n_learn: int = 10):
         return learned, None
     box = load_config(CONFIG, [*over, "episode.initial.kind=box"])
     starts = imitate(plant, ref, inv, box, episodes=n_random, seed=1000 + seed)
-    return learned, float(np.mean([upright_analysis(e, ts, 0)[0] for e in starts.episodes]))
+    # as mbi evaluate counts: a start already upright that stays there is not judged
+    upright = SuccessBands(((0, -0.1, 0.1),), 1.0, ("alpha",))
+    return learned, success_rate(starts.episodes, ts, upright, cfg.system.periodic_mask)[0]
 
 
 @pytest.mark.slow

@@ -31,7 +31,7 @@ def test_pendulum_reproduces_the_swing_up(tmp_path, monkeypatch):
 
     md = reproduce("pendulum", tmp_path / "out", seeds=1)
     assert "| 0 | yes | 10/10 |" in md
-    rate = float(md.split("| 0 | yes | 10/10 | ")[1].split(" |")[0])
+    rate = float(md.split("| 0 | yes | 10/10 | ")[1].split(" of ")[0])
     assert rate >= 0.98
     assert (tmp_path / "out" / "first_episode.png").is_file()
     assert list((tmp_path / "cache" / "mbi").glob("bang-bang-*.json"))  # computed once, kept

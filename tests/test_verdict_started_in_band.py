@@ -57,19 +57,22 @@ def test_episodes_that_start_upright_are_reported_and_not_counted():
     result = evaluate_run(_run())
     s, rows = result["summary"], result["episodes"]
     assert s["n_success"] == 1  # was 3: the two upright starts counted at t = 0.00
-    assert s["success_rate"] == pytest.approx(1 / 3)
+    assert s["n_judged"] == 1  # they are neither successes nor failures of learning
+    assert s["success_rate"] == 1.0
     assert s["n_started_in_band"] == 2
-    assert rows[0]["success"] is True and rows[0]["started_in_band"] is False
+    assert rows[0]["success"] is True
+    assert rows[0]["started_in_band"] is False
     assert rows[0]["time_to_success_s"] == pytest.approx(1.2)
     for r in rows[1:]:
         assert r["started_in_band"] is True
-        assert r["success"] is False and r["time_to_success_s"] is None
+        assert r["success"] is None
+        assert r["time_to_success_s"] is None
     assert s["median_time_to_success_s"] == pytest.approx(1.2)  # of the real success only
 
     table = summary_table(result)
     caption = " ".join(str(table.caption).split())
-    assert "1/3 episodes successful" in caption
-    assert "2 started in the bands and stayed (start): not counted as successes" in caption
+    assert "1/1 episodes successful" in caption
+    assert "2 started in the bands and stayed (start): not judged" in caption
     ok_column = [str(c) for c in table.columns[1].cells]
     assert ok_column[:3] == ["[green]yes[/]", "[yellow]start[/]", "[yellow]start[/]"]
 
@@ -77,7 +80,9 @@ def test_episodes_that_start_upright_are_reported_and_not_counted():
 def test_the_config_may_count_them():
     result = evaluate_run(_run("success.count_started_in_band=true"))
     s, rows = result["summary"], result["episodes"]
-    assert s["n_success"] == 3 and s["n_started_in_band"] == 2
+    assert s["n_success"] == 3
+    assert s["n_judged"] == 3
+    assert s["n_started_in_band"] == 2
     assert [r["time_to_success_s"] for r in rows[1:]] == [0.0, 0.0]
     assert all(r["started_in_band"] for r in rows[1:])
     assert s["success_criterion"]["count_started_in_band"] is True

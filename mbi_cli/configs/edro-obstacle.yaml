@@ -95,8 +95,11 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only; see
-                                    # configs/edro-figure8.yaml for a path that needs more)
+  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only;
+                                    # edro.yaml has 0.1 for the loop: at the box a ridge that
+                                    # large raised the peak contact force to 19-38 N in an
+                                    # earlier study, and the imitation here runs from the
+                                    # loop's reference file with this config's settings)
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)

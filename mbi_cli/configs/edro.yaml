@@ -89,8 +89,14 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only; see
-                                    # configs/edro-figure8.yaml for a path that needs more)
+  ridge: 0.1                        # relative ridge on the local slopes (assumed; as in
+                                    # configs/edro-figure8.yaml). Chosen on the loop's own
+                                    # verdict (mbi evaluate's arm criterion, last of 10
+                                    # episodes): 1e-12 passed 1 of seeds 0-4 (coverage
+                                    # 0.03-0.91 on the others), 0.01 and 0.1 passed 5 of 5;
+                                    # 0.1 passed held-out seeds 5-9 too. The obstacle config
+                                    # keeps 1e-12 (see there). Hand-set until the issue
+                                    # "Settings from the data" chooses it from the data.
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)

@@ -76,6 +76,7 @@ __all__ = [
     "episode_metrics",
     "episode_verdict",
     "evaluate_run",
+    "success_rate",
     "summary_table",
     "tracking_errors",
     "upright_analysis",
@@ -321,6 +322,27 @@ def band_analysis(
     """
     v = episode_verdict(ep, Ts, criterion, periodic)
     return v.success, v.time_to_success_s
+
+
+def success_rate(
+    episodes: Sequence[EpisodeLog],
+    Ts: float,
+    criterion: SuccessBands,
+    periodic: np.ndarray | None = None,
+) -> tuple[float | None, int]:
+    """Success rate of ``episodes`` as ``evaluate`` counts it: over the judged episodes, those
+    that started in their bands (and stayed) left out unless the criterion counts them.
+
+    Returns
+    -------
+    (rate, n_judged)
+        ``rate`` is None when no episode was judged.
+    """
+    verdicts = [episode_verdict(ep, Ts, criterion, periodic) for ep in episodes]
+    judged = [v for v in verdicts if criterion.count_started_in_band or not v.started_in_band]
+    if not judged:
+        return None, 0
+    return sum(v.success for v in judged) / len(judged), len(judged)
 
 
 def upright_analysis(
