@@ -4,6 +4,7 @@ Run from the repository root::
 
     python benchmarks/llr_scale.py            # full run: 1e4, 1e5, 1e6 (~5 min on 2 cores)
     python benchmarks/llr_scale.py --quick    # 1e4 and 1e5, fewer steps (~1 min)
+    python benchmarks/llr_scale.py --quick --repeats 2   # fewer, longer alternating blocks
 
 The first run also generates 1e6 plant transitions per config (~2 min for the arm) and caches
 them in ``$TMPDIR/mbi-llr-scale`` (``--data DIR`` to choose, ``--fresh`` to regenerate).
@@ -20,14 +21,19 @@ set to the size, on data from real trajectories, as ``benchmarks/llr_latency.py`
   learning of the previous transition -- exactly as the loop runs it;
 * "scan" is ``LLR(index="scan")``, "index" ``LLR(index="kdtree")`` (what ``"auto"``, the
   default, uses at these sizes), on the same memory and the same stream. Both are warmed
-  (``warm_up()`` and untimed steps) before timing. The index is timed over more steps than the
-  scan (so that its rebuilds, every ~10 sqrt(n) steps, are in its p99 and max); "identical"
-  compares every output of the steps both ran, and then the two memories slot by slot.
+  (``warm_up()`` and untimed steps) before timing, then they take turns: the steps both run
+  are cut into ``--repeats`` contiguous blocks, and block ``r`` runs on one, then on the other,
+  the order reversed every block (``benchmarks/_alternate.py``), so a change of load on a
+  shared machine hits both alike. "ratio" is the scan's median over the index's median,
+  computed block by block: its median [min-max] over the blocks. The index is then timed
+  alone over more steps (so that its rebuilds, every ~10 sqrt(n) steps, are in its p99 and
+  max); "identical" compares every output of the steps both ran, and then the two memories
+  slot by slot.
 
 Tables:
 
 1. **Full step vs memory size**: median, p99 and maximum of one control step (us), scan and
-   index, the same-run ratio of the medians, the index's build time from scratch, and the
+   index, the ratio of the medians block by block, the index's build time from scratch, and the
    issue's targets (arm at 1e6: median <= 3 ms and >= 10x the scan, p99 < 50 ms; arm at 1e5:
    median <= 0.5 ms).
 2. **Where the index starts to pay** (the ``"auto"`` threshold): medians of both at small
@@ -35,14 +41,19 @@ Tables:
 3. **Paper sizes**: the configs' own n_max = 1000 memories left by imitation, where
    ``"auto"`` keeps the scan: ``ControlStepper`` against today's fused kernel called
    directly with the same arguments (no index dispatch), interleaved step by step on two
-   copies; the ratio kernel / stepper must stay >= 0.95.
+   copies (who goes first alternates step by step); the ratio kernel / stepper of the
+   medians, over ``--repeats`` blocks of steps, must stay >= 0.95 (its median).
 4. **Queries off the control stream** (arm): ``LLR.query_and_learn`` at held-out random
    plant transitions instead of the loop's states -- a harder case for the tree (the k-NN
-   ball of a random 12-d point covers more of the memory).
+   ball of a random 12-d point covers more of the memory). Scan and index alternate in blocks
+   as in table 1.
 5. **Memory at n_max = 1e6** (arm, d = 12): the model's arrays (samples and index) and the
    resident set of a fresh process that makes, fills and indexes it (``/proc/self/status``,
    VmRSS at each stage and the peak VmHWM; the sample arrays are touched only when filled,
    the index arrays when the model is made).
+
+Tables 1, 2 and 4 give the ratio as median [min-max] over the blocks; the usable CPUs and the
+load average are printed at start and end.
 """
 
 from __future__ import annotations
@@ -61,6 +72,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _alternate as alt  # noqa: E402
 import llr_latency as lat  # noqa: E402  (recorded runs and plant data, as that benchmark has them)
 
 from mbi_cli.config import load_config  # noqa: E402
@@ -118,8 +130,22 @@ def _same(a: LLR, b: LLR) -> bool:
     )
 
 
-def scale_row(name, n_max, data, ref, stream, scan_steps, index_steps):
-    """One row of table 1: (name, n_max, scan stats, index stats, build s, identical, builds)."""
+def _race(run_a, run_b, steps, repeats):
+    """Steps ``steps`` run on two sides in turns, block by block (:func:`alt.alternate`);
+    ``run_x(part)`` runs one block on a side and returns its per-step ns. Returns both sides'
+    per-step ns, in step order, and the ratio of their medians (a / b) block by block."""
+    parts = [steps[b] for b in alt.blocks(len(steps), repeats)]
+    res = alt.alternate(
+        {"a": alt.stepper(parts, run_a), "b": alt.stepper(parts, run_b)}, len(parts), warm=False
+    )
+    ts_a, ts_b = ([t for smp in res[k] for t in smp.value] for k in "ab")
+    meds = {k: [np.median(smp.value) for smp in res[k]] for k in "ab"}
+    return ts_a, ts_b, alt.ratios(meds["a"], meds["b"])
+
+
+def scale_row(name, n_max, data, ref, stream, scan_steps, index_steps, repeats):
+    """One row of table 1: (name, n_max, scan stats, index stats, ratios, build s, identical,
+    builds, scan steps, index steps)."""
     X, Y = data
     scan = _inverse(name, n_max, "scan").add(X[:n_max], Y[:n_max])
     tree = _inverse(name, n_max, "kdtree").add(X[:n_max], Y[:n_max])
@@ -131,9 +157,13 @@ def scale_row(name, n_max, data, ref, stream, scan_steps, index_steps):
     _run(s_tree, stream[:WARM], None)
     timed = stream[WARM:]
     out_scan, out_tree = [], []
-    t_scan = _run(s_scan, timed[:scan_steps], out_scan)
     builds0 = int(tree._index[0][kdindex.ST_BUILDS])
-    t_tree = _run(s_tree, timed[:scan_steps], out_tree)
+    t_scan, t_tree, ratio = _race(
+        lambda part, s=s_scan: _run(s, part, out_scan),  # bound: freed after the race
+        lambda part: _run(s_tree, part, out_tree),
+        timed[:scan_steps],
+        repeats,
+    )
     same = _same(scan, tree) and all(
         all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
         for a, b in zip(out_scan, out_tree, strict=True)
@@ -146,6 +176,7 @@ def scale_row(name, n_max, data, ref, stream, scan_steps, index_steps):
         n_max,
         _stats(t_scan),
         _stats(t_tree),
+        alt.spread(ratio),
         build,
         same,
         builds,
@@ -154,17 +185,21 @@ def scale_row(name, n_max, data, ref, stream, scan_steps, index_steps):
     )
 
 
-def crossover_row(name, n_max, data, ref, stream, steps):
+def crossover_row(name, n_max, data, ref, stream, steps, repeats):
     X, Y = data
-    meds = []
+    steppers = []
     for index in ("scan", "kdtree"):
-        m = _inverse(name, n_max, index).add(X[:n_max], Y[:n_max])
-        s = ControlStepper(ref, m)
+        s = ControlStepper(ref, _inverse(name, n_max, index).add(X[:n_max], Y[:n_max]))
         _run(s, stream[:WARM], None)
-        meds.append(_stats(_run(s, stream[WARM : WARM + steps], None)))
+        steppers.append(s)
+    t_scan, t_tree, ratio = _race(
+        *(lambda part, s=s: _run(s, part, None) for s in steppers),
+        stream[WARM : WARM + steps],
+        repeats,
+    )
     d = 4 if name == "pendulum" else 12
     auto = "index" if n_max >= kdindex.auto_threshold(d) else "scan"
-    return name, n_max, meds[0], meds[1], auto
+    return name, n_max, _stats(t_scan), _stats(t_tree), alt.spread(ratio), auto
 
 
 def _today(stepper: ControlStepper, s, prev_s, prev_u):
@@ -195,7 +230,7 @@ def _today(stepper: ControlStepper, s, prev_s, prev_u):
     return desired, u, info[5] == 1.0, info[4] == 1.0
 
 
-def paper_row(name, learned, steps):
+def paper_row(name, learned, steps, repeats):
     ref, inv, stream = learned
     a, b = lat._copy(inv), lat._copy(inv)
     new, old = ControlStepper(ref, a), ControlStepper(ref, b)
@@ -222,26 +257,39 @@ def paper_row(name, learned, steps):
             t_new.append(dn)
             t_old.append(do)
         same = same and all(np.array_equal(x, y) for x, y in zip(r1, r2, strict=True))
-    return name, len(inv), _stats(t_old), _stats(t_new), same and _same(a, b), a._index is None
+    ratio = alt.ratios(*([np.median(t[b]) for b in alt.blocks(len(t), repeats)]
+                         for t in (np.asarray(t_old), np.asarray(t_new))))  # fmt: skip
+    return (name, len(inv), _stats(t_old), _stats(t_new), alt.spread(ratio),
+            same and _same(a, b), a._index is None)  # fmt: skip
 
 
-def random_row(n_max, data, held, scan_steps, index_steps):
+def random_row(n_max, data, held, scan_steps, index_steps, repeats):
     X, Y = data
     Xh, Yh = held
-    res = []
-    for index, steps in (("scan", scan_steps), ("kdtree", index_steps)):
+    models = []
+    for index in ("scan", "kdtree"):
         m = _inverse("arm", n_max, index).add(X[:n_max], Y[:n_max])
         m._ix()
         for i in range(WARM):
             m.query_and_learn(Xh[i + 1], Xh[i], Yh[i])
-        ts = []
+        models.append(m)
+
+    def run(m: LLR, steps) -> list[int]:
         pc = time.perf_counter_ns
-        for i in range(WARM, WARM + steps):
+        ts = []
+        for i in steps:
             t0 = pc()
             m.query_and_learn(Xh[i + 1], Xh[i], Yh[i])
             ts.append(pc() - t0)
-        res.append(_stats(ts))
-    return n_max, res[0], res[1]
+        return ts
+
+    t_scan, t_tree, ratio = _race(
+        *(lambda part, m=m: run(m, part) for m in models),
+        range(WARM, WARM + scan_steps),
+        repeats,
+    )
+    t_tree += run(models[1], range(WARM + scan_steps, WARM + index_steps))
+    return n_max, _stats(t_scan), _stats(t_tree), alt.spread(ratio)
 
 
 MEMORY_SNIPPET = """
@@ -281,7 +329,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--data", type=Path, default=Path(tempfile.gettempdir()) / "mbi-llr-scale",
                    help="cache of generated plant transitions")  # fmt: skip
     p.add_argument("--fresh", action="store_true", help="regenerate the plant transitions")
+    p.add_argument("--repeats", type=int, default=4,
+                   help="alternating blocks of steps per comparison (default 4)")  # fmt: skip
     args = p.parse_args(argv)
+    print(alt.machine("start"))
     sizes = [10_000, 100_000] if args.quick else [10_000, 100_000, 1_000_000]
     index_steps = 4000 if args.quick else 20000
     scan_steps = {10_000: 2000, 100_000: 500, 1_000_000: 200}
@@ -306,54 +357,60 @@ def main(argv: list[str] | None = None) -> None:
     for n in sizes:
         for name in CONFIGS:
             rows.append(scale_row(name, n, data[name], refs[name], streams[name],
-                                  scan_steps[n], index_steps))  # fmt: skip
+                                  scan_steps[n], index_steps, args.repeats))  # fmt: skip
     print("\n1. Full control step (ControlStepper) vs memory size, us; ratio = scan median / "
-          "index median (same run)")  # fmt: skip
+          f"index median per block, median [min-max] over {args.repeats} alternating "
+          "blocks")  # fmt: skip
     print(f"{'scenario':<9} {'n_max':>9} {'scan med':>9} {'p99':>8} {'max':>8}  {'index med':>9} "
-          f"{'p99':>8} {'max':>8} {'ratio':>7} {'build s':>8} {'rebuilds':>8} "
+          f"{'p99':>8} {'max':>8} {'ratio':>18} {'build s':>8} {'rebuilds':>8} "
           f"{'steps s/i':>11} {'identical':>9}  target")  # fmt: skip
-    for name, n, (sm, sp, sx), (im, ip, ix), build, same, builds, ns, ni in rows:
+    for name, n, (sm, sp, sx), (im, ip, ix), ratio, build, same, builds, ns, ni in rows:
         tgt = ""
         if name == "arm" and n == 1_000_000:
-            ok = im <= 3000 and sm / im >= 10 and ip < 50_000
+            ok = im <= 3000 and ratio.median >= 10 and ip < 50_000
             tgt = "median<=3ms, >=10x, p99<50ms " + ("ok" if ok else "MISS")
         elif name == "arm" and n == 100_000:
             tgt = "median<=0.5ms " + ("ok" if im <= 500 else "MISS")
         print(f"{name:<9} {n:>9.0e} {sm:>9.1f} {sp:>8.1f} {sx:>8.1f}  {im:>9.1f} {ip:>8.1f} "
-              f"{ix:>8.1f} {sm / im:>6.1f}x {build:>8.2f} {builds:>8} {f'{ns}/{ni}':>11} "
+              f"{ix:>8.1f} {f'{ratio:.1f}x':>18} {build:>8.2f} {builds:>8} {f'{ns}/{ni}':>11} "
               f"{'yes' if same else 'NO':>9}  {tgt}")  # fmt: skip
 
-    print("\n2. Where the index starts to pay: full step medians (us), 2000 steps each, same run")
-    print(f"{'scenario':<9} {'n_max':>7} {'scan':>8} {'index':>8} {'ratio':>7}  auto picks")
+    print("\n2. Where the index starts to pay: full step medians (us), 2000 steps each, in "
+          f"{args.repeats} alternating blocks; ratio per block, median [min-max]")  # fmt: skip
+    print(f"{'scenario':<9} {'n_max':>7} {'scan':>8} {'index':>8} {'ratio':>20}  auto picks")
     for n in small:
         for name in CONFIGS:
-            nm, n_, sc, ix, auto = crossover_row(name, n, data[name], refs[name], streams[name],
-                                                 2000)  # fmt: skip
-            print(f"{nm:<9} {n_:>7} {sc[0]:>8.1f} {ix[0]:>8.1f} {sc[0] / ix[0]:>6.2f}x  {auto}")
+            nm, n_, sc, ix, ratio, auto = crossover_row(
+                name, n, data[name], refs[name], streams[name], 2000, args.repeats
+            )
+            print(f"{nm:<9} {n_:>7} {sc[0]:>8.1f} {ix[0]:>8.1f} {f'{ratio:.2f}x':>20}  {auto}")
     print(f"  auto_threshold(d): d=4 -> {kdindex.auto_threshold(4)}, d=12 -> "
           f"{kdindex.auto_threshold(12)} samples")  # fmt: skip
 
     print("\n3. Paper sizes (the configs' n_max = 1000, memories left by imitation): today's "
-          "fused kernel called directly vs ControlStepper, interleaved, us")  # fmt: skip
+          "fused kernel called directly vs ControlStepper, interleaved step by step, us; "
+          f"kernel/stepper per block of steps, median [min-max] over {args.repeats}")  # fmt: skip
     print(f"{'scenario':<9} {'n':>5} {'kernel med':>10} {'p99':>7}  {'stepper med':>11} "
-          f"{'p99':>7} {'kernel/stepper':>14} {'identical':>9} {'scan':>5}")  # fmt: skip
+          f"{'p99':>7} {'kernel/stepper':>20} {'identical':>9} {'scan':>5}")  # fmt: skip
     for name in CONFIGS:
-        nm, n, (om, op, _), (nmed, np99, _), same, scan = paper_row(
-            name, learned[name], paper_steps
+        nm, n, (om, op, _), (nmed, np99, _), ratio, same, scan = paper_row(
+            name, learned[name], paper_steps, args.repeats
         )
-        ok = "ok" if om / nmed >= 0.95 else "MISS"
+        ok = "ok" if ratio.median >= 0.95 else "MISS"
         print(f"{nm:<9} {n:>5} {om:>10.1f} {op:>7.1f}  {nmed:>11.1f} {np99:>7.1f} "
-              f"{om / nmed:>13.2f}x {'yes' if same else 'NO':>9} {str(scan):>5}  "
+              f"{f'{ratio:.2f}x':>20} {'yes' if same else 'NO':>9} {str(scan):>5}  "
               f">=0.95 {ok}")  # fmt: skip
 
     print("\n4. Queries off the control stream (arm, LLR.query_and_learn at held-out random "
-          "plant transitions), us")  # fmt: skip
+          f"plant transitions), us; ratio per block, median [min-max] over "
+          f"{args.repeats}")  # fmt: skip
     held = lat._excited_transitions(load_config(CONFIGS["arm"]), 3000, seed=5)
-    print(f"{'n_max':>9} {'scan med':>9} {'p99':>8}  {'index med':>9} {'p99':>8} {'ratio':>7}")
+    print(f"{'n_max':>9} {'scan med':>9} {'p99':>8}  {'index med':>9} {'p99':>8} {'ratio':>18}")
     for n in sizes[1:]:
-        n_, (sm, sp, _), (im, ip, _) = random_row(n, data["arm"], held, 100 if n < 1e6 else 30,
-                                                  2000)  # fmt: skip
-        print(f"{n_:>9.0e} {sm:>9.1f} {sp:>8.1f}  {im:>9.1f} {ip:>8.1f} {sm / im:>6.1f}x")
+        n_, (sm, sp, _), (im, ip, _), ratio = random_row(
+            n, data["arm"], held, 100 if n < 1e6 else 30, 2000, args.repeats
+        )
+        print(f"{n_:>9.0e} {sm:>9.1f} {sp:>8.1f}  {im:>9.1f} {ip:>8.1f} {f'{ratio:.1f}x':>18}")
 
     n = sizes[-1]
     arrays, ix_mb, r0, r1, r2, r3, hwm = memory_row(n, paths["arm"])
@@ -362,6 +419,7 @@ def main(argv: list[str] | None = None) -> None:
           f"{r1:.0f} MiB with the model made (index arrays allocated and touched), {r2:.0f} "
           f"MiB with the memory filled, {r3:.0f} MiB with the index built (peak {hwm:.0f} "
           "MiB)")  # fmt: skip
+    print(alt.machine("end"))
 
 
 if __name__ == "__main__":
