@@ -2,8 +2,9 @@
 
 Run from the repository root::
 
-    python benchmarks/llr_latency.py            # full run (under a minute on 2 cores)
+    python benchmarks/llr_latency.py            # full run (a few minutes on 2 cores)
     python benchmarks/llr_latency.py --quick    # fewer steps, the 1e5 memory left out
+    python benchmarks/llr_latency.py --quick --repeats 2   # fewer, longer alternating blocks
 
 Every scenario runs a config's real settings (``configs/pendulum.yaml``, ``configs/edro.yaml``:
 k, metric weights, periodic dimensions, gamma, sample adjustment, guards) on data from real
@@ -22,21 +23,27 @@ A "full step" is one control step of Algorithm 3 as the loop runs it: one
 over the inverse memory for both of its searches). The separate operations are
 ``reference_step`` (the reference query with its guard), ``LLR.predict`` and ``LLR.learn``.
 Every path is run before timing (``warm_up()``, which the loop calls, then untimed steps of
-each operation on the scenario's own models), so no timed step pays for compilation.
+each operation on the scenario's own models, and two untimed steps of the oracle), so no
+timed step pays for compilation.
 
-Prints, per scenario and operation, the median, 99th percentile and maximum latency of the
-numba path, the median of the oracle (the literal numpy implementation in
-``tests/llr_oracle.py``, run in the same process on the same memory and queries) and the
-oracle-to-kernel ratio; then the start-up time of a fresh process (``import mbi_cli.llr``
-and ``warm_up()``) with an empty and with a filled on-disk numba cache.
+Kernel and oracle take turns (``benchmarks/_alternate.py``): the timed steps of each are cut
+into ``--repeats`` contiguous blocks, and block ``r`` runs on one, then on the other, the order
+reversed every block, so a change of load on a shared machine hits both alike.
+
+Prints the usable CPUs and the load average at start and end, and per scenario and operation
+the median, 99th percentile and maximum latency of the numba path, the median of the oracle
+(the literal numpy implementation in ``tests/llr_oracle.py``, run in the same process on the
+same memory and queries) and the oracle-to-kernel ratio of the medians computed block by
+block, as median [min-max] over the blocks; then the start-up time of a fresh process
+(``import mbi_cli.llr`` and ``warm_up()``) with an empty and with a filled on-disk numba
+cache, median [min-max] over ``--startup-repeats`` alternating rounds (each with an empty
+cache compiles every kernel: about half a minute on a loaded 2-core machine).
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -47,6 +54,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import _alternate as alt  # noqa: E402
 
 from mbi_cli.config import Config, load_config  # noqa: E402
 from mbi_cli.imitation.loop import episode_steps, imitate  # noqa: E402
@@ -140,60 +150,74 @@ def _excited_transitions(cfg: Config, n: int, seed: int) -> tuple[np.ndarray, np
     return np.array(X[:n]), np.array(Y[:n])
 
 
-def _time_ops(ref: LLR, inv: LLR, stream: list[Step], periodic: np.ndarray):
-    """Per step (ns): reference query, inverse query, inverse learn, full step."""
-    pc = time.perf_counter_ns
-    t_ref, t_inv, t_learn, t_step = [], [], [], []
-    a, b = _copy(inv), _copy(inv)  # the same memory and stream for both ways of running
-    stepper = ControlStepper(ref, b)
-    spare = _copy(inv)  # LLR.query_and_learn, the path without a reference model
-    for st in stream[:WARM_STEPS]:  # untimed: every path on these very models
-        ds = reference_step(ref, st.s)[0]
-        a.predict(np.concatenate([st.s, ds]))
-        stepper(st.s, st.prev_s, st.prev_u)
-        if st.prev_s is not None:
-            x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)])
-            a.learn(x, st.prev_u)
-            spare.query_and_learn(np.concatenate([st.s, ds]), x, st.prev_u)
-    for st in stream[WARM_STEPS:]:  # the three operations one by one
-        t0 = pc()
-        ds = reference_step(ref, st.s)[0]
-        t1 = pc()
-        a.predict(np.concatenate([st.s, ds]))
-        t2 = pc()
-        t_ref.append(t1 - t0)
-        t_inv.append(t2 - t1)
-        if st.prev_s is not None:
-            x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)])
+class _Kernel:
+    """The numba path on copies of the models: ``run(steps)`` times the three operations one
+    by one, then the same steps as one ``ControlStepper`` call each, on a second copy."""
+
+    def __init__(self, ref: LLR, inv: LLR, periodic: np.ndarray) -> None:
+        self.ref, self.periodic = ref, periodic
+        self.a, b = _copy(inv), _copy(inv)  # the same memory and stream for both ways of running
+        self.stepper = ControlStepper(ref, b)
+        self.spare = _copy(inv)  # LLR.query_and_learn, the path without a reference model
+
+    def warm(self, stream: list[Step]) -> None:
+        """Untimed: every path on these very models."""
+        for st in stream:
+            ds = reference_step(self.ref, st.s)[0]
+            self.a.predict(np.concatenate([st.s, ds]))
+            self.stepper(st.s, st.prev_s, st.prev_u)
+            if st.prev_s is not None:
+                x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, self.periodic)])
+                self.a.learn(x, st.prev_u)
+                self.spare.query_and_learn(np.concatenate([st.s, ds]), x, st.prev_u)
+
+    def run(self, stream: list[Step]) -> tuple[list[int], ...]:
+        """Per step (ns): reference query, inverse query, inverse learn, full step."""
+        pc = time.perf_counter_ns
+        t_ref, t_inv, t_learn, t_step = [], [], [], []
+        for st in stream:  # the three operations one by one
+            t0 = pc()
+            ds = reference_step(self.ref, st.s)[0]
+            t1 = pc()
+            self.a.predict(np.concatenate([st.s, ds]))
             t2 = pc()
-            a.learn(x, st.prev_u)
-            t_learn.append(pc() - t2)
-    for st in stream[WARM_STEPS:]:  # one control step as the loop runs it
-        t0 = pc()
-        stepper(st.s, st.prev_s, st.prev_u)
-        t_step.append(pc() - t0)
-    return t_ref, t_inv, t_learn, t_step
+            t_ref.append(t1 - t0)
+            t_inv.append(t2 - t1)
+            if st.prev_s is not None:
+                x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, self.periodic)])
+                t2 = pc()
+                self.a.learn(x, st.prev_u)
+                t_learn.append(pc() - t2)
+        for st in stream:  # one control step as the loop runs it
+            t0 = pc()
+            self.stepper(st.s, st.prev_s, st.prev_u)
+            t_step.append(pc() - t0)
+        return t_ref, t_inv, t_learn, t_step
 
 
-def _time_oracle(ref: LLR, inv: LLR, stream: list[Step], periodic: np.ndarray):
-    """The same per-operation times (ns) of the oracle, on copies of the same memories."""
-    pc = time.perf_counter_ns
-    o_ref, o_inv = _oracle_like(ref), _oracle_like(inv)
-    t_ref, t_inv, t_learn, t_step = [], [], [], []
-    for st in stream:
-        t0 = pc()
-        ds = o_ref.predict(st.s)
-        t1 = pc()
-        o_inv.predict(np.concatenate([st.s, ds]))
-        t2 = pc()
-        if st.prev_s is not None:
-            o_inv.learn(np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, periodic)]),
-                        st.prev_u)  # fmt: skip
-            t_learn.append(pc() - t2)
-        t_ref.append(t1 - t0)
-        t_inv.append(t2 - t1)
-        t_step.append(pc() - t0)
-    return t_ref, t_inv, t_learn, t_step
+class _Oracle:
+    """The oracle on copies of the same memories: ``run(steps)`` gives the same times."""
+
+    def __init__(self, ref: LLR, inv: LLR, periodic: np.ndarray) -> None:
+        self.ref, self.inv, self.periodic = _oracle_like(ref), _oracle_like(inv), periodic
+
+    def run(self, stream: list[Step]) -> tuple[list[int], ...]:
+        pc = time.perf_counter_ns
+        t_ref, t_inv, t_learn, t_step = [], [], [], []
+        for st in stream:
+            t0 = pc()
+            ds = self.ref.predict(st.s)
+            t1 = pc()
+            self.inv.predict(np.concatenate([st.s, ds]))
+            t2 = pc()
+            if st.prev_s is not None:
+                x = np.concatenate([st.prev_s, _wrapped(st.s - st.prev_s, self.periodic)])
+                self.inv.learn(x, st.prev_u)
+                t_learn.append(pc() - t2)
+            t_ref.append(t1 - t0)
+            t_inv.append(t2 - t1)
+            t_step.append(pc() - t0)
+        return t_ref, t_inv, t_learn, t_step
 
 
 def _describe(config: str, cfg: Config, inv: LLR, how: str) -> str:
@@ -218,9 +242,16 @@ def _learned(config: str, steps: int) -> tuple[LLR, LLR, list[Step]]:
 
 
 def scenario(
-    name: str, config: str, steps: int, oracle_steps: int, n_max: int | None, longest: int
+    name: str,
+    config: str,
+    steps: int,
+    oracle_steps: int,
+    n_max: int | None,
+    longest: int,
+    repeats: int,
 ):
-    """Rows ``(scenario, operation, median, p99, max, oracle median, ratio)`` and a note."""
+    """Rows ``(scenario, operation, median, p99, max, oracle median, ratio spread)`` and a
+    note; kernel and oracle alternate over ``repeats`` blocks of their steps."""
     overrides = [] if n_max is None else [f"inverse.n_max={n_max}"]
     cfg = load_config(config, overrides)
     ref, inv, stream = _learned(config, longest + WARM_STEPS)  # one recorded run per config
@@ -236,19 +267,27 @@ def scenario(
         f"{name}: " + _describe(config, cfg, inv, how) + f"; reference: {len(ref)} demonstrated "
         f"transitions; timed: {steps} steps replaying a recorded imitation run"
     )
-    t_ref, t_inv, t_learn, t_step = _time_ops(ref, inv, stream, per)
-    o_ref, o_inv, o_learn, o_step = _time_oracle(ref, inv, stream[WARM_STEPS:][:oracle_steps],
-                                                 per)  # fmt: skip
+    kernel, oracle = _Kernel(ref, inv, per), _Oracle(ref, inv, per)
+    kernel.warm(stream[:WARM_STEPS])
+    _Oracle(ref, inv, per).run(stream[:2])  # untimed, on copies of its own
+    timed = stream[WARM_STEPS:]
+    cuts = zip(alt.blocks(len(timed), min(repeats, oracle_steps)),
+               alt.blocks(oracle_steps, repeats), strict=True)  # fmt: skip
+    k_parts, o_parts = zip(*((timed[k], timed[:oracle_steps][o]) for k, o in cuts), strict=True)
+    res = alt.alternate(
+        {"kernel": alt.stepper(k_parts, kernel.run), "oracle": alt.stepper(o_parts, oracle.run)},
+        len(k_parts),
+        warm=False,
+    )
     rows = []
-    for op, ts, os_ in [
-        ("reference query", t_ref, o_ref),
-        ("inverse query", t_inv, o_inv),
-        ("inverse learn", t_learn, o_learn),
-        ("full step", t_step, o_step),  # reference query + fused inverse query & learn
-    ]:
+    ops = ("reference query", "inverse query", "inverse learn", "full step")
+    for i, op in enumerate(ops):  # full step: reference query + fused inverse query & learn
+        ts, os_ = ([t for smp in res[k] for t in smp.value[i]] for k in ("kernel", "oracle"))
+        k_med, o_med = ([np.median(smp.value[i]) if smp.value[i] else np.nan for smp in res[k]]
+                        for k in ("kernel", "oracle"))  # fmt: skip
         med, p99, mx = _stats(ts)
-        omed = float(np.median(os_)) / 1e3
-        rows.append((name, op, med, p99, mx, omed, omed / med))
+        rows.append((name, op, med, p99, mx, float(np.median(os_)) / 1e3,
+                     alt.spread(alt.ratios(o_med, k_med))))  # fmt: skip
     return rows, note
 
 
@@ -263,25 +302,30 @@ print(t1 - t0, t2 - t1)
 """
 
 
-def _startup_times() -> list[tuple[float, float]]:
-    """(import s, warm_up() s) of a fresh process: empty numba cache, then the one it left."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
-        runs = []
-        for _ in range(2):
-            out = subprocess.run(
-                [sys.executable, "-c", STARTUP_SNIPPET], env=env, capture_output=True,
-                text=True, check=True, cwd=ROOT,
-            )  # fmt: skip
-            imp, wu = out.stdout.strip().splitlines()[-1].split()
-            runs.append((float(imp), float(wu)))
-    return runs
+def _startup_times(repeats: int) -> dict[str, list[alt.Sample]]:
+    """Fresh processes (import s, warm_up() s in each sample's value): with an empty numba
+    cache and with a filled one, alternating."""
+
+    def run(cache: str) -> tuple[float, float]:
+        out = alt.fresh_process([sys.executable, "-c", STARTUP_SNIPPET], cache, cwd=ROOT)
+        imp, wu = out.strip().splitlines()[-1].split()
+        return float(imp), float(wu)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        sides, warm, _ = alt.cache_sides(run, tmp)
+        return alt.alternate(sides, repeats, warm=warm)
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="fewer steps, no 1e5 memory")
+    p.add_argument("--repeats", type=int, default=4,
+                   help="alternating blocks of steps per comparison (default 4)")  # fmt: skip
+    p.add_argument("--startup-repeats", type=int, default=2,
+                   help="alternating rounds of the start-up times (default 2; each round with "
+                   "an empty cache compiles every kernel)")  # fmt: skip
     args = p.parse_args(argv)
+    print(alt.machine("start"))
     reps = 2000 if args.quick else 10000
     orep = 50 if args.quick else 200
     big = 500 if args.quick else 2000
@@ -296,7 +340,7 @@ def main(argv: list[str] | None = None) -> None:
         plan.append(("arm n_max=1e5", "configs/edro.yaml", big // 4, 3, 100_000))
     rows, notes = [], []
     for name, cfg, steps, osteps, n_max in plan:
-        r, note = scenario(name, cfg, steps, osteps, n_max, longest=reps)
+        r, note = scenario(name, cfg, steps, osteps, n_max, longest=reps, repeats=args.repeats)
         rows += r
         notes.append(note)
 
@@ -304,7 +348,7 @@ def main(argv: list[str] | None = None) -> None:
     for n in notes:
         print(f"  {n}")
     print(f"\n{'scenario':<19} {'operation':<16} {'median us':>10} {'p99 us':>9} {'max us':>9} "
-          f"{'oracle us':>10} {'oracle/kernel':>14}  target")  # fmt: skip
+          f"{'oracle us':>10} {'oracle/kernel [min-max]':>24}  target")  # fmt: skip
     for name, op, med, p99, mx, omed, ratio in rows:
         tgt = ""
         if op == "full step" and name in TARGETS:
@@ -312,11 +356,17 @@ def main(argv: list[str] | None = None) -> None:
             ok = med <= tm and (tp is None or p99 <= tp)
             tgt = f"median<={tm:g}" + (f", p99<={tp:g}" if tp else "") + (" ok" if ok else " MISS")
         print(f"{name:<19} {op:<16} {med:>10.1f} {p99:>9.1f} {mx:>9.1f} {omed:>10.1f} "
-              f"{ratio:>13.1f}x  {tgt}")  # fmt: skip
-    (ci, cw), (wi, ww) = _startup_times()
-    print(f"\nStart-up of a fresh process (import mbi_cli.llr + warm_up(), which the loop calls): "
-          f"{ci:.2f} + {cw:.2f} s with an empty numba cache, {wi:.2f} + {ww:.2f} s with the "
-          f"cache it left")  # fmt: skip
+              f"{f'{ratio:.1f}x':>24}  {tgt}")  # fmt: skip
+    print("(oracle/kernel: the ratio of the medians block by block, median [min-max] over "
+          f"{args.repeats} alternating blocks, fewer where the oracle ran fewer "
+          "steps)")  # fmt: skip
+    startup = _startup_times(args.startup_repeats)
+    print("\nStart-up of a fresh process (import mbi_cli.llr + warm_up(), which the loop calls), "
+          f"s, median [min-max] over {args.startup_repeats} alternating rounds:")  # fmt: skip
+    for label, samples in startup.items():
+        imp, wu = (alt.spread(smp.value[i] for smp in samples) for i in (0, 1))
+        print(f"  {label + ':':<14} import {imp:.2f}, warm_up() {wu:.2f}")
+    print(alt.machine("end"))
 
 
 if __name__ == "__main__":

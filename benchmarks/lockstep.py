@@ -5,11 +5,14 @@ pendulum`` does), freezes it, then evaluates the same random starts (``episode.i
 box``) twice: with :func:`mbi_cli.imitation.lockstep.frozen_one_by_one` (the loop's
 ``run_episode``, learning off) and with :func:`mbi_cli.imitation.lockstep.imitate_frozen`
 (all episodes in lockstep, one compiled model call per step). It prints both success rates
-(they must be equal: the episodes are identical) and the speed-up, the best of
-``--repeats`` alternating runs each::
+(they must be equal: the episodes are identical), and per side the wall and CPU time of a
+run, median [min-max] over ``--repeats`` alternating rounds (one by one, lockstep; lockstep,
+one by one; ...: ``benchmarks/_alternate.py``) after an untimed warm-up of each on two
+starts, and the speed-up computed round by round (of the wall and of the CPU time), with the
+usable CPUs and the load at start and end. Under a minute with the defaults on 2 cores::
 
-    PYTHONPATH=. python benchmarks/lockstep.py               # 200 starts, 3 repeats
-    PYTHONPATH=. python benchmarks/lockstep.py --episodes 50 --repeats 1
+    PYTHONPATH=. python benchmarks/lockstep.py               # 200 starts, 4 rounds
+    PYTHONPATH=. python benchmarks/lockstep.py --episodes 50 --repeats 2
 
 Exits 1 when the episodes or the success rates differ.
 """
@@ -18,23 +21,27 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
 
-from mbi_cli.config import load_config
-from mbi_cli.evaluate.metrics import SuccessBands, band_analysis
-from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen
-from mbi_cli.imitation.loop import imitate, initial_states
-from mbi_cli.imitation.models import fit_reference, new_inverse
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _alternate as alt  # noqa: E402
+
+from mbi_cli.config import load_config  # noqa: E402
+from mbi_cli.evaluate.metrics import SuccessBands, band_analysis  # noqa: E402
+from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen  # noqa: E402
+from mbi_cli.imitation.loop import imitate, initial_states  # noqa: E402
+from mbi_cli.imitation.models import fit_reference, new_inverse  # noqa: E402
+from mbi_cli.plants import make_plant  # noqa: E402
+from mbi_cli.teachers import record_demos  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200, help="random starts (default 200)")
-    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each (best kept)")
+    ap.add_argument("--repeats", type=int, default=4, help="alternating rounds (default 4)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
@@ -54,29 +61,39 @@ def main(argv: list[str] | None = None) -> int:
                               for e in logs]))  # fmt: skip
 
     runs = {"one by one (loop, frozen)": frozen_one_by_one, "lockstep": imitate_frozen}
-    best = dict.fromkeys(runs, np.inf)
-    logs = {}
-    for fn in runs.values():  # untimed: compiles the kernels
-        fn(plant, ref, inv, box, starts[:2], seed=args.seed)
-    for _ in range(args.repeats):
-        for name, fn in runs.items():  # alternating, so load drifts hit both alike
-            t0 = time.perf_counter()
-            logs[name] = fn(plant, ref, inv, box, starts, seed=args.seed)
-            best[name] = min(best[name], time.perf_counter() - t0)
+    print(alt.machine("start"))
+    res = alt.alternate(
+        {name: lambda fn=fn: fn(plant, ref, inv, box, starts, seed=args.seed)
+         for name, fn in runs.items()},
+        args.repeats,
+        warm={name: lambda fn=fn: fn(plant, ref, inv, box, starts[:2], seed=args.seed)
+              for name, fn in runs.items()},  # untimed: compiles the kernels
+    )  # fmt: skip
+    print(alt.machine("end"))
+    logs = {name: samples[0].value for name, samples in res.items()}
     a, b = logs.values()
     same = all(
         np.array_equal(x.state, y.state) and np.array_equal(x.u, y.u)
         and np.array_equal(x.desired, y.desired) for x, y in zip(a, b, strict=True)
     )  # fmt: skip
     rates = {name: rate(v) for name, v in logs.items()}
-    base = best["one by one (loop, frozen)"]
+    base = res["one by one (loop, frozen)"]
     steps = sum(e.n_steps for e in a)
-    print(f"{args.episodes} frozen-model random starts ({steps} steps), pendulum, "
-          f"model after 10 learning episodes, best of {args.repeats}")  # fmt: skip
-    print(f"{'run':28s} {'success':>8s} {'time [s]':>9s} {'us/step':>8s} {'speed-up':>9s}")
-    for name in runs:
-        print(f"{name:28s} {rates[name]:8.3f} {best[name]:9.3f} "
-              f"{1e6 * best[name] / steps:8.1f} {base / best[name]:8.2f}x")  # fmt: skip
+    print(f"{args.episodes} frozen-model random starts ({steps} steps), pendulum, model "
+          f"after 10 learning episodes; median [min-max] over {args.repeats} alternating "
+          "rounds; speed-up per round, of the wall and of the CPU time")  # fmt: skip
+    print(f"{'run':28s} {'success':>8s} {'wall s':>20s} {'CPU s':>20s} {'us/step':>8s} "
+          f"{'speed-up wall':>18s} {'speed-up CPU':>18s}")  # fmt: skip
+    for name, samples in res.items():
+        wall = alt.spread(alt.walls(samples))
+        ups = [
+            f"{alt.spread(alt.ratios(of(base), of(samples))):.2f}x" for of in (alt.walls, alt.cpus)
+        ]
+        if samples is base:
+            ups = ["(base)"] * 2
+        print(f"{name:28s} {rates[name]:8.3f} {f'{wall:.3f}':>20s} "
+              f"{f'{alt.spread(alt.cpus(samples)):.3f}':>20s} {1e6 * wall.median / steps:8.1f} "
+              f"{ups[0]:>18s} {ups[1]:>18s}")  # fmt: skip
     print(f"identical episodes: {'yes' if same else 'NO'}")
     return 0 if same and len(set(rates.values())) == 1 else 1
 

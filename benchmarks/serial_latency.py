@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/serial_latency.py                 # 60 s per protocol at 33 Hz
+    python benchmarks/serial_latency.py                 # 60 s per protocol at 33 Hz (~2 min)
     python benchmarks/serial_latency.py --seconds 5     # a quick look
 
 The device emulator runs in a separate process (``python -m mbi_cli.hardware``), as
@@ -20,6 +20,13 @@ sinusoidal input and ``--compute-ms`` of simulated controller work per step, and
   or whose poll was more than 10 % of Ts late (edro-legacy), and lost/corrupt samples.
 
 A raw pty echo (a 20-byte message to a bare echo process, every Ts) gives the floor.
+
+The two protocols take turns (``benchmarks/_alternate.py``): after an untimed second of each,
+each protocol's ``--seconds`` are cut into ``--repeats`` segments (a fresh device and
+connection each), run mbi-line, edro-legacy, edro-legacy, mbi-line, ..., so a change of load
+on a shared machine hits both alike. The figures pool every segment's steps; "rtt med
+[min-max]" is the range of the segments' own medians. The usable CPUs and the load average
+are printed at start and end.
 """
 
 from __future__ import annotations
@@ -37,6 +44,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import _alternate as alt  # noqa: E402
 
 from mbi_cli.hardware import Emulator, Layout, SerialPlant  # noqa: E402
 from mbi_cli.hardware.standin import JointStandIn  # noqa: E402
@@ -110,39 +120,43 @@ def _start_device(protocol: str, Ts: float, in_process: bool):  # noqa: N803
 
 
 def run(protocol: str, seconds: float, Ts: float, compute_s: float, in_process: bool) -> dict:  # noqa: N803
-    """One protocol's run; returns its figures."""
+    """One segment of a protocol: its raw figures (lists of seconds, counts)."""
     sim, path, stop = _start_device(protocol, Ts, in_process)
     layout = Layout.from_plant(sim)
-    steps = int(round(seconds / Ts))
-    rtt, age, late = [], [], []
-    misses = lost = corrupt = 0
+    seg = {"steps": int(round(seconds / Ts)), "rtt": [], "age": [], "late": [], "misses": 0,
+           "lost": 0, "corrupt": 0}  # fmt: skip
     try:
         with SerialPlant(path, layout, protocol=protocol) as plant:
             plant.reset()
             amp = 0.5 * np.asarray(layout.u_high)
-            t0 = time.perf_counter()
-            for k in range(steps):
+            for k in range(seg["steps"]):
                 if compute_s:
                     t_end = time.perf_counter() + compute_s
                     while time.perf_counter() < t_end:
                         pass
                 _, info = plant.step(amp * np.sin(2 * np.pi * 0.5 * k * Ts))
                 if info["rtt_s"] is not None:
-                    rtt.append(info["rtt_s"])
-                age.append(info["state_age_s"])
+                    seg["rtt"].append(info["rtt_s"])
+                seg["age"].append(info["state_age_s"])
                 if "late_s" in info:
-                    late.append(info["late_s"])
-                misses += bool(info["deadline_miss"])
-                lost += info["lost"]
-                corrupt += info["corrupt"]
-            wall = time.perf_counter() - t0
+                    seg["late"].append(info["late_s"])
+                seg["misses"] += bool(info["deadline_miss"])
+                seg["lost"] += info["lost"]
+                seg["corrupt"] += info["corrupt"]
     finally:
         stop()
+    return seg
+
+
+def summary(protocol: str, segments: list[dict]) -> dict:
+    """A protocol's figures over all its segments."""
+    rtt, age, late = ([x for g in segments for x in g[k]] for k in ("rtt", "age", "late"))
+    steps, misses = (sum(g[k] for g in segments) for k in ("steps", "misses"))
     return {
         "protocol": protocol,
         "steps": steps,
-        "wall_s": wall,
         "rtt_med_ms": 1e3 * _pct(rtt, 50),
+        "rtt_seg_ms": alt.spread(1e3 * _pct(g["rtt"], 50) for g in segments),
         "rtt_p99_ms": 1e3 * _pct(rtt, 99),
         "rtt_max_ms": 1e3 * max(rtt) if rtt else float("nan"),
         "age_med_ms": 1e3 * _pct(age, 50),
@@ -152,8 +166,8 @@ def run(protocol: str, seconds: float, Ts: float, compute_s: float, in_process: 
         "late_max_ms": 1e3 * max(late) if late else float("nan"),
         "misses": misses,
         "miss_frac": misses / max(steps, 1),
-        "lost": lost,
-        "corrupt": corrupt,
+        "lost": sum(g["lost"] for g in segments),
+        "corrupt": sum(g["corrupt"] for g in segments),
     }
 
 
@@ -164,21 +178,33 @@ def main() -> None:
     ap.add_argument("--compute-ms", type=float, default=0.0, help="controller work per step")
     ap.add_argument("--protocol", choices=["both", "mbi-line", "edro-legacy"], default="both")
     ap.add_argument("--in-process", action="store_true", help="emulator in a thread")
+    ap.add_argument("--repeats", type=int, default=4, help="alternating segments (default 4)")
     a = ap.parse_args()
+    print(alt.machine("start"))
     echo = raw_pty_echo(int(min(a.seconds, 10.0) / a.Ts), a.Ts)
     print(f"raw pty echo, 20 bytes to a bare echo process every Ts: median "
           f"{1e3 * _pct(echo, 50):.3f} ms, p99 {1e3 * _pct(echo, 99):.3f} ms "
           f"({len(echo)} round trips)")  # fmt: skip
     protocols = ["mbi-line", "edro-legacy"] if a.protocol == "both" else [a.protocol]
-    rows = [run(p, a.seconds, a.Ts, a.compute_ms * 1e-3, a.in_process) for p in protocols]
+    res = alt.alternate(
+        {p: lambda p=p: run(p, a.seconds / a.repeats, a.Ts, a.compute_ms * 1e-3, a.in_process)
+         for p in protocols},
+        a.repeats,
+        warm={p: lambda p=p: run(p, 1.0, a.Ts, a.compute_ms * 1e-3, a.in_process)
+              for p in protocols},
+    )  # fmt: skip
+    print(alt.machine("end"))
+    rows = [summary(p, [smp.value for smp in samples]) for p, samples in res.items()]
     where = "thread" if a.in_process else "separate process"
     print(
         f"\nSerialPlant <-> Emulator ({where}) over a pty, Ts = {a.Ts * 1e3:.1f} ms "
-        f"({1 / a.Ts:.1f} Hz), {a.seconds:.0f} s each, compute {a.compute_ms:.1f} ms/step"
+        f"({1 / a.Ts:.1f} Hz), {a.seconds:.0f} s each in {a.repeats} alternating segments, "
+        f"compute {a.compute_ms:.1f} ms/step"
     )
     cols = ["steps", "rtt med", "rtt p99", "rtt max", "age med", "age p99", "late med",
             "late p99", "late max", "misses", "miss %"]  # fmt: skip
-    head = f"{'protocol':<12} " + " ".join(f"{c:>8}" for c in cols) + f" {'lost':>5} {'corr':>5}"
+    head = (f"{'protocol':<12} " + " ".join(f"{c:>8}" for c in cols) + f" {'lost':>5} "
+            f"{'corr':>5} {'rtt med [min-max] of segments':>30}")  # fmt: skip
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -186,7 +212,8 @@ def main() -> None:
             f"{r['protocol']:<12} {r['steps']:>8d} {r['rtt_med_ms']:>8.3f} {r['rtt_p99_ms']:>8.3f} "
             f"{r['rtt_max_ms']:>8.3f} {r['age_med_ms']:>8.3f} {r['age_p99_ms']:>8.3f} "
             f"{_ms(r['late_med_ms'])} {_ms(r['late_p99_ms'])} {_ms(r['late_max_ms'])} "
-            f"{r['misses']:>8d} {100 * r['miss_frac']:>7.2f}% {r['lost']:>5d} {r['corrupt']:>5d}"
+            f"{r['misses']:>8d} {100 * r['miss_frac']:>7.2f}% {r['lost']:>5d} {r['corrupt']:>5d} "
+            f"{format(r['rtt_seg_ms'], '.3f'):>30}"
         )
     print("(times in ms; rtt: link round trip; age: state arrival to step() return; late: "
           "how far after its scheduled time a poll went out, edro-legacy only: mbi-line is "
