@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _alternate as alt  # noqa: E402
 
 from mbi_cli.config import load_config  # noqa: E402
-from mbi_cli.evaluate.metrics import SuccessBands, band_analysis  # noqa: E402
+from mbi_cli.evaluate.metrics import SuccessBands, success_rate  # noqa: E402
 from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen  # noqa: E402
 from mbi_cli.imitation.loop import imitate, initial_states  # noqa: E402
 from mbi_cli.imitation.models import fit_reference, new_inverse  # noqa: E402
@@ -57,8 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         return make_plant(box)
 
     def rate(logs) -> float:
-        return float(np.mean([band_analysis(e, box.system.Ts, crit, box.system.periodic_mask)[0]
-                              for e in logs]))  # fmt: skip
+        return success_rate(logs, box.system.Ts, crit, box.system.periodic_mask)[0]
 
     runs = {"one by one (loop, frozen)": frozen_one_by_one, "lockstep": imitate_frozen}
     print(alt.machine("start"))
