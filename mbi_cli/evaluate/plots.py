@@ -410,6 +410,8 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
         _time_to_success_panel(axes[d], result, idx, judged, ok)
     axes[-1].set_xlabel("episode")
     rate = "" if s["success_rate"] is None else f", success rate {100 * s['success_rate']:.0f}%"
+    if rate and s.get("n_judged") is not None and s["n_judged"] != len(rows):
+        rate += f" of the {s['n_judged']} judged"
     by = s.get("success_by") if s["success_rate"] is not None and not crit else None
     by = "\n" + textwrap.fill(f"success: {by}", 90) if by else ""  # a plant's criterion
     fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}{by}", fontsize="medium")
@@ -433,20 +435,20 @@ def _time_to_success_panel(ax, result: dict, idx, judged, ok) -> None:
     elif crit:
         why = f"not in the bands for the last {crit['hold_s']:g} s"
     started = np.array([bool(r.get("started_in_band")) for r in rows], dtype=bool)
-    if (judged & ~ok).any():
+    bad = judged & ~ok
+    idle = started & ~judged  # started in the bands: neither a success nor a failure
+    if bad.any() or idle.any():
         top = np.nanmax(t_up) if ok.any() else 1.0
         fail_y = top * 1.1 + 0.05
-        bad = judged & ~ok & ~started
         if bad.any():
             ax.plot(
                 idx[bad], np.full(bad.sum(), fail_y), "x", ms=6, color="tab:red",
                 label=f"failed ({why})",
             )  # fmt: skip
-        idle = judged & ~ok & started
-        if idle.any():  # started in the bands: not a failure of learning, nor a success
+        if idle.any():
             ax.plot(
                 idx[idle], np.full(idle.sum(), fail_y), "s", ms=5, color="tab:orange",
-                mfc="none", label="started in the bands (not counted)",
+                mfc="none", label="started in the bands (not judged)",
             )  # fmt: skip
         y_top = fail_y * 1.1
     if result["summary"]["median_time_to_success_s"] is not None:
