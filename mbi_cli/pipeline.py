@@ -30,6 +30,7 @@ from mbi_cli.imitation.models import (
     leave_one_demo_out,
     new_inverse,
     new_reference,
+    settings_changed,
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
@@ -205,17 +206,22 @@ def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> Reference
     )  # fmt: skip
 
 
-def load_reference(path: PathLike, config: Config) -> LLR:
+def load_reference(path: PathLike, config: Config, changed: list[str] | None = None) -> LLR:
     """Load a reference model file, check it fits the config, and run its memory with the
-    config's settings (``reference.k``, ``weights``, ``guard``, ...)."""
+    config's settings (``reference.k``, ``weights``, ``guard``, ...); each setting the config
+    changes from the file's is appended to ``changed`` as a sentence for the user."""
     model = LLR.load(path, kinds=("reference",))
     check_reference(model, config, str(path))
-    return new_reference(config).adopt_memory(model)
+    used = new_reference(config).adopt_memory(model)
+    if changed is not None:
+        changed += settings_changed(model, used, str(path), "reference")
+    return used
 
 
-def load_inverse(path: PathLike, config: Config) -> LLR:
+def load_inverse(path: PathLike, config: Config, changed: list[str] | None = None) -> LLR:
     """Load an inverse model file, check it fits the config, and run its memory with the
-    config's settings (``inverse.k``, ``gamma``, ``guard``, ``n_max``, ...)."""
+    config's settings (``inverse.k``, ``gamma``, ``guard``, ``n_max``, ...); what the config
+    changes from the file's settings is appended to ``changed``."""
     model = LLR.load(path, kinds=("inverse",))
     check_inverse(model, config, str(path))
     if len(model) > config.inverse.n_max:
@@ -223,7 +229,10 @@ def load_inverse(path: PathLike, config: Config) -> LLR:
             f"{path}: the inverse memory holds {len(model)} samples, more than the config's "
             f"inverse.n_max = {config.inverse.n_max}"
         )
-    return new_inverse(config).adopt_memory(model)
+    used = new_inverse(config).adopt_memory(model)
+    if changed is not None:
+        changed += settings_changed(model, used, str(path), "inverse")
+    return used
 
 
 @dataclass
@@ -305,8 +314,9 @@ def _imitate_files(
     config, reference_path, inverse_out, run_out, inverse_path, episodes, seed, on_step,
     on_episode, controller, demos_path, plant_spec,
 ) -> ImitationOutcome:  # fmt: skip
-    reference = load_reference(reference_path, config)
-    inverse = load_inverse(inverse_path, config) if inverse_path else new_inverse(config)
+    changed: list[str] = []  # settings the config changes from the model files
+    reference = load_reference(reference_path, config, changed)
+    inverse = load_inverse(inverse_path, config, changed) if inverse_path else new_inverse(config)
     tracker = None
     demo_set = None
     if controller == "tracking":
@@ -344,7 +354,7 @@ def _imitate_files(
             f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
             "from (lost, corrupt or late frames)"
         )
-    warnings = run_warnings(config)
+    warnings = changed + run_warnings(config)
     meta = {
         **({"warnings": warnings} if warnings else {}),
         "reference": str(reference_path),

@@ -142,6 +142,31 @@ def new_inverse(config: Config) -> LLR:
     )
 
 
+#: Settings of a model that its file keeps and a config sets too.
+_SETTINGS = ("k", "weights", "guard", "ridge", "rcond", "gamma", "adjust", "n_max", "replace")
+
+
+def settings_changed(stored: LLR, used: LLR, path: str, section: str) -> list[str]:
+    """Sentences naming each setting a model file was written with that the config given now
+    changes (``section``: ``reference`` or ``inverse``); the config's value is the one used.
+
+    Before, ``fit-reference --set reference.ridge=0.1`` followed by a plain ``imitate`` ran
+    the reference at the config's 1e-12 without a word.
+    """
+    a, b = stored.hyperparameters(), used.hyperparameters()
+    out = []
+    for key in _SETTINGS:
+        x, y = a[key], b[key]
+        same = np.allclose(x, y, rtol=1e-12, atol=0) if key == "weights" else x == y
+        if not same:
+            out.append(
+                f"{path}: {section}.{key}: the file was written with {x}, the config says {y}: "
+                f"the config's value is used (set {section}.{key} to the file's to keep it, "
+                "or refit)"
+            )
+    return out
+
+
 def check_reference(model: LLR, config: Config, path: str) -> None:
     """Raise DataFormatError when a loaded reference model does not fit the config."""
     n = config.system.n_state
