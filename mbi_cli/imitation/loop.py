@@ -247,13 +247,15 @@ def run_episode(
                 break
         if prev_s is not None:
             controller.learn_last(prev_s, s, prev_u)
-        if done:
-            mem[done - 1] = len(controller.inverse)
     except KeyboardInterrupt:
         interrupted = True
     except PlantError as exc:  # a dead link: keep what was done, the caller saves and says so
         interrupted = True
         ep_info["plant_error"] = str(exc)
+    if done:
+        # the memory after the episode's last learning: also when the link died in the step
+        # after it (that step's act learned the transition into state[done], which is logged)
+        mem[done - 1] = len(controller.inverse)
     if not measured:  # the reset itself failed or was interrupted: no state to log
         state[0] = np.nan
         ep_info["no_state"] = True
