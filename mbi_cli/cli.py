@@ -503,7 +503,7 @@ def imitate(
         err_console.print(f"[yellow]warning[/]: {escape(warning)}")
     if res.interrupted:
         err_console.print("[yellow]interrupted[/]: the data above were saved intact")
-        raise typer.Exit(130)
+        raise typer.Exit(_interrupted_exit_code())
 
 
 @app.command()
@@ -646,7 +646,7 @@ def run_cmd(
     for warning in [*rep.warnings, *outcome.imitation.warnings]:
         err_console.print(f"[yellow]warning[/]: {escape(warning)}")
     if outcome.imitation.result.interrupted:
-        raise typer.Exit(130)
+        raise typer.Exit(_interrupted_exit_code())
 
 
 def _new_run_folder(root: Path) -> Path:
@@ -835,7 +835,7 @@ def sweep(
             f"[yellow]interrupted[/]: {len(result.table['run'])} of {result.n_planned} runs "
             "finished are in the table; the same command resumes"
         )
-        raise typer.Exit(130)
+        raise typer.Exit(_interrupted_exit_code())
     if failed:
         err_console.print(f"{len(failed)} of {result.n_planned} runs failed; see the table")
         raise typer.Exit(1)
@@ -864,6 +864,14 @@ def main(argv: list[str] | None = None) -> None:
     signals.install()  # idempotent; mbi_cli.launch already did it before these imports
     with signals.on_exit(_show_cursor):
         _main(argv)
+
+
+def _interrupted_exit_code() -> int:
+    """130 for SIGINT, SIGTERM or a plain KeyboardInterrupt; 128 + N for signal N otherwise
+    (SIGHUP: 129; see mbi_cli.signals)."""
+    from mbi_cli import signals
+
+    return signals.exit_code()
 
 
 def _is_usage_error(exc: Exception) -> bool:
@@ -903,4 +911,4 @@ def _main(argv: list[str] | None) -> None:
         if _state["debug"]:
             raise
         err_console.print("[yellow]interrupted[/]: files already written are complete")
-        sys.exit(130)
+        sys.exit(_interrupted_exit_code())

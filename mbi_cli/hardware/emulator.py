@@ -340,6 +340,13 @@ class Emulator:
         return self._u_applied.copy()
 
     @property
+    def last_command(self) -> np.ndarray | None:
+        """The input of the last valid command received, before clamp and watchdog (None:
+        none since the last reset): tells a zero the host sent from the watchdog's."""
+        cmd = self._cmd
+        return None if cmd is None else np.array(cmd.u, dtype=float)
+
+    @property
     def state(self) -> np.ndarray:
         """The state the device reports now, a copy."""
         return self._state.copy()
