@@ -31,3 +31,12 @@ class PlantError(MbiError):
 
 class OutputError(MbiError):
     """An output file cannot be written (location, permissions, disk space, another writer)."""
+
+
+class RunNotSavedError(OutputError):
+    """A run's outputs could not all be written where asked; ``saved`` says where each went
+    (a list of :class:`mbi_cli.io.outputs.Saved`: the asked path, a rescue path, or none)."""
+
+    def __init__(self, message: str, saved: list | None = None):
+        super().__init__(message)
+        self.saved = list(saved or [])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time as _time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,13 @@ import numpy as np
 
 from mbi_cli import signals
 from mbi_cli.config import Config
-from mbi_cli.errors import ConfigError, DataFormatError, InputError, PlantError
+from mbi_cli.errors import (
+    ConfigError,
+    DataFormatError,
+    InputError,
+    PlantError,
+    RunNotSavedError,
+)
 from mbi_cli.imitation.log import NOT_LEARNED
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
@@ -34,7 +41,13 @@ from mbi_cli.imitation.models import (
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
-from mbi_cli.io.outputs import check_folder, claim_outputs
+from mbi_cli.io.outputs import (
+    check_folder,
+    check_space,
+    claim_outputs,
+    describe_saved,
+    save_rescued,
+)
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
 from mbi_cli.plants import Plant, make_plant
@@ -292,6 +305,13 @@ def imitate_files(
     no inverse model is written).
     ``plant_spec``: ``"serial:PORT"`` for a rig (see :func:`open_plant`). When the plant
     fails (a dead link), both files are saved and PlantError says so.
+
+    A run is never lost to its outputs: the free space (and the file-size limit) is checked
+    against the planned run's outputs before it starts (OutputError, nothing run); at the end
+    each output gets its own attempt, and one that cannot be written where asked (a full
+    disk, the path turned into a folder, a second hard link, a symlink planted there) is
+    written to a rescue path (see :func:`mbi_cli.io.outputs.rescue_paths`); then
+    :class:`~mbi_cli.errors.RunNotSavedError` says where each output went.
     """
     if controller not in ("mbi", "tracking"):
         raise InputError(f"controller: expected 'mbi' or 'tracking', got {controller!r}")
@@ -331,6 +351,11 @@ def _imitate_files(
                 "demonstrations (--demos FILE) so that episodes start where they do"
             )
         demo_starts = np.array([d.state[0] for d in demo_set.demos])
+    n_episodes = config.run.episodes if episodes is None else int(episodes)
+    needs = {"run log": (run_out, _run_log_bytes(config, n_episodes))}
+    if inverse_out is not None:
+        needs["inverse model"] = (inverse_out, _inverse_bytes(config, inverse, n_episodes))
+    check_space(needs, f" of the planned {n_episodes} episode(s)")
     with signals.no_raise():  # compile before a rig is opened: its watchdog would trip
         warm_up()
     inserted_before = inverse.n_inserted
@@ -370,13 +395,35 @@ def _imitate_files(
     }
     run = RunLog.from_config(config, result.episodes, meta)
     yaml_text = config.to_yaml()
-    # a second Ctrl-C must not cut the saving short; it marks the run interrupted
+    # a second Ctrl-C must not cut the saving short; it marks the run interrupted. Each
+    # output gets its own attempt, and one that cannot go where asked goes elsewhere
+    stamp = _time.strftime("%Y%m%d-%H%M%S")
+    outcomes = []
     with signals.held(redeliver=False) as pending:
         if inverse_out is not None:
-            inverse.save(inverse_out, kind="inverse", config_yaml=yaml_text)
-        write_run(run_out, run)
+            inv = save_rescued(
+                "inverse model", inverse_out,
+                lambda p: inverse.save(p, kind="inverse", config_yaml=yaml_text), stamp,
+            )  # fmt: skip
+            outcomes.append(inv)
+            if not inv.as_asked:  # the log names the model where it really is
+                run.meta["inverse_out"] = None if inv.path is None else str(inv.path)
+        outcomes.append(save_rescued("run log", run_out, lambda p: write_run(p, run), stamp))
     if pending:
         result.interrupted = True
+    if not all(o.as_asked for o in outcomes):
+        lead = (
+            f"{result.plant_error} -- stopped after {n_steps} steps"
+            if result.plant_error
+            else result.message
+        )
+        lost = [o.what for o in outcomes if o.path is None]
+        head = (
+            f"the run could not be saved whole ({' and '.join(lost)} lost)"
+            if lost
+            else "the run could not be saved where asked"
+        )
+        raise RunNotSavedError(f"{head}: {describe_saved(outcomes)} -- {lead}", outcomes)
     saved = (
         f"saved the inverse model ({len(inverse)} samples) to {inverse_out} and the run log "
         f"to {run_out}"
@@ -388,6 +435,25 @@ def _imitate_files(
     if nothing_learned:
         raise PlantError(f"{result.message}; check the link (mbi evaluate {run_out}); {saved}")
     return ImitationOutcome(result, run, inverse_out, run_out, warnings)
+
+
+def _run_log_bytes(config: Config, episodes: int) -> int:
+    """An upper estimate of the run log's size: every array and extra of every step, 8 bytes
+    a number, plus the HDF5 overhead per episode (measured: about 24 KiB)."""
+    from mbi_cli.imitation.loop import EXTRA_KEYS, episode_steps
+
+    d, m = config.system.n_state, config.system.n_input
+    per_step = 8 * (3 * d + 2 * m + 4 + len(EXTRA_KEYS))  # t, step_time, flags, memory_size
+    return 32 * 1024 + episodes * (24 * 1024 + episode_steps(config) * per_step)
+
+
+def _inverse_bytes(config: Config, inverse: LLR, episodes: int) -> int:
+    """An upper estimate of the inverse model file: its memory bound (n_max) or every step
+    learned, whichever is smaller, 8 bytes a number plus the ids and relevances."""
+    from mbi_cli.imitation.loop import episode_steps
+
+    n = min(config.inverse.n_max, len(inverse) + episodes * episode_steps(config))
+    return 32 * 1024 + n * 8 * (inverse.n_inputs + inverse.n_outputs + 3)
 
 
 def _plant_label(plant_spec) -> str:
