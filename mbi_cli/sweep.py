@@ -27,6 +27,11 @@ with the config of its grid point and seed:
   (their folders are redone on resume), write the table of the finished runs and return with
   ``interrupted`` set (``mbi sweep`` exits 130). On a remote Dask cluster, runs already started
   are let finish there (Dask cannot stop a running task); they are found on resume.
+- **Workers die with the sweep.** A local worker whose sweep process is gone (SIGKILL, the OOM
+  killer) stops its run as SIGTERM does (at the next step: zero sent to a rig, its files
+  saved, no record: the run is redone on resume) and takes no other: on Linux the kernel
+  tells it at once (``prctl(PR_SET_PDEATHSIG)``); everywhere a thread in each worker watches
+  its parent's pid (every 0.2 s) and ends the worker after a grace of 10 s.
 
 The table (``sweep.h5``, kind ``sweep``): group ``runs``, one row per finished run (ok or
 failed), in grid order, columns ``run`` (folder name), one column per grid key,
@@ -404,14 +409,67 @@ def _limit_threads() -> None:
     os.environ.update(_THREAD_ENV)
 
 
-def _init_worker() -> None:
-    """Initializer of a local worker process."""
+def _init_worker(parent: int | None = None) -> None:
+    """Initializer of a local worker process; ``parent``: the sweep's pid (it dies with it)."""
     import signal
 
     _limit_threads()
     # a terminal's Ctrl-C reaches the whole process group: the sweep (the parent) decides,
     # and stops its workers itself
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        die_with_parent(parent)
+
+
+#: How often a worker looks whether its sweep is still there, and how long an orphaned
+#: worker's run may take to stop and save before the worker ends regardless, seconds.
+_WATCH_S = 0.2
+_ORPHAN_GRACE_S = 10.0
+
+_parent_pid: list[int] = []  # the sweep process of this worker (empty: not a worker)
+
+
+def die_with_parent(parent: int, *, pdeathsig: bool = True) -> None:
+    """End this process when the process ``parent`` is gone (call it first in a worker).
+
+    The run in progress is stopped as SIGTERM stops it (the imitation loop at its next step,
+    files saved), then the process ends (:func:`os._exit`) within ``_ORPHAN_GRACE_S``; a
+    run that starts afterwards ends the process at once (:func:`_execute`). Linux delivers
+    SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``, ``pdeathsig``); a daemon thread
+    watching :func:`os.getppid` does the same everywhere (also when the parent died before
+    this call).
+    """
+    import signal
+    import sys
+    import threading
+
+    _parent_pid[:] = [int(parent)]
+    if pdeathsig and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+    threading.Thread(
+        target=_watch_parent, args=(int(parent),), daemon=True, name="mbi-watch-sweep"
+    ).start()
+
+
+def _orphaned() -> bool:
+    return bool(_parent_pid) and os.getppid() != _parent_pid[0]
+
+
+def _watch_parent(parent: int) -> None:
+    import signal
+
+    while os.getppid() == parent:
+        time.sleep(_WATCH_S)
+    # the sweep is gone: nobody takes this worker's results. Stop the run as SIGTERM does
+    # (a rig gets zero volts), then end, whatever the run does
+    with contextlib.suppress(OSError):
+        os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(_ORPHAN_GRACE_S)
+    os._exit(1)
 
 
 def _write_record(path: Path, record: dict) -> None:
@@ -427,6 +485,8 @@ def _execute(task: dict) -> dict:
     Runs in a worker process (or a Dask worker). A failure is a record with
     ``status: failed`` and the message; an interrupted imitation leaves no record (redone).
     """
+    if _orphaned():  # the sweep died: a queued run must not start (nobody would take it)
+        os._exit(1)
     _limit_threads()
     from mbi_cli import pipeline
     from mbi_cli.config import config_from_yaml_text
@@ -525,7 +585,9 @@ def _run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], 
 
     # 'spawn': a forked child would inherit numba's and the parent's threads half-way
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    )
     try:
         with _children_ignore_sigint():  # the pool starts its workers here
             futures = {pool.submit(_execute, t): t for t in tasks}
