@@ -332,6 +332,7 @@ def import_demos(
     config: Path = typer.Option(..., "--config", "-c", help="YAML config (states, Ts, importer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
     fmt: str = typer.Option(None, "--format", help="csv, npz or ros (default: from the suffix)."),
+    force: bool = ForceOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Import demonstrations logged by anything else, checked like recorded ones.
@@ -346,7 +347,7 @@ def import_demos(
     from mbi_cli import pipeline
 
     cfg = _config(config, overrides)
-    rep = pipeline.import_demos_file(files, cfg, out, fmt=fmt)
+    rep = pipeline.import_demos_file(files, cfg, out, fmt=fmt, overwrite=force)
     for note in rep.notes:
         console.print(f"note: {escape(note)}")
     ds = rep.demo_set
@@ -361,11 +362,12 @@ def export_demos(
     demos: Path = typer.Argument(..., help="Demonstrations file (from 'mbi record' or import)."),
     out: Path = typer.Option(..., "--out", "-o", help="File to write: .csv or .npz."),
     fmt: str = typer.Option(None, "--format", help="csv or npz (default: from the suffix)."),
+    force: bool = ForceOpt,
 ) -> None:
     """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads."""
     from mbi_cli import pipeline
 
-    path = pipeline.export_demos_file(demos, out, fmt=fmt)
+    path = pipeline.export_demos_file(demos, out, fmt=fmt, overwrite=force)
     console.print(f"[green]wrote[/] {path}")
 
 
@@ -862,8 +864,22 @@ def main(argv: list[str] | None = None) -> None:
     from mbi_cli import signals
 
     signals.install()  # idempotent; mbi_cli.launch already did it before these imports
+    _never_fail_on_encoding()
     with signals.on_exit(_show_cursor):
         _main(argv)
+
+
+def _never_fail_on_encoding() -> None:
+    """Text the output cannot encode (an undecodable byte of a stored config or a path, shown
+    as a lone surrogate; any non-ASCII text on an ASCII terminal) is escaped (\\xff), never a
+    UnicodeEncodeError in the middle of a command's output."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None and getattr(stream, "errors", "") == "strict":
+            try:
+                reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # a stream that cannot be reconfigured now
+                pass
 
 
 def _interrupted_exit_code() -> int:

@@ -676,17 +676,19 @@ def import_demos_file(
     out: PathLike,
     *,
     fmt: str | None = None,
+    overwrite: bool = True,
 ) -> ImportReport:
     """Import demonstrations logged by any program (CSV, NPZ, ROS bags: see
     :mod:`mbi_cli.io.importers`) into one demonstrations file ``out``, the demos of each
-    input in order. Every input is read and checked before ``out`` is written (atomically)."""
+    input in order. Every input is read and checked before ``out`` is written (atomically).
+    ``overwrite=False`` refuses an ``out`` that exists (the command line's default)."""
     from mbi_cli.io.importers import import_demos
 
     sources = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
     if not sources:
         raise InputError("import_demos_file: expected at least one file to import")
     notes: list[str] = []
-    with claim_outputs({"demonstrations": out}):
+    with claim_outputs({"demonstrations": out}, overwrite=overwrite):
         demos = []
         for path in sources:
             demos += import_demos(path, config, fmt=fmt, notes=notes).demos
@@ -695,9 +697,12 @@ def import_demos_file(
     return ImportReport(demo_set, notes, Path(out))
 
 
-def export_demos_file(demos_path: PathLike, out: PathLike, *, fmt: str | None = None) -> Path:
-    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads)."""
+def export_demos_file(
+    demos_path: PathLike, out: PathLike, *, fmt: str | None = None, overwrite: bool = True
+) -> Path:
+    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads);
+    ``overwrite=False`` refuses an ``out`` that exists (the command line's default)."""
     from mbi_cli.io.importers import export_demos
 
-    with claim_outputs({"exported demonstrations": out}):
+    with claim_outputs({"exported demonstrations": out}, overwrite=overwrite):
         return export_demos(read_demos(demos_path), out, fmt=fmt)

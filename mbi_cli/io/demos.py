@@ -18,11 +18,11 @@ or more are stored chunked and gzip-compressed. Groups are named ``demo_%03d`` b
 
 Reading validates what ``fit-reference`` relies on: the kind, matching shapes of ``t`` and
 ``state`` (from metadata, before any data is read), the state dimension against
-``state_names``, finite values, periodic columns within [-pi, pi], a time step equal to
-``Ts`` (within 1e-6 relative) in every demo, at least 2 samples per demo and at least one
-demo, and ``n_demos``. Each failure is a :class:`DataFormatError` naming the file, the demo
-and the field. Datasets are written with Fletcher-32 checksums; the file is opened through
-:mod:`mbi_cli.io.untrusted` like every input.
+``state_names``, finite values (states within +-1e30), periodic columns within [-pi, pi], a
+time step equal to ``Ts`` (within 1e-6 relative) in every demo, at least 2 samples per demo
+and at least one demo, and ``n_demos``. Each failure is a :class:`DataFormatError` naming the
+file, the demo and the field. Datasets are written with Fletcher-32 checksums; the file is
+opened through :mod:`mbi_cli.io.untrusted` like every input.
 
 Reading one demo without mbi::
 
@@ -72,6 +72,9 @@ COMPRESS_FROM = 1024
 PERIODIC_TOL = 1e-9
 #: Most state dimensions a demos file may declare.
 MAX_STATE_DIM = 256
+#: Largest magnitude of a state value: no measurement is near it, and fit-reference's
+#: arithmetic (squares and products of differences) stays finite below it (1e308 overflowed).
+MAX_MAGNITUDE = 1e30
 
 _GROUP_RE = re.compile(r"^demo_(\d+)$")
 
@@ -107,11 +110,14 @@ def _check_demo_arrays(
     d: int,
     err: type[MbiError],
     periodic: np.ndarray | None = None,
+    names: Sequence[str] | None = None,
 ) -> None:
     """Check one demo's arrays; raise ``err`` with a message starting with ``where``.
 
     With ``periodic`` (bool, d), those state columns must lie within [-pi, pi] (angles are
-    stored wrapped; an unwrapped angle would be a different state to the models).
+    stored wrapped; an unwrapped angle would be a different state to the models). Values
+    must be finite, states within +-``MAX_MAGNITUDE``. ``names``: the state names, for
+    messages.
     """
     _check_demo_shapes(where, t.shape, state.shape, d, err)
     for name, arr in (("t", t), ("state", state)):
@@ -120,6 +126,15 @@ def _check_demo_arrays(
             idx = np.argwhere(bad)[0]
             at = f"sample {idx[0]}" if arr.ndim == 1 else f"sample {idx[0]}, column {idx[1]}"
             raise err(f"{where}: '{name}' contains NaN or inf (first at {at}); expected finite")
+    huge = np.abs(state) > MAX_MAGNITUDE  # (times that large fail the Ts check below)
+    if huge.any():
+        i, j = (int(v) for v in np.argwhere(huge)[0])
+        label = f"state '{names[j]}'" if names is not None and j < len(names) else f"column {j}"
+        raise err(
+            f"{where}: 'state' holds {float(state[i, j]):.6g} at sample {i}, {label}, beyond "
+            f"the +-{MAX_MAGNITUDE:g} mbi accepts (no measurement is that large; a logging or "
+            "unit error?)"
+        )
     dt = np.diff(t)
     off = np.abs(dt - Ts) > TS_RTOL * Ts
     if off.any():
@@ -196,7 +211,7 @@ class DemoSet:
             if not isinstance(demo, Demo):
                 raise InputError(f"DemoSet.demos[{i}]: expected a Demo, got {type(demo).__name__}")
             _check_demo_arrays(
-                f"DemoSet.demos[{i}]", demo.t, demo.state, Ts, d, InputError, periodic
+                f"DemoSet.demos[{i}]", demo.t, demo.state, Ts, d, InputError, periodic, names
             )
         object.__setattr__(self, "Ts", Ts)
         object.__setattr__(self, "state_names", names)
@@ -288,6 +303,7 @@ def write_demos(path: str | os.PathLike, demo_set: DemoSet) -> None:
                 d,
                 InputError,
                 demo_set.periodic,
+                demo_set.state_names,
             )
             g = root.create_group(demo_group_name(i))
             comp = dataset_options(compress=demo.t.size >= COMPRESS_FROM)
@@ -364,7 +380,7 @@ def read_demos(path: str | os.PathLike) -> DemoSet:
             _check_demo_shapes(where, t_shape, state_shape, d, DataFormatError)
             t = read_dataset(g, "t", where, t_shape)
             state = read_dataset(g, "state", where, state_shape)
-            _check_demo_arrays(where, t, state, Ts, d, DataFormatError, periodic)
+            _check_demo_arrays(where, t, state, Ts, d, DataFormatError, periodic, state_names)
             direction = attr_str(g, "direction", path)
             source = attr_str(g, "source", path)
             try:

@@ -254,6 +254,15 @@ def _fmt_value(value: Any) -> str:
     return str(value)
 
 
+def _printable(text: str) -> str:
+    """``text`` with bytes that were not UTF-8 (read back as lone surrogates) as \\xNN
+    escapes: every stream can print it."""
+    try:
+        return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    except UnicodeEncodeError:  # surrogates surrogateescape did not make
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def format_description(info: dict, show_config: bool = True) -> str:
     """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config."""
     lines = [f"{info['path']}: {info['kind']} file, format version {info['version']}"]
@@ -270,8 +279,10 @@ def format_description(info: dict, show_config: bool = True) -> str:
     if show_config:
         config = info.get("config") or ""
         if config.strip():
-            lines.append("  config:")
-            lines.extend("    " + line for line in config.rstrip().splitlines())
+            shown = _printable(config)
+            note = "" if shown == config else " (not valid UTF-8: bytes shown as \\xNN)"
+            lines.append(f"  config:{note}")
+            lines.extend("    " + line for line in shown.rstrip().splitlines())
         else:
             lines.append("  config: (none stored)")
-    return "\n".join(lines)
+    return _printable("\n".join(lines))  # attribute values, paths and names too

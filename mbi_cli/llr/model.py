@@ -38,6 +38,9 @@ MAX_FILE_SAMPLES = 10_000_000
 MAX_FILE_K = 100_000
 #: Most input or output dimensions a memory file may declare.
 MAX_FILE_DIM = 256
+#: Largest ``next_id`` a memory file may declare: sample numbers are int64, and a memory must
+#: be able to go on learning (2**62 leaves 4.6e18 more samples; 2**63 - 1 overflowed).
+MAX_FILE_NEXT_ID = 2**62
 #: How far a stored periodic input may lie beyond [-pi, pi] (rounding at the wrap point).
 _PERIODIC_TOL = 1e-9
 
@@ -643,7 +646,7 @@ class LLR:
                 f"{path}: memory holds {n} samples, more than "
                 + (f"n_max = {n_max}" if n_max > 0 else f"the {MAX_FILE_SAMPLES} mbi reads")
             )
-        next_id = attr_int(g, "next_id", path, n)
+        next_id = attr_int(g, "next_id", path, n, MAX_FILE_NEXT_ID)
         try:
             model = cls(
                 n_inputs=d,
