@@ -439,12 +439,13 @@ def _imitate_files(
 
 def _run_log_bytes(config: Config, episodes: int) -> int:
     """An upper estimate of the run log's size: every array and extra of every step, 8 bytes
-    a number, plus the HDF5 overhead per episode (measured: about 24 KiB)."""
+    a number, plus the HDF5 overhead per episode (measured: 3 KiB a dataset, 24 KiB for a
+    simulated episode's 7, 32 KiB for a serial one's 11; at most 12)."""
     from mbi_cli.imitation.loop import EXTRA_KEYS, episode_steps
 
     d, m = config.system.n_state, config.system.n_input
     per_step = 8 * (3 * d + 2 * m + 4 + len(EXTRA_KEYS))  # t, step_time, flags, memory_size
-    return 32 * 1024 + episodes * (24 * 1024 + episode_steps(config) * per_step)
+    return 32 * 1024 + episodes * (40 * 1024 + episode_steps(config) * per_step)
 
 
 def _inverse_bytes(config: Config, inverse: LLR, episodes: int) -> int:
