@@ -359,47 +359,51 @@ def _imitate_files(
     with signals.no_raise():  # compile before a rig is opened: its watchdog would trip
         warm_up()
     inserted_before = inverse.n_inserted
-    with open_plant(config, plant_spec) as plant:
-        result = imitate(
-            plant, reference, inverse, config, episodes=episodes, seed=seed,
-            on_step=on_step, on_episode=on_episode, tracker=tracker, demo_starts=demo_starts,
-        )  # fmt: skip
-        totals = dict(getattr(plant, "totals", {}) or {})
-    n_steps = sum(e.n_steps for e in result.episodes)
-    nothing_learned = (
-        controller == "mbi"
-        and n_steps > 0
-        and inverse.n_inserted == inserted_before
-        and not result.plant_error
-        and not result.interrupted
-    )
-    if nothing_learned:
-        skipped = sum(int(np.count_nonzero(e.flags & NOT_LEARNED)) for e in result.episodes)
-        result.message += (
-            f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
-            "from (lost, corrupt or late frames)"
+    # from the loop's first step until both files are saved a signal is noted, never fatal:
+    # between the loop's own block and the saving it killed a sweep worker whose sweep died
+    # (its second SIGTERM), losing the run
+    with contextlib.ExitStack() as until_saved:
+        with open_plant(config, plant_spec) as plant:
+            late = until_saved.enter_context(signals.held(redeliver=False))
+            result = imitate(
+                plant, reference, inverse, config, episodes=episodes, seed=seed,
+                on_step=on_step, on_episode=on_episode, tracker=tracker, demo_starts=demo_starts,
+            )  # fmt: skip
+            totals = dict(getattr(plant, "totals", {}) or {})
+        n_steps = sum(e.n_steps for e in result.episodes)
+        nothing_learned = (
+            controller == "mbi"
+            and n_steps > 0
+            and inverse.n_inserted == inserted_before
+            and not result.plant_error
+            and not result.interrupted
         )
-    warnings = changed + run_warnings(config)
-    meta = {
-        **({"warnings": warnings} if warnings else {}),
-        "reference": str(reference_path),
-        "inverse": None if inverse_path is None else str(inverse_path),
-        "inverse_out": None if inverse_out is None else str(inverse_out),
-        "seed": config.run.seed if seed is None else int(seed),
-        "controller": controller,
-        "demos": None if demos_path is None else str(demos_path),
-        "interrupted": result.interrupted,
-        "message": result.message,
-        "plant": _plant_label(plant_spec),
-        "link": to_jsonable(totals),
-    }
-    run = RunLog.from_config(config, result.episodes, meta)
-    yaml_text = config.to_yaml()
-    # a second Ctrl-C must not cut the saving short; it marks the run interrupted. Each
-    # output gets its own attempt, and one that cannot go where asked goes elsewhere
-    stamp = _time.strftime("%Y%m%d-%H%M%S")
-    outcomes = []
-    with signals.held(redeliver=False) as pending:
+        if nothing_learned:
+            skipped = sum(int(np.count_nonzero(e.flags & NOT_LEARNED)) for e in result.episodes)
+            result.message += (
+                f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
+                "from (lost, corrupt or late frames)"
+            )
+        warnings = changed + run_warnings(config)
+        meta = {
+            **({"warnings": warnings} if warnings else {}),
+            "reference": str(reference_path),
+            "inverse": None if inverse_path is None else str(inverse_path),
+            "inverse_out": None if inverse_out is None else str(inverse_out),
+            "seed": config.run.seed if seed is None else int(seed),
+            "controller": controller,
+            "demos": None if demos_path is None else str(demos_path),
+            "interrupted": result.interrupted or bool(late),
+            "message": result.message,
+            "plant": _plant_label(plant_spec),
+            "link": to_jsonable(totals),
+        }
+        run = RunLog.from_config(config, result.episodes, meta)
+        yaml_text = config.to_yaml()
+        # a second Ctrl-C must not cut the saving short; it marks the run interrupted. Each
+        # output gets its own attempt, and one that cannot go where asked goes elsewhere
+        stamp = _time.strftime("%Y%m%d-%H%M%S")
+        outcomes = []
         if inverse_out is not None:
             inv = save_rescued(
                 "inverse model", inverse_out,
@@ -409,7 +413,7 @@ def _imitate_files(
             if not inv.as_asked:  # the log names the model where it really is
                 run.meta["inverse_out"] = None if inv.path is None else str(inv.path)
         outcomes.append(save_rescued("run log", run_out, lambda p: write_run(p, run), stamp))
-    if pending:
+    if late:
         result.interrupted = True
     if not all(o.as_asked for o in outcomes):
         lead = (

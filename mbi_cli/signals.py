@@ -229,7 +229,8 @@ def checkpointed() -> Iterator[list[int]]:
 def check() -> None:
     """Raise ``KeyboardInterrupt`` if a signal arrived in the enclosing :func:`checkpointed`
     block (cheap: call it every control step)."""
-    if _modes and _modes[-1] == _FLAG and _pending[-1]:
+    # also one held by an enclosing block (it arrived just before this block began)
+    if _modes and _modes[-1] == _FLAG and any(_pending):
         raise KeyboardInterrupt
 
 

@@ -31,7 +31,7 @@ with the config of its grid point and seed:
   killer) stops its run as SIGTERM does (at the next step: zero sent to a rig, its files
   saved, no record: the run is redone on resume) and takes no other: on Linux the kernel
   tells it at once (``prctl(PR_SET_PDEATHSIG)``); everywhere a thread in each worker watches
-  its parent's pid (every 0.2 s) and ends the worker after a grace of 10 s.
+  its parent's pid (every 0.2 s) and ends the worker once its run has saved (at most 600 s).
 
 The table (``sweep.h5``, kind ``sweep``): group ``runs``, one row per finished run (ok or
 failed), in grid order, columns ``run`` (folder name), one column per grid key,
@@ -424,9 +424,10 @@ def _init_worker(parent: int | None = None) -> None:
 #: How often a worker looks whether its sweep is still there, and how long an orphaned
 #: worker's run may take to stop and save before the worker ends regardless, seconds.
 _WATCH_S = 0.2
-_ORPHAN_GRACE_S = 10.0
+_ORPHAN_GRACE_S = 600.0  # a log of thousands of episodes takes tens of s to save under load
 
 _parent_pid: list[int] = []  # the sweep process of this worker (empty: not a worker)
+_in_run: list[str] = []  # the run this worker is executing (empty: waiting for one)
 
 
 def die_with_parent(parent: int, *, pdeathsig: bool = True) -> None:
@@ -468,7 +469,11 @@ def _watch_parent(parent: int) -> None:
     # (a rig gets zero volts), then end, whatever the run does
     with contextlib.suppress(OSError):
         os.kill(os.getpid(), signal.SIGTERM)
-    time.sleep(_ORPHAN_GRACE_S)
+    # once the run in progress has saved (or at once when there is none) the worker ends:
+    # its pool would wait for a next task forever
+    deadline = time.monotonic() + _ORPHAN_GRACE_S
+    while _in_run and time.monotonic() < deadline:
+        time.sleep(_WATCH_S)
     os._exit(1)
 
 
@@ -487,6 +492,14 @@ def _execute(task: dict) -> dict:
     """
     if _orphaned():  # the sweep died: a queued run must not start (nobody would take it)
         os._exit(1)
+    _in_run[:] = [task["name"]]
+    try:
+        return _execute_run(task)
+    finally:
+        _in_run.clear()
+
+
+def _execute_run(task: dict) -> dict:
     _limit_threads()
     from mbi_cli import pipeline
     from mbi_cli.config import config_from_yaml_text

@@ -210,7 +210,7 @@ def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
     inv, run = tmp_path / "inv.h5", tmp_path / "run.h5"
     cmd = [sys.executable, "-c", "from mbi_cli.cli import main; main()", "imitate",
            "--config", CONFIG, "--reference", str(ref), "--inverse-out", str(inv),
-           "--run-out", str(run), "-n", "100000"]  # fmt: skip
+           "--run-out", str(run), "-n", "2000"]  # fmt: skip
     # on a terminal, mbi imitate shows its progress, memory size included: the signal goes
     # once the inverse memory is full (several episodes in), whatever the machine's speed
     with _on_a_pty(cmd) as (proc, output):

@@ -350,7 +350,7 @@ def test_emulator_link_is_never_someone_elses(tmp_path):
 
 def _imitate_cmd(ref: Path, out: Path) -> list[str]:
     return [*MBI, "imitate", "-c", CONFIG, "-r", str(ref), "--inverse-out",
-            str(out / "inv.h5"), "--run-out", str(out / "run.h5"), "-n", "100000"]  # fmt: skip
+            str(out / "inv.h5"), "--run-out", str(out / "run.h5"), "-n", "2000"]  # fmt: skip
 
 
 def _signal_at(cmd: list[str], delay: float, sig: int) -> tuple[int, float, str]:

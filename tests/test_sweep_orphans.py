@@ -39,6 +39,15 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` (0 once it has ended)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _alive(pid: int) -> bool:
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
@@ -66,29 +75,42 @@ def _kill_all(pids: list[int]) -> None:
 
 def test_sigkill_of_the_sweep_takes_its_workers_along(tmp_path):
     """6 runs on 2 workers; SIGKILL to the sweep once both running runs are imitating: both
-    workers (and every other child) are gone within 20 s, no run finishes afterwards, no
-    queued run starts, and the stopped runs saved their model and log (stopped at a step, as
-    by SIGTERM: the locks released)."""
+    workers (and every other child) are gone once they saved (bound: 120 s), no run finishes
+    afterwards, no queued run starts, and the stopped runs saved their model and log
+    (stopped at a step, as by SIGTERM: the locks released)."""
     out = tmp_path / "sweep"
     cmd = [*MBI, "sweep", "-c", "pendulum", "--grid", "inverse.k=10,15,20", "--seeds", "0-1",
            "--out", str(out), "--workers", "2", *LONG]  # fmt: skip
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True)  # fmt: skip
+    # stderr to a file, never a pipe nobody reads while waiting: once the sweep's progress
+    # filled it, a stopped worker's last line blocked it for good (and it never saved)
+    err_path = tmp_path / "stderr.txt"
+    err = err_path.open("w")
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err,
+                         start_new_session=True)  # fmt: skip
     workers: list[int] = []
     try:
         deadline = time.monotonic() + 180  # a bound on a hang, not a timing requirement
         while len(list(out.glob("runs/*/reference.h5"))) < 2:
-            assert p.poll() is None, p.communicate()[1]
+            assert p.poll() is None, err_path.read_text()[-3000:]
             assert time.monotonic() < deadline, "the runs never reached imitation"
             time.sleep(0.1)
-        time.sleep(5.0)  # into the imitation loop (3000 episodes: it lasts minutes)
         workers = _children(p.pid)
         assert len(workers) >= 2, workers  # the 2 workers (and the resource tracker)
+        # into the imitation loop (3000 episodes: it lasts minutes): two workers have spent 4 s
+        # of CPU since the references were written (loading, warm-up: well under 1 s); CPU
+        # time, not a sleep, so that a loaded machine only makes the wait longer
+        spent = {w: _cpu_s(w) for w in workers}
+        while sum(_cpu_s(w) - spent[w] >= 4.0 for w in workers) < 2:
+            assert p.poll() is None, err_path.read_text()[-3000:]
+            assert time.monotonic() < deadline, "the workers never got into the loop"
+            time.sleep(0.1)
         imitating = sorted(f.parent for f in out.glob("runs/*/reference.h5"))
         p.send_signal(signal.SIGKILL)
         p.wait()
-        left = _wait_gone(workers, 20.0)
-        assert left == [], f"workers still alive 20 s after the sweep's SIGKILL: {left}"
+        # a bound on a hang: each stopped run saves its files first (a log of hundreds of
+        # episodes takes seconds to write on a loaded machine)
+        left = _wait_gone(workers, 120.0)
+        assert left == [], f"workers still alive 120 s after the sweep's SIGKILL: {left}"
         assert list(out.glob(f"runs/*/{RECORD_NAME}")) == []  # no run finished after
         assert sorted(f.parent for f in out.glob("runs/*/demos.h5")) == imitating  # none began
         saved = 0
@@ -101,9 +123,10 @@ def test_sigkill_of_the_sweep_takes_its_workers_along(tmp_path):
             assert len(model) == int(log.episodes[-1].memory_size[-1])
             assert [f.name for f in folder.iterdir() if f.name.endswith(".lock")] == []
             saved += 1
-        assert saved >= 1
+        assert saved >= 1, err_path.read_text()[-3000:]
     finally:
         _kill_all([p.pid, *workers])
+        err.close()
 
 
 _MIDDLE = """
