@@ -224,7 +224,8 @@ def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
     assert proc.returncode == 130, text
     assert "interrupted" in text
     log = read_run(run)
-    assert log.meta["interrupted"] and len(log.episodes) >= 2
+    assert log.meta["interrupted"], log.meta
+    assert len(log.episodes) >= 2
     assert log.episodes[-1].interrupted
     model = LLR.load(inv)
     assert len(model) == 1000

@@ -552,7 +552,8 @@ def test_no_contact_before_the_obstacle_appears():
         assert info["contact_force"] == 0.0 and info["contact_force_peak"] == 0.0
         assert info["obstacles_active"] == (False,)
         through |= arm_box_clearance(arm.true_state[0::2], late) < 0
-    assert through and s[0] < -1.0  # the arm passed where the box will be
+    assert through, "the arm never passed where the box will be"
+    assert s[0] < -1.0
     # The next episode starts without the box again.
     _, info = arm.reset(state=np.zeros(6))
     assert info["obstacles_active"] == (False,)

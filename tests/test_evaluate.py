@@ -74,7 +74,8 @@ def test_success_and_time_to_upright_exactly():
 
     # Upright only from s_20 (t = 2.0 s): still a full second upright.
     ok, t_up = upright_analysis(_episode(_swing(30, 20)), TS, 0)
-    assert ok and t_up == pytest.approx(2.0, abs=1e-12)
+    assert ok, (ok, t_up)
+    assert t_up == pytest.approx(2.0, abs=1e-12)
     # Upright from s_21: s_20 lies in the last second and is not upright.
     assert upright_analysis(_episode(_swing(30, 21)), TS, 0) == (False, None)
 
@@ -85,19 +86,22 @@ def test_success_and_time_to_upright_exactly():
     early = _swing(30, 5)
     early[15] = -0.5
     ok, t_up = upright_analysis(_episode(early), TS, 0)
-    assert ok and t_up == pytest.approx(1.6, abs=1e-12)
+    assert ok, (ok, t_up)
+    assert t_up == pytest.approx(1.6, abs=1e-12)
 
     # The bound is inclusive, and angles are compared wrapped (2 pi - 0.05 is upright).
     edge = _swing(30, 10)
     edge[10:] = 0.1
     edge[-1] = 2 * math.pi - 0.05
     ok, t_up = upright_analysis(_episode(edge), TS, 0)
-    assert ok and t_up == pytest.approx(1.0, abs=1e-12)
+    assert ok, (ok, t_up)
+    assert t_up == pytest.approx(1.0, abs=1e-12)
 
 
 def test_starting_upright_and_too_short_episodes():
     ok, t_up = upright_analysis(_episode(np.zeros(31)), TS, 0)
-    assert ok and t_up == 0.0
+    assert ok, (ok, t_up)
+    assert t_up == 0.0
     # 0.5 s upright is not a 1.0 s hold
     assert upright_analysis(_episode(np.zeros(6)), TS, 0) == (False, None)
     assert upright_analysis(_episode(np.zeros(1)), TS, 0) == (False, None)

@@ -140,7 +140,8 @@ def test_inputs_are_clipped_to_the_limits_and_flagged(gym):
     _, plant = _pendulum()
     plant.reset(state=[1.0, 0.0])
     clipped, info = plant.step([5.0])
-    assert info["saturated"] and not info["done"]
+    assert info["saturated"], info
+    assert not info["done"], info
     plant.reset(state=[1.0, 0.0])
     at_limit, info = plant.step(np.array([2.0]))
     assert not info["saturated"]
@@ -175,7 +176,9 @@ def test_termination_ends_an_imitation_episode_early_and_it_is_learned(mujoco_en
     plant = make_plant(cfg)
     plant.reset(state=[0.0, 0.19, 0.0, 2.0])
     info = plant.step([0.0])[1]
-    assert info["terminated"] and info["done"] and not info["truncated"]
+    assert info["terminated"], info
+    assert info["done"], info
+    assert not info["truncated"], info
 
     out = pipeline.run_all(cfg, tmp_path)
     first = out.imitation.run.episodes[0]

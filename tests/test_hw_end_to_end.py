@@ -86,7 +86,8 @@ def test_a_pulled_cable_saves_the_model_and_the_log(pendulum_files, tmp_path):
     finally:
         emu.stop()
     log = read_run(tmp_path / "run.h5")
-    assert log.meta["interrupted"] and log.episodes[-1].interrupted
+    assert log.meta["interrupted"], log.meta
+    assert log.episodes[-1].interrupted
     assert 0 < sum(e.n_steps for e in log.episodes) < 3 * 100
     assert len(LLR.load(tmp_path / "inv.h5")) > 0
 

@@ -92,7 +92,8 @@ def test_pendulum_over_a_pty_matches_the_simulator_run_directly():
             s, info = plant.step(np.array([1.5]))
             r, _ = ref.step(1.5)
             np.testing.assert_allclose(s, r, atol=2e-6)  # 1e-6 per count, plus rounding
-            assert info["lost"] == info["corrupt"] == 0 and not info["saturated"]
+            assert (info["lost"], info["corrupt"]) == (0, 0), info
+            assert not info["saturated"], info
             assert 0 <= info["state_age_s"] < TS
         assert info["rtt_s"] is not None and 0 < info["rtt_s"] < TS
         assert plant.totals["steps"] == 30 and plant.totals["lost"] == 0
@@ -110,9 +111,11 @@ def test_device_clamps_what_the_host_lets_through_and_says_so():
         for _ in range(5):
             s, info = plant.step(5.0)
             np.testing.assert_allclose(s, ref.step(3.0)[0], atol=2e-6)
-        assert info["saturated"] and emu.u_applied[0] == 3.0
+        assert info["saturated"], info
+        assert emu.u_applied[0] == 3.0
         s, info = plant.step(20.0)  # beyond the host's limit: clipped there first
-        assert info["saturated"] and info["u"][0] == 3.0
+        assert info["saturated"], info
+        assert info["u"][0] == 3.0
     with pytest.raises(InputError, match="NaN"), Emulator(sim) as emu:
         with SerialPlant(emu.path, _layout()) as plant:
             plant.reset()
@@ -172,7 +175,8 @@ def test_delayed_frames_are_deadline_misses_and_control_continues():
         infos = [plant.step(0.0)[1] for _ in range(50)]
         assert emu.counters.delayed > 0
     misses = [i for i in infos if i["deadline_miss"]]
-    assert misses and all(i["not_learned"] for i in misses)
+    assert misses, "no step was a deadline miss"
+    assert [i for i in misses if not i["not_learned"]] == []
     assert sum(i["skipped"] for i in infos) > 0  # a late frame arrives with its successor
 
 
@@ -186,9 +190,12 @@ def test_watchdog_zeroes_the_voltage_when_the_host_goes_silent():
         time.sleep(8 * TS)  # the host computes for too long
         assert emu.u_applied[0] == 0.0 and emu.counters.watchdog_trips == 1
         _, info = plant.step(2.0)
-        assert info["watchdog"] and info["not_learned"] and info["skipped"] > 0
+        assert info["watchdog"], info
+        assert info["not_learned"], info
+        assert info["skipped"] > 0, info
         _, info = plant.step(2.0)
-        assert not info["watchdog"] and emu.u_applied[0] == 2.0  # commands resume it
+        assert not info["watchdog"], info  # commands resume it
+        assert emu.u_applied[0] == 2.0
 
 
 def test_a_disconnect_raises_promptly_with_a_clear_message():

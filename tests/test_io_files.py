@@ -365,7 +365,9 @@ def test_describe_every_kind(tmp_path):
         [4, 6],
         10,
     )
-    assert r["interrupted"] and r["interrupted_episodes"] == [1] and r["final_memory_size"] == 6
+    assert r["interrupted"], r
+    assert r["interrupted_episodes"] == [1]
+    assert r["final_memory_size"] == 6
     assert r["meta"]["reference"] == "ref.h5"
     for name in ("demos.h5", "ref.h5", "inv.h5", "run.h5"):
         info = describe(tmp_path / name)
