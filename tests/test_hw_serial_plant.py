@@ -268,6 +268,33 @@ def test_handshake_answered_on_a_retry_after_garbage():
     assert len(hellos) >= 2 and hellos[0] == ml.Frame("HELLO", (1,))
 
 
+def test_a_reset_frame_read_together_with_its_successor_is_still_the_reset():
+    """A host that reads late (a loaded machine) gets the device's reset frame and the next
+    one in one read; it used to keep only the newest, wait out its timeout for a reset flag
+    and then take RST for unsupported, for good."""
+    seq = [0]
+
+    def frame(flags: int, values: tuple[int, ...]) -> bytes:
+        seq[0] += 1
+        return ml.StateFrame(seq[0], seq[0] * 10_000, -1, -1, flags, values).encode()
+
+    def answer(f):
+        if f.type == "HELLO":
+            return INFO.encode()
+        if f.type == "RST":  # the reset frame and, as read late, its successor
+            return frame(ml.FLAG_RESET, tuple(f.fields[1:])) + frame(0, (105_000, 500_000))
+        return b""
+
+    with scripted_device(answer) as path, SerialPlant(path, _layout(), timeout_s=0.2) as plant:
+        for k in range(2):  # and RST is still used the second time
+            s, info = plant.reset(state=[0.1, 0.0])
+            assert info["reset"] == "device", info
+            assert info["seq"] == 2 * k + 1, info
+            np.testing.assert_allclose(s, [0.1, 0.0])
+            _, info = plant.step(0.0)  # the frame after the reset is the next state
+            assert info["seq"] == 2 * k + 2, info
+
+
 def test_handshake_refuses_a_mismatched_device():
     def version(f):
         return ml.error_frame(ml.ERR_VERSION, 2)

@@ -660,9 +660,14 @@ class _MbiLineLink:
         self.u_dev_high = np.array(info.u_high, dtype=float) / self.u_scale
 
     def _next_state(
-        self, after: int | None, deadline: float, doing: str
+        self, after: int | None, deadline: float, doing: str, flag: int = 0
     ) -> tuple[ml.StateFrame, float, int]:
-        """The newest state frame after seq ``after``, waiting until ``deadline``."""
+        """The newest state frame after seq ``after``, waiting until ``deadline``.
+
+        With ``flag``, the first frame that carries it is returned as soon as it is read, and
+        the frames after it stay queued: a host that reads several frames at once (late, on
+        a loaded machine) would otherwise skip the one frame that says the device reset.
+        """
         best: tuple[ml.StateFrame, float] | None = None
         skipped = 0
         n = self.p.n_state
@@ -679,6 +684,8 @@ class _MbiLineLink:
                         if best is not None:
                             skipped += 1
                         best = (sf, t)
+                        if sf.flags & flag:
+                            return sf, t, skipped
                 elif f.type == "ERR":
                     self._note_error(f)
             if best is not None:
@@ -714,7 +721,9 @@ class _MbiLineLink:
             resent = 0
             while True:
                 try:
-                    cand, t_rx, _ = self._next_state(after, deadline, "waiting for the reset")
+                    cand, t_rx, _ = self._next_state(
+                        after, deadline, "waiting for the reset", flag=ml.FLAG_RESET
+                    )
                 except PlantError:
                     if sf is None:
                         raise
