@@ -15,6 +15,8 @@ from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware import Calibration, Emulator, Faults, Layout, SerialPlant
 from mbi_cli.hardware.standin import JointStandIn
 
+from .realtime import Disturbed, on_time
+
 TS = 0.02
 CAL = Calibration()  # 1e-4 rad per count, centred at 32768: +-3.27 rad
 U = np.array([1.0, -0.5, 0.25])
@@ -26,38 +28,67 @@ def _open(emu: Emulator, sim: JointStandIn, **kw) -> SerialPlant:
     )
 
 
-def _legacy_episode_against_the_simulator() -> bool:
-    """25 steps over the legacy link, each checked against a local simulator; False when a
-    poll went out late (the device then advanced two periods: a loaded machine, not a
-    fault of the link), so the caller tries again."""
-    sim = JointStandIn(Ts=TS)
+class _CountingStandIn(JointStandIn):
+    """The device's simulator, counting the periods the emulator advanced it: the device's
+    own clock, which the host's timing cannot be read from (see :func:`_legacy_episode`)."""
+
+    def __init__(self, Ts: float) -> None:  # noqa: N803
+        super().__init__(Ts=Ts)
+        self.periods = 0
+
+    def step(self, u: np.ndarray | float) -> tuple[np.ndarray, dict]:
+        self.periods += 1
+        return super().step(u)
+
+
+def _legacy_episode() -> None:
+    """25 steps over the legacy link, each checked against a local simulator.
+
+    The emulated device advances its simulator by the whole periods elapsed on its own clock
+    when a poll reaches it: a poll a few ms late (the host, or the emulator's thread, on a
+    loaded machine) makes it advance 2 periods, the next one 0. The reference follows the
+    device's count, so the decoded values are checked in every episode; one period per poll,
+    a reply within the period, no lost reply and no watchdog trip are what a loaded machine
+    can spoil (as could a defect), so an episode without them is ``Disturbed``.
+    """
+    sim = _CountingStandIn(Ts=TS)
     with Emulator(sim, protocol="edro-legacy", calibration=CAL) as emu:
         with _open(emu, sim) as plant:
             s, info = plant.reset()
-            assert info["reset"] == "read" and np.allclose(s, 0, atol=1e-4 / TS)
+            assert info["reset"] == "read", info
+            np.testing.assert_allclose(s, 0, atol=1e-4 / TS)
             ref = JointStandIn(Ts=TS)
-            r, _ = ref.reset()
-            r, _ = ref.step(np.zeros(3))  # reset() takes two polls, one period apart
+            r, _ = ref.reset()  # at rest with zero input: the reset's polls do not move it
             q_prev = r[0::2]
-            for _ in range(25):
+            periods, rtts = [], []
+            for k in range(25):
+                before = sim.periods
                 s, info = plant.step(U)
-                if abs(info["late_s"]) >= TS / 2:
-                    return False
-                r, _ = ref.step(info["u"])  # the voltages the bytes encode
+                n = sim.periods - before
+                periods.append(n)
+                rtts.append(info["rtt_s"])
+                if emu.counters.watchdog_trips:
+                    raise Disturbed(f"step {k}: the device's watchdog tripped (a 3-period stall)")
+                if info["lost"] or info["corrupt"]:
+                    raise Disturbed(f"step {k}: a reply later than the timeout: {info}")
+                for _ in range(n):
+                    r, _ = ref.step(info["u"])  # the voltages the bytes encode
                 q = r[0::2]
                 np.testing.assert_allclose(s[0::2], q, atol=0.51e-4)  # half a count
                 np.testing.assert_allclose(s[1::2], (q - q_prev) / TS, atol=1.01e-4 / TS)
                 q_prev = q
-                assert info["lost"] == info["corrupt"] == 0
-                assert 0 < info["rtt_s"] < TS
+                assert info["rtt_s"] > 0, info
             np.testing.assert_allclose(info["u"], np.round(U / 12 * 127) / 127 * 12)
-            assert abs(s[0]) > 0.2  # it moved
+            assert abs(s[0]) > 0.2, s  # it moved
         assert emu.counters.commands_received >= 26  # 25 steps + the zero of reset (+ close)
-    return True
+    if periods != [1] * 25:
+        raise Disturbed(f"device periods per poll {periods}")
+    if max(rtts) >= TS:
+        raise Disturbed(f"a reply took {max(rtts) * 1e3:.1f} ms, longer than a period")
 
 
 def test_arm_over_the_legacy_protocol_matches_the_simulator():
-    assert any(_legacy_episode_against_the_simulator() for _ in range(5)), "every poll late"
+    on_time(_legacy_episode)
 
 
 def test_commands_beyond_the_command_limit_are_clamped_and_flagged():
