@@ -27,6 +27,8 @@ from mbi_cli.hardware import Emulator, Faults, Layout, SerialPlant, parse_plant_
 from mbi_cli.hardware import mbi_line as ml
 from mbi_cli.plants import Pendulum, Plant
 
+from .realtime import Disturbed, on_time
+
 TS = 0.01  # fast enough to keep tests short, slow enough for 2 loaded cores
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,45 +79,87 @@ def _state(k: int) -> bytes:
 # -- the happy path -----------------------------------------------------------------------
 
 
+def _steps_against_the_simulator(
+    emu: Emulator, plant: SerialPlant, n: int, u: float, u_device: float
+) -> tuple[np.ndarray, list[dict]]:
+    """``n`` steps at ``u`` from a device reset to [3, 0], each state checked against a
+    local simulator at ``u_device`` (what the device applies).
+
+    The device is clocked by itself: a host that reads late gets the newest state, some
+    periods on. The reference follows the frames' sequence numbers, so every state is
+    checked; it is right only if the first command acted from the first period (the device
+    applies zero before a command came) and the watchdog never tripped: without both, or
+    with round trips slower than a period, the episode is ``Disturbed``.
+    """
+    s, info = plant.reset(state=[3.0, 0.0])
+    assert info["reset"] == "device", info
+    np.testing.assert_allclose(s, [3.0, 0.0])
+    seq0 = info["seq"]
+    ref = Pendulum(Ts=TS)
+    r, _ = ref.reset(state=[3.0, 0.0])
+    periods = 0
+    infos = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        s, info = plant.step(u)
+        took = time.perf_counter() - t0
+        infos.append(info)
+        if k == 0 and info["deadline_miss"]:
+            raise Disturbed(f"the first command missed the first period: {info}")
+        if emu.counters.watchdog_trips:
+            raise Disturbed(f"step {k}: the device's watchdog tripped (a 3-period stall)")
+        while periods < ml.seq_diff(info["seq"], seq0):
+            r, _ = ref.step(u_device)
+            periods += 1
+        np.testing.assert_allclose(s, r, atol=2e-6)  # 1e-6 per count, plus rounding
+        assert (info["lost"], info["corrupt"]) == (0, 0), info
+        # the frame came after this step's command (the queue is empty between steps)
+        assert 0 <= info["state_age_s"] <= took, (info, took)
+        if info["deadline_miss"]:
+            assert info["not_learned"], info
+    rtts = [i["rtt_s"] for i in infos if not i["deadline_miss"]]
+    assert all(rtt > 0 for rtt in rtts), rtts
+    if np.median(rtts) >= TS:  # a stalled thread can delay a few; a defect, all
+        raise Disturbed(f"round trips took {np.median(rtts) * 1e3:.1f} ms (median) > a period")
+    return s, infos
+
+
 def test_pendulum_over_a_pty_matches_the_simulator_run_directly():
-    sim = Pendulum(Ts=TS)
-    with Emulator(sim) as emu, SerialPlant(emu.path, _layout()) as plant:
-        assert isinstance(plant, Plant)
-        assert plant.device_info == ml.DeviceInfo(
-            1, 2, 1, 10_000, (10**6, 10**6), (1000,), (-3000,), (3000,)
-        )
-        s, info = plant.reset(state=[3.0, 0.0])
-        assert info["reset"] == "device" and np.allclose(s, [3.0, 0.0])
-        ref = Pendulum(Ts=TS)
-        ref.reset(state=[3.0, 0.0])
-        for _ in range(30):
-            s, info = plant.step(np.array([1.5]))
-            r, _ = ref.step(1.5)
-            np.testing.assert_allclose(s, r, atol=2e-6)  # 1e-6 per count, plus rounding
-            assert (info["lost"], info["corrupt"]) == (0, 0), info
-            assert not info["saturated"], info
-            assert 0 <= info["state_age_s"] < TS
-        assert info["rtt_s"] is not None and 0 < info["rtt_s"] < TS
-        assert plant.totals["steps"] == 30 and plant.totals["lost"] == 0
-        assert abs(s[0]) > 0.5  # it really moved: 1.5 V pushes it away from hanging
-    assert emu.counters.hellos == 1 and emu.counters.commands_received >= 30
-    assert emu.counters.bad_input == 0
+    def episode() -> None:
+        sim = Pendulum(Ts=TS)
+        with Emulator(sim) as emu, SerialPlant(emu.path, _layout()) as plant:
+            assert isinstance(plant, Plant)
+            assert plant.device_info == ml.DeviceInfo(
+                1, 2, 1, 10_000, (10**6, 10**6), (1000,), (-3000,), (3000,)
+            )
+            s, infos = _steps_against_the_simulator(emu, plant, 30, 1.5, 1.5)
+            assert not any(i["saturated"] for i in infos)
+            assert plant.totals["steps"] == 30, plant.totals
+            assert plant.totals["lost"] == 0, plant.totals
+            assert abs(s[0]) > 0.5  # it really moved: 1.5 V pushes it away from hanging
+        assert emu.counters.hellos == 1, emu.counters
+        assert emu.counters.commands_received >= 30, emu.counters
+        assert emu.counters.bad_input == 0, emu.counters
+
+    on_time(episode)
 
 
 def test_device_clamps_what_the_host_lets_through_and_says_so():
     sim = Pendulum(Ts=TS)  # the device clamps to +-3 V; the host allows +-10 V
-    with Emulator(sim) as emu, SerialPlant(emu.path, _layout(u_max=10.0)) as plant:
-        plant.reset(state=[3.0, 0.0])
-        ref = Pendulum(Ts=TS)
-        ref.reset(state=[3.0, 0.0])
-        for _ in range(5):
-            s, info = plant.step(5.0)
-            np.testing.assert_allclose(s, ref.step(3.0)[0], atol=2e-6)
-        assert info["saturated"], info
-        assert emu.u_applied[0] == 3.0
-        s, info = plant.step(20.0)  # beyond the host's limit: clipped there first
-        assert info["saturated"], info
-        assert info["u"][0] == 3.0
+
+    def episode() -> None:
+        with Emulator(sim) as emu, SerialPlant(emu.path, _layout(u_max=10.0)) as plant:
+            _, infos = _steps_against_the_simulator(emu, plant, 5, 5.0, 3.0)
+            assert all(i["saturated"] for i in infos), infos
+            u_applied = emu.u_applied[0]
+            if emu.counters.watchdog_trips:  # read after it: a trip zeroes u_applied after
+                raise Disturbed("the device's watchdog tripped after the last step")
+            assert u_applied == 3.0
+            s, info = plant.step(20.0)  # beyond the host's limit: clipped there first
+            assert info["saturated"], info
+            assert info["u"][0] == 3.0
+
+    on_time(episode)
     with pytest.raises(InputError, match="NaN"), Emulator(sim) as emu:
         with SerialPlant(emu.path, _layout()) as plant:
             plant.reset()
@@ -180,22 +224,50 @@ def test_delayed_frames_are_deadline_misses_and_control_continues():
     assert sum(i["skipped"] for i in infos) > 0  # a late frame arrives with its successor
 
 
-def test_watchdog_zeroes_the_voltage_when_the_host_goes_silent():
+def _wait_for(cond: Callable[[], bool], timeout_s: float = 2.0) -> None:
+    """Wait until ``cond()`` (the emulator's thread may run late on a loaded machine)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(TS / 10)
+
+
+def _watchdog_episode() -> None:
     sim = Pendulum(Ts=TS)
     with Emulator(sim) as emu, SerialPlant(emu.path, _layout()) as plant:
         plant.reset()
         for _ in range(5):
             plant.step(2.0)
-        assert emu.u_applied[0] == 2.0 and emu.counters.watchdog_trips == 0
+        u_applied = emu.u_applied[0]
+        if emu.counters.watchdog_trips:  # read after u_applied: a trip zeroes it after
+            raise Disturbed("the watchdog tripped while the host sent commands (a stall)")
+        assert u_applied == 2.0
         time.sleep(8 * TS)  # the host computes for too long
-        assert emu.u_applied[0] == 0.0 and emu.counters.watchdog_trips == 1
+        _wait_for(lambda: emu.counters.watchdog_trips > 0)
+        assert emu.counters.watchdog_trips == 1, emu.counters
+        assert emu.u_applied[0] == 0.0
+        sent = emu.counters.frames_sent  # two more: the tripped frame is on the line
+        _wait_for(lambda: emu.counters.frames_sent >= sent + 2)
         _, info = plant.step(2.0)
+        if info["rtt_s"] is not None:  # the newest frame already came from the new command
+            raise Disturbed(f"the host read the frames of the silence late: {info}")
         assert info["watchdog"], info
         assert info["not_learned"], info
         assert info["skipped"] > 0, info
-        _, info = plant.step(2.0)
-        assert not info["watchdog"], info  # commands resume it
-        assert emu.u_applied[0] == 2.0
+        for _ in range(5):  # commands resume it: the first frame a command acted on
+            _, info = plant.step(2.0)
+            if not info["deadline_miss"]:
+                break
+        else:
+            raise Disturbed(f"no command acted within its period in 5 steps: {info}")
+        assert not info["watchdog"], info
+        u_applied = emu.u_applied[0]
+        if emu.counters.watchdog_trips != 1:
+            raise Disturbed(f"the watchdog tripped again (a stall): {emu.counters}")
+        assert u_applied == 2.0
+
+
+def test_watchdog_zeroes_the_voltage_when_the_host_goes_silent():
+    on_time(_watchdog_episode)
 
 
 def test_a_disconnect_raises_promptly_with_a_clear_message():
