@@ -47,28 +47,38 @@ def _legacy_episode() -> None:
     The emulated device advances its simulator by the whole periods elapsed on its own clock
     when a poll reaches it: a poll a few ms late (the host, or the emulator's thread, on a
     loaded machine) makes it advance 2 periods, the next one 0. The reference follows the
-    device's count, so the decoded values are checked in every episode; one period per poll,
-    a reply within the period, no lost reply and no watchdog trip are what a loaded machine
-    can spoil (as could a defect), so an episode without them is ``Disturbed``.
+    device's count, so the decoded values are checked on every step.
+
+    The host's pacing is checked on the device's clock over the episode: the device's
+    periods between the reset's last poll and the last step's poll are those of the host's
+    25-period schedule, give or take one at each end, plus only what the host itself measured
+    (the time it fell behind and started its schedule again, ``late_s`` > Ts/2; the last
+    poll's lateness and round trip; the reset's round trip). Load cannot make a poll early
+    nor a host that keeps its schedule poll more often; a wrong period does. A lost reply,
+    a watchdog trip (3 periods without a command) or a quarter-second stall (the device takes
+    it for a pause and restarts) leave the episode ``Disturbed``.
     """
     sim = _CountingStandIn(Ts=TS)
     with Emulator(sim, protocol="edro-legacy", calibration=CAL) as emu:
         with _open(emu, sim) as plant:
+            t0 = time.perf_counter()
             s, info = plant.reset()
+            reset_s = time.perf_counter() - t0  # a period between its polls, + round trips
             assert info["reset"] == "read", info
             np.testing.assert_allclose(s, 0, atol=1e-4 / TS)
             ref = JointStandIn(Ts=TS)
             r, _ = ref.reset()  # at rest with zero input: the reset's polls do not move it
             q_prev = r[0::2]
-            periods, rtts = [], []
+            periods, behind = [], 0.0
             for k in range(25):
                 before = sim.periods
                 s, info = plant.step(U)
                 n = sim.periods - before
                 periods.append(n)
-                rtts.append(info["rtt_s"])
                 if emu.counters.watchdog_trips:
                     raise Disturbed(f"step {k}: the device's watchdog tripped (a 3-period stall)")
+                if emu.counters.resets > 1:
+                    raise Disturbed(f"step {k}: a stall the device took for a pause")
                 if info["lost"] or info["corrupt"]:
                     raise Disturbed(f"step {k}: a reply later than the timeout: {info}")
                 for _ in range(n):
@@ -78,13 +88,18 @@ def _legacy_episode() -> None:
                 np.testing.assert_allclose(s[1::2], (q - q_prev) / TS, atol=1.01e-4 / TS)
                 q_prev = q
                 assert info["rtt_s"] > 0, info
+                if k < 24 and info["late_s"] > TS / 2:
+                    behind += info["late_s"]  # the host's schedule starts again from here
             np.testing.assert_allclose(info["u"], np.round(U / 12 * 127) / 127 * 12)
-            assert abs(s[0]) > 0.2, s  # it moved
         assert emu.counters.commands_received >= 26  # 25 steps + the zero of reset (+ close)
-    if periods != [1] * 25:
-        raise Disturbed(f"device periods per poll {periods}")
-    if max(rtts) >= TS:
-        raise Disturbed(f"a reply took {max(rtts) * 1e3:.1f} ms, longer than a period")
+    low = 24 - (reset_s - TS) / TS
+    # + a quarter period for the microseconds between the host's lateness and its poll
+    high = 26 + (behind + info["late_s"] + info["rtt_s"]) / TS + 0.25
+    assert low <= sum(periods) <= high, (
+        f"the device advanced {sum(periods)} periods in 25 polls, not {low:.2f} to "
+        f"{high:.2f}: the host does not poll once per period ({periods})"
+    )
+    assert abs(s[0]) > 0.2, s  # it moved
 
 
 def test_arm_over_the_legacy_protocol_matches_the_simulator():
