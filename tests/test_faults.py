@@ -353,9 +353,32 @@ def _imitate_cmd(ref: Path, out: Path) -> list[str]:
             str(out / "inv.h5"), "--run-out", str(out / "run.h5"), "-n", "100000"]  # fmt: skip
 
 
+def _handles_sigterm(pid: int) -> bool | None:
+    """Whether process ``pid`` catches SIGTERM (its mask of caught signals in /proc); None
+    where /proc does not say."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            caught = next(line for line in f if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return None
+    return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+
 def _signal_at(cmd: list[str], delay: float, sig: int) -> tuple[int, float, str]:
+    """Send ``sig`` ``delay`` s after starting ``cmd``, but never before its first line ran.
+
+    Python catches no SIGTERM by itself: mbi does from the first line of its main. Before
+    that, on a loaded machine still in Python's own start-up, a signal is Python's to handle
+    (exit -15, or a KeyboardInterrupt traceback), and the test would not be testing mbi.
+    """
+    t_start = time.monotonic()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
+    while _handles_sigterm(p.pid) is False and p.poll() is None:
+        if time.monotonic() - t_start > 60:
+            p.kill()
+            raise AssertionError(f"mbi installed no SIGTERM handler in 60 s: {p.communicate()}")
+        time.sleep(0.001)
+    time.sleep(max(delay - (time.monotonic() - t_start), 0.0))
     t0 = time.monotonic()
     p.send_signal(sig)
     try:
