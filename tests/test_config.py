@@ -18,7 +18,10 @@ from mbi_cli.plants import (
     Pendulum,
     PendulumParams,
     make_plant,
+    registry,
 )
+
+from . import unregistered
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "pendulum.yaml"
 
@@ -100,10 +103,6 @@ def test_wrong_type_names_file_key_and_value(tmp_path):
         ("system:\n  periodic: [true]\n", "system.periodic: expected 2 values"),
         ("plant:\n  sensor:\n    noise_std: [0.1]\n", "plant.sensor.noise_std: expected 2 values"),
         (
-            "plant:\n  type: cartpole\n",
-            "plant.type: unknown plant type 'cartpole' (expected one of: edro, gymnasium, pendulum",
-        ),
-        (
             "plant:\n  type: edro\nsystem:\n  state_names: [a, b]\n  units: [r, r]\n"
             "  periodic: [false, false]\n",
             "plant.type: the EdRo arm has 6 states",
@@ -141,6 +140,17 @@ def test_invalid_values_are_rejected(text, needle):
         config_from_yaml_text(text, source="configs/bad.yaml")
     assert str(exc.value).startswith("configs/bad.yaml: ")
     assert needle in str(exc.value)
+
+
+def test_an_unknown_plant_type_lists_the_known_ones():
+    name = unregistered.plant_type()  # never one an installed plugin may provide
+    with pytest.raises(ConfigError) as exc:
+        config_from_yaml_text(f"plant:\n  type: {name}\n", source="configs/bad.yaml")
+    known = registry.available()
+    assert {"edro", "gymnasium", "pendulum"} <= set(known), known
+    assert str(exc.value).startswith("configs/bad.yaml: "), str(exc.value)
+    want = f"plant.type: unknown plant type '{name}' (expected one of: {', '.join(known)})"
+    assert want in str(exc.value)
 
 
 def test_yaml_problems(tmp_path):

@@ -21,6 +21,8 @@ from mbi_cli.plants import registry
 from mbi_cli.schema import choice, number, setting
 from mbi_cli.teachers.demo import Demo
 
+from . import unregistered
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -154,8 +156,9 @@ def test_a_library_plant_object_is_used_as_it_is(tmp_path):
 
 
 def test_unknown_and_misregistered_plants_are_clear_errors():
-    with pytest.raises(ConfigError, match="unknown plant type 'nosuch'.*testcart"):
-        config_from_yaml_text("plant:\n  type: nosuch\n")
+    name = unregistered.plant_type()  # never one an installed plugin may provide
+    with pytest.raises(ConfigError, match=f"unknown plant type '{name}'.*testcart"):
+        config_from_yaml_text(f"plant:\n  type: {name}\n")
     with pytest.raises(Exception, match="already registered"):
         registry.register(registry.PlantSpec("testcart", CartSection, _make))
 
