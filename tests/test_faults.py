@@ -25,6 +25,7 @@ from mbi_cli.errors import InputError, OutputError, PlantError
 from mbi_cli.hardware.emulator import Faults
 from mbi_cli.hardware.from_config import emulator
 from mbi_cli.imitation.log import NOT_LEARNED
+from mbi_cli.imitation.loop import episode_steps
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.outputs import lock_output, write_atomic
 from mbi_cli.io.runs import read_run
@@ -86,9 +87,14 @@ def test_lost_frames_with_no_round_trip_keep_the_run(reference, tmp_path):
     round trip, rtt None). Both files are saved, the run log says what happened."""
     cfg = load_config(CONFIG, SHORT)
     message, u_end = _serial_run(cfg, reference, tmp_path, Faults(drop=0.5, seed=6))
-    assert message
+    # the run went on through the losses (the seed's drops leave no 0.2 s without a frame)
+    assert message == f"completed 1 episode(s) of {episode_steps(cfg)} steps", message
     _assert_saved(tmp_path / "inv.h5", tmp_path / "run.h5")
-    ep = read_run(tmp_path / "run.h5").episodes[0]
+    log = read_run(tmp_path / "run.h5")
+    assert log.meta["message"] == message, log.meta
+    assert log.meta["link"]["lost"] > 0, log.meta["link"]
+    assert log.meta["link"]["not_learned"] > 0, log.meta["link"]
+    ep = log.episodes[0]
     assert np.count_nonzero(ep.flags & NOT_LEARNED) > 0
     rtt = ep.extras["rtt_s"]
     assert np.isnan(rtt).any() and np.nanmin(rtt) > 0  # unknown round trips are NaN, not 0
@@ -111,7 +117,9 @@ def test_twenty_runs_over_a_bad_link_all_end_saved(reference, tmp_path):
         out.mkdir()
         faults = Faults(**mixes[i % len(mixes)], seed=100 + i)
         message, u_end = _serial_run(cfg, reference, out, faults)
-        assert message, i
+        # completed, or stopped by the link with both files saved and named
+        saved = "saved the inverse model" in message and str(out / "run.h5") in message
+        assert message.startswith("completed 1 episode(s) of ") or saved, (i, message)
         _assert_saved(out / "inv.h5", out / "run.h5")
         np.testing.assert_array_equal(u_end, np.zeros(1), err_msg=f"run {i}: {faults}")
 
