@@ -14,6 +14,12 @@ file and the dataset or attribute, never a traceback, a hang or a huge allocatio
   gzip, shuffle, Fletcher-32 and LZF (any other would make HDF5 load a plugin), datasets
   that are not numbers, datasets declared larger than :data:`MAX_DATASET_BYTES` or whose data
   was never (fully) written, and attributes of unexpected types or sizes are all refused.
+- **Files that would harm the reader are refused from their metadata**: data that would
+  decompress to more than :data:`MAX_INFLATION` times the bytes its chunks occupy plus
+  :data:`INFLATION_SLACK` (a gzip bomb), chunk indexes claiming more bytes than the file,
+  groups nested deeper than :data:`MAX_DEPTH` (the audit walks groups itself, one level at
+  a time, never with HDF5's recursive visit, which overflows the C stack), objects with
+  more than :data:`MAX_ATTRS` attributes (counted before any is opened).
 - **Shapes and types are checked from metadata** (:func:`read_array`) against what the
   reader expects, then the data is read; a Fletcher-32 checksum mismatch is reported as a
   damaged file.
@@ -43,9 +49,13 @@ from mbi_cli.errors import DataFormatError, MbiError
 
 __all__ = [
     "H5_ERRORS",
+    "INFLATION_SLACK",
+    "MAX_ATTRS",
     "MAX_ATTR_BYTES",
     "MAX_DATASET_BYTES",
+    "MAX_DEPTH",
     "MAX_FILE_DATA_BYTES",
+    "MAX_INFLATION",
     "MAX_OBJECTS",
     "attr_bool",
     "attr_bool_list",
@@ -73,6 +83,15 @@ MAX_FILE_DATA_BYTES = 4 << 30
 MAX_ATTR_BYTES = 16 << 20
 #: Most links (groups, datasets) one file may hold.
 MAX_OBJECTS = 1_000_000
+#: Deepest nesting of groups (mbi writes 3 levels: /episodes/ep_000/extras).
+MAX_DEPTH = 32
+#: Most attributes one group or dataset may carry (mbi writes at most about 20).
+MAX_ATTRS = 1024
+#: Decompressed data may be this many times the bytes it occupies in the file, plus
+#: INFLATION_SLACK (mbi's own files: about 1.5 times; a gzip bomb: about 1000 times).
+MAX_INFLATION = 4
+#: Decompressed bytes a file may hold beyond MAX_INFLATION times its stored data.
+INFLATION_SLACK = 8 << 20
 
 #: Exceptions h5py and HDF5 raise on a damaged file (RecursionError is a RuntimeError).
 H5_ERRORS: tuple[type[BaseException], ...] = (
@@ -239,125 +258,232 @@ def audit_file(f: h5py.File, path: str | os.PathLike) -> None:
     """Refuse a file whose metadata could make reading it unsafe (see the module docstring).
 
     Reads only metadata: link tables, object headers, dataspaces, types, property lists and
-    chunk indexes. Raises DataFormatError naming the file and the object.
+    chunk indexes. The groups are walked here, one group's links at a time, with a depth and
+    a count cap (HDF5's own recursive walk overflows the C stack on deeply nested groups),
+    and every object's attribute count is checked before any attribute is opened. Raises
+    DataFormatError naming the file and the object.
     """
-    links: list[tuple[bytes, int]] = []
+    root = f.id
+    hard = {b"/"}  # every hard link's path: where a soft link may lead
+    soft: list[tuple[bytes, bytes]] = []
+    seen = {h5py.h5o.get_info(root).addr}  # objects audited (and groups walked) once
+    todo: list[tuple[bytes, int]] = [(b"/", 0)]
+    n_links = 0
+    budget = _Budget(f.id.get_filesize())
+    _audit_attrs(root, "/", path)
+    while todo:
+        group, depth = todo.pop()
+        gid = root if group == b"/" else h5py.h5g.open(root, group)
+        entries: list[tuple[bytes, int, int]] = []
 
-    def visit(name: bytes, info) -> Any:
-        links.append((name, info.type))
-        return True if len(links) > MAX_OBJECTS else None  # anything but None stops
+        def collect(name: bytes, info, entries=entries, room=MAX_OBJECTS - n_links) -> Any:
+            entries.append((name, info.type, info.u))  # copied: h5py reuses ``info``
+            return True if len(entries) > room else None  # not None: stop
 
-    f.id.links.visit(visit, info=True)
-    if len(links) > MAX_OBJECTS:
-        raise DataFormatError(f"{path}: holds more than {MAX_OBJECTS} objects; refused")
-    hard = {b"/"} | {b"/" + raw for raw, kind in links if kind == h5py.h5l.TYPE_HARD}
-    _audit_attrs(f.id, "/", path)
-    total = 0
-    for raw, kind in links:
-        where = "/" + raw.decode("utf-8", "replace")
-        if kind == h5py.h5l.TYPE_HARD:
-            oid = h5py.h5o.open(f.id, raw)
-            _audit_attrs(oid, where, path)
-            if isinstance(oid, h5py.h5d.DatasetID):
-                total += _audit_dataset(oid, where, path)
-        elif kind == h5py.h5l.TYPE_SOFT:
-            value = f.id.links.get_val(raw)
-            target = value.decode("utf-8", "replace")
-            parent = posixpath.dirname(b"/" + raw)
-            full = posixpath.normpath(value if value.startswith(b"/") else parent + b"/" + value)
-            if full not in hard:
+        gid.links.iterate(collect, info=True)  # this group's own links only: no recursion
+        n_links += len(entries)
+        if n_links > MAX_OBJECTS:
+            raise DataFormatError(f"{path}: holds more than {MAX_OBJECTS} objects; refused")
+        for name, kind, addr in entries:
+            full = (group if group != b"/" else b"") + b"/" + name
+            where = full.decode("utf-8", "replace")
+            if kind == h5py.h5l.TYPE_HARD:
+                hard.add(full)
+                oid = h5py.h5o.open(gid, name)
+                if isinstance(oid, h5py.h5d.DatasetID):
+                    # charged for every link: a reader may read it through each of them
+                    budget.add(where, *_audit_dataset(oid, where, path), first=addr not in seen)
+                if addr in seen:  # a second link to an object (or a loop back to a group)
+                    continue
+                seen.add(addr)
+                _audit_attrs(oid, where, path)
+                if isinstance(oid, h5py.h5g.GroupID):
+                    if depth + 1 > MAX_DEPTH:
+                        raise DataFormatError(
+                            f"{path}: groups nested more than {MAX_DEPTH} deep "
+                            f"('{_short(where)}'); refused"
+                        )
+                    todo.append((full, depth + 1))
+            elif kind == h5py.h5l.TYPE_SOFT:
+                soft.append((full, gid.links.get_val(name)))
+            elif kind == h5py.h5l.TYPE_EXTERNAL:
                 raise DataFormatError(
-                    f"{path}: soft link '{where}' -> '{target}' does not lead to an object in "
-                    "the file (dangling, a loop or a chain of links); refused"
+                    f"{path}: '{_short(where)}' is an external link (to another file); mbi reads "
+                    "no data from outside the file it was given"
                 )
-        elif kind == h5py.h5l.TYPE_EXTERNAL:
+            else:
+                raise DataFormatError(f"{path}: '{_short(where)}' is a user-defined link; refused")
+    for full, value in soft:
+        parent = posixpath.dirname(full)
+        target = posixpath.normpath(value if value.startswith(b"/") else parent + b"/" + value)
+        if target not in hard:
             raise DataFormatError(
-                f"{path}: '{where}' is an external link (to another file); mbi reads no data "
-                "from outside the file it was given"
+                f"{path}: soft link '{_short(full.decode('utf-8', 'replace'))}' -> "
+                f"'{_short(value.decode('utf-8', 'replace'))}' does not lead to an object in "
+                "the file (dangling, a loop or a chain of links); refused"
             )
-        else:
-            raise DataFormatError(f"{path}: '{where}' is a user-defined link; refused")
-    if total > MAX_FILE_DATA_BYTES:
-        raise DataFormatError(
-            f"{path}: its datasets declare {_fmt_bytes(total)} in all, more than the "
-            f"{_fmt_bytes(MAX_FILE_DATA_BYTES)} mbi reads; refused"
-        )
+    budget.check(path)
 
 
-def _audit_dataset(dsid: h5py.h5d.DatasetID, where: str, path: str | os.PathLike) -> int:
-    """Check one dataset from its metadata; return its size in memory, bytes."""
+def _short(text: str, n: int = 120) -> str:
+    """A path for a one-line message (a hostile file may have names of any length)."""
+    return text if len(text) <= n else text[: n // 2] + "..." + text[-n // 2 :]
+
+
+class _Budget:
+    """What a file's datasets hold in memory against what they store: the decompression cap.
+
+    Shapes are capped one by one, but a compressed chunk of 1 KiB inflates to 1 MiB, so a
+    file of 1 MB can declare 1 GiB within every shape cap. Data is accepted when all of it,
+    decompressed, is at most :data:`MAX_INFLATION` times the bytes its chunks occupy in the
+    file plus :data:`INFLATION_SLACK`, and when the chunks do not occupy more than the whole
+    file (entries of a chunk index sharing bytes, or forged chunk sizes).
+    """
+
+    def __init__(self, file_size: int) -> None:
+        self.file_size = file_size
+        self.memory = 0  # bytes all datasets decompress to, every link counted
+        self.declared = 0  # bytes of all datasets' declared shapes
+        self.stored = 0  # bytes their chunks occupy in the file, each dataset once
+        self.worst = ("", 0, 0, -math.inf)  # the dataset of the highest excess
+
+    def add(self, where: str, declared: int, memory: int, stored: int, *, first: bool) -> None:
+        self.declared += declared
+        self.memory += memory
+        if first:
+            self.stored += stored
+        excess = memory - MAX_INFLATION * stored
+        if excess > self.worst[3]:
+            self.worst = (where, memory, stored, excess)
+
+    def check(self, path: str | os.PathLike) -> None:
+        if self.declared > MAX_FILE_DATA_BYTES:
+            raise DataFormatError(
+                f"{path}: its datasets declare {_fmt_bytes(self.declared)} in all, more than "
+                f"the {_fmt_bytes(MAX_FILE_DATA_BYTES)} mbi reads; refused"
+            )
+        if self.stored > self.file_size:
+            raise DataFormatError(
+                f"{path}: its datasets' chunks occupy {_fmt_bytes(self.stored)} by their "
+                f"indexes, more than the whole file ({_fmt_bytes(self.file_size)}): chunks "
+                "shared or sizes forged; refused"
+            )
+        if self.memory > INFLATION_SLACK + MAX_INFLATION * self.stored:
+            where, memory, stored, _ = self.worst
+            raise DataFormatError(
+                f"{path}: its datasets would decompress to {_fmt_bytes(self.memory)} from "
+                f"{_fmt_bytes(self.stored)} stored (e.g. '{_short(where)}': "
+                f"{_fmt_bytes(memory)} from {_fmt_bytes(stored)}), more than the "
+                f"{MAX_INFLATION}x (+{_fmt_bytes(INFLATION_SLACK)}) mbi decompresses: a "
+                "decompression bomb; refused"
+            )
+
+
+def _audit_dataset(
+    dsid: h5py.h5d.DatasetID, where: str, path: str | os.PathLike
+) -> tuple[int, int, int]:
+    """Check one dataset from its metadata.
+
+    Returns ``(declared, memory, stored)``: its size in memory by its shape; the bytes its
+    chunks decompress to (at least the declared size: a chunk may be larger than the
+    dataset); the bytes it occupies in the file.
+    """
     dcpl = dsid.get_create_plist()
     layout = dcpl.get_layout()
     if layout == h5py.h5d.VIRTUAL:
         raise DataFormatError(
-            f"{path}: dataset '{where}' is a virtual dataset (data mapped from other files); "
-            "refused"
+            f"{path}: dataset '{_short(where)}' is a virtual dataset (data mapped from other "
+            "files); refused"
         )
     if dcpl.get_external_count() > 0:
         raise DataFormatError(
-            f"{path}: dataset '{where}' keeps its data in external storage (another file); "
-            "mbi reads no data from outside the file it was given"
+            f"{path}: dataset '{_short(where)}' keeps its data in external storage (another "
+            "file); mbi reads no data from outside the file it was given"
         )
     for i in range(dcpl.get_nfilters()):
         code = dcpl.get_filter(i)[0]
         if code not in _FILTERS:
             raise DataFormatError(
-                f"{path}: dataset '{where}' uses HDF5 filter {code}, expected only "
+                f"{path}: dataset '{_short(where)}' uses HDF5 filter {code}, expected only "
                 f"{', '.join(_FILTERS.values())}; refused"
             )
     tid = dsid.get_type()
     cls = tid.get_class()
     if cls not in _DATA_CLASSES:
         raise DataFormatError(
-            f"{path}: dataset '{where}' holds {_TYPE_NAMES.get(cls, 'unknown')} values, "
+            f"{path}: dataset '{_short(where)}' holds {_TYPE_NAMES.get(cls, 'unknown')} values, "
             "expected numbers"
         )
     itemsize = tid.get_size()
     space = dsid.get_space()
     if space.get_simple_extent_type() == h5py.h5s.NULL:
-        return 0
+        return 0, 0, 0
     shape = tuple(int(s) for s in space.shape)
     nbytes = math.prod(shape) * itemsize
     if itemsize > 16 or nbytes > MAX_DATASET_BYTES:
         raise DataFormatError(
-            f"{path}: dataset '{where}' declares shape {shape} of {itemsize}-byte values "
-            f"({_fmt_bytes(nbytes)}), more than the {_fmt_bytes(MAX_DATASET_BYTES)} mbi reads; "
-            "refused"
+            f"{path}: dataset '{_short(where)}' declares shape {shape} of {itemsize}-byte "
+            f"values ({_fmt_bytes(nbytes)}), more than the {_fmt_bytes(MAX_DATASET_BYTES)} mbi "
+            "reads; refused"
         )
     if nbytes == 0:
-        return 0
-    if layout == h5py.h5d.CONTIGUOUS and dsid.get_storage_size() < nbytes:
+        return 0, 0, 0
+    stored = dsid.get_storage_size()
+    if layout == h5py.h5d.CONTIGUOUS and stored < nbytes:
         raise DataFormatError(
-            f"{path}: dataset '{where}' declares {_fmt_bytes(nbytes)} but stores "
-            f"{_fmt_bytes(dsid.get_storage_size())} (never written or cut short); refused"
+            f"{path}: dataset '{_short(where)}' declares {_fmt_bytes(nbytes)} but stores "
+            f"{_fmt_bytes(stored)} (never written or cut short); refused"
         )
+    memory = nbytes
     if layout == h5py.h5d.CHUNKED:
         chunk = dcpl.get_chunk()
         want = math.prod(-(-s // c) for s, c in zip(shape, chunk, strict=True))
         got = dsid.get_num_chunks()
         if got < want:
             raise DataFormatError(
-                f"{path}: dataset '{where}' declares shape {shape} but only {got} of its "
-                f"{want} chunks were written; refused"
+                f"{path}: dataset '{_short(where)}' declares shape {shape} but only {got} of "
+                f"its {want} chunks were written; refused"
             )
-    return nbytes
+        # every chunk is decompressed whole, edge chunks too
+        memory = max(nbytes, want * math.prod(chunk) * itemsize)
+    return nbytes, memory, stored
 
 
 def _audit_attrs(oid, where: str, path: str | os.PathLike) -> None:
-    for i in range(h5py.h5a.get_num_attrs(oid)):
-        aid = h5py.h5a.open(oid, index=i)
-        name = aid.get_name().decode("utf-8", "replace")
+    # the count first (from the object header): opening thousands of attributes by index
+    # re-sorts them at each open, which takes minutes
+    n = h5py.h5a.get_num_attrs(oid)
+    if n > MAX_ATTRS:
+        raise DataFormatError(
+            f"{path}: '{_short(where)}' has {n} attributes, more than the {MAX_ATTRS} mbi reads; "
+            "refused"
+        )
+    names: list[bytes] = []
+
+    def collect(name: bytes) -> Any:
+        names.append(name)
+        return True if len(names) > MAX_ATTRS else None  # not None: stop
+
+    # native order: no sorting; each attribute then opened by its name (an index lookup)
+    h5py.h5a.iterate(oid, collect, index_type=h5py.h5.INDEX_NAME, order=h5py.h5.ITER_NATIVE)
+    if len(names) > MAX_ATTRS:
+        raise DataFormatError(
+            f"{path}: '{_short(where)}' has more than {MAX_ATTRS} attributes; refused"
+        )
+    for raw in names:
+        aid = h5py.h5a.open(oid, raw)
+        name = _short(raw.decode("utf-8", "replace"), 60)
         cls = aid.get_type().get_class()
         if cls not in _ATTR_CLASSES:
             raise DataFormatError(
-                f"{path}: attribute '{name}' of '{where}' holds "
+                f"{path}: attribute '{name}' of '{_short(where)}' holds "
                 f"{_TYPE_NAMES.get(cls, 'unknown')} values, expected numbers or text"
             )
         space = aid.get_space()
         n = 0 if space.get_simple_extent_type() == h5py.h5s.NULL else math.prod(space.shape)
         if n * aid.get_type().get_size() > MAX_ATTR_BYTES:
             raise DataFormatError(
-                f"{path}: attribute '{name}' of '{where}' is larger than "
+                f"{path}: attribute '{name}' of '{_short(where)}' is larger than "
                 f"{_fmt_bytes(MAX_ATTR_BYTES)}; refused"
             )
 
