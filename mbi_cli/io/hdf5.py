@@ -5,7 +5,14 @@ Every file carries the root attributes
 - ``mbi_format``: ``"<kind>/<version>"``, e.g. ``"llr/1"``, ``"reference/1"``, ``"demos/1"``;
 - ``mbi_version``: the mbi version that wrote it;
 - ``created``: ISO 8601 UTC time of writing;
-- ``config``: the YAML text of the config that produced it (empty when none).
+- ``config``: the YAML text of the config that produced it (empty when none);
+- ``config_sha256``: the SHA-256 of that text (UTF-8), hex: the text is a variable-length
+  string, kept where HDF5 checksums nothing, so a flipped bit in it is found only by this
+  digest (files written before it existed have none and are still read).
+
+Files are written in the HDF5 1.10 format (``libver=("v110", "v110")``): superblock, object
+headers and chunk indexes all carry checksums, and every dataset has Fletcher-32 on its
+data, so a flipped bit in a dataset's metadata or data is an error, never other data.
 
 Files are written to a temporary file in the target's folder and moved over the target with
 ``os.replace`` only once complete, so a crash or an error never leaves half a file and never
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import hashlib
 import itertools
 import os
 from collections.abc import Iterable, Iterator, Sequence
@@ -31,6 +39,7 @@ import numpy as np
 from mbi_cli import __version__
 from mbi_cli.errors import DataFormatError
 from mbi_cli.io.untrusted import (
+    attr_str,
     attr_str_list,
     converted_errors,
     open_h5,
@@ -53,6 +62,16 @@ FORMAT_VERSIONS: dict[str, int] = {
 
 
 _MEMORY_FILES = itertools.count()
+
+#: The HDF5 format mbi writes: 1.10's (checksummed superblock, object headers and chunk
+#: indexes), readable by any HDF5 from 1.10 on; 1.8's version-1 B-tree
+#: chunk indexes have no checksum (a flipped bit there read a dataset back as zeros).
+LIBVER = ("v110", "v110")
+
+
+def config_digest(config_yaml: str) -> str:
+    """SHA-256 (hex) of a stored config text, as the ``config_sha256`` root attribute holds."""
+    return hashlib.sha256(config_yaml.encode("utf-8")).hexdigest()
 
 
 @contextlib.contextmanager
@@ -84,12 +103,14 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
 
     target = check_output(path, f"'{kind}' file")  # before the caller builds anything
     name = f"mbi-memory-{next(_MEMORY_FILES)}-{target.name}"  # unique among open files
-    # libver v108+: object headers carry checksums, so flipped metadata bytes are found too
-    with h5py.File(name, "w", driver="core", backing_store=False, libver=("v108", "v110")) as f:
+    config_yaml = config_yaml or ""
+    with h5py.File(name, "w", driver="core", backing_store=False, libver=LIBVER) as f:
         f.attrs["mbi_format"] = f"{kind}/{FORMAT_VERSIONS[kind]}"
         f.attrs["mbi_version"] = __version__
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        f.attrs["config"] = config_yaml or ""
+        f.attrs["config"] = config_yaml
+        # fixed-length ASCII: kept in the (checksummed) root object header itself
+        f.attrs["config_sha256"] = np.bytes_(config_digest(config_yaml))
         yield f
         f.flush()
         image = f.id.get_file_image()
@@ -147,9 +168,41 @@ def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.Fil
         newest = FORMAT_VERSIONS.get(kind, 0)
         if version > newest:
             raise DataFormatError(
-                f"{path}: is '{kind}' version {version}; this mbi reads up to version {newest}"
+                f"{path}: is '{kind}' version {version}; this mbi reads up to version "
+                f"{newest} (the file was written by a newer mbi)"
             )
+        check_config_digest(f, path)
         yield f
+
+
+def check_config_digest(f: h5py.File, path: str | os.PathLike) -> None:
+    """Check the stored config text against its ``config_sha256`` root attribute.
+
+    A file without the attribute (written before it existed) passes.
+
+    Raises
+    ------
+    DataFormatError
+        The digest is malformed, or the text does not match it (a flipped bit in the
+        config would otherwise change what the file's run is judged by, unseen).
+    """
+    want = read_attr(f, "config_sha256", path, default=None)
+    if want is None:
+        return
+    if isinstance(want, np.str_):
+        want = str(want)
+    if not isinstance(want, str) or len(want) != 64 or not all(c in _HEX for c in want):
+        raise DataFormatError(
+            f"{path}: root attribute 'config_sha256' is not a SHA-256 digest (64 hex digits)"
+        )
+    if config_digest(attr_str(f, "config", path)) != want:
+        raise DataFormatError(
+            f"{path}: the file is damaged (its stored config does not match the SHA-256 "
+            "digest written beside it)"
+        )
+
+
+_HEX = frozenset("0123456789abcdef")
 
 
 def read_dataset(

@@ -26,7 +26,7 @@ __all__ = ["describe", "format_description"]
 
 _MEMORY_KINDS = ("llr", "reference", "inverse")
 #: Root attributes shown under their own keys (not repeated in ``attrs``).
-_COMMON = {"mbi_format", "mbi_version", "created", "config"}
+_COMMON = {"mbi_format", "mbi_version", "created", "config", "config_sha256"}
 
 
 def _plain(value: Any) -> Any:
