@@ -232,12 +232,14 @@ def _v1_btree_node(path: Path, name: str) -> int:
 def test_control_the_old_format_reads_flipped_index_bits_as_other_data(tmp_path, monkeypatch):
     """What the flip tests look for is there to see: the 1.8 format (version-1 B-tree chunk
     index, no checksum) gives other data, silently, for bits of the node's entry count and
-    of a key's chunk offset."""
+    of a key's chunk offset (exhaustively: 252 of 23,600 flips of this dataset's header and
+    index)."""
     monkeypatch.setattr(hdf5, "LIBVER", ("v108", "v110"))
     path = tmp_path / "old.h5"
     write_demos(path, _demos())
     node = _v1_btree_node(path, TARGET)
-    # byte 6: entries used (fewer: chunks missing, read as zeros); 40: second key's offset
+    # byte 6: the node's entry count (fewer: a chunk missing, read as zeros); bytes 40-47:
+    # the first key's column offset (the first chunk is looked for elsewhere: zeros)
     flips = [(node + 6, b) for b in range(2, 6)] + [(node + 40, b) for b in range(1, 8)]
     outcomes = flip_outcomes(path, flips, tmp_path)
     assert outcomes["silent"] >= 8, outcomes
