@@ -10,7 +10,35 @@ from rich.console import Console
 from rich.markup import escape
 
 from mbi_cli import __version__
-from mbi_cli.errors import MbiError
+from mbi_cli.errors import (
+    INTERNAL_EXIT_CODE,
+    ConfigError,
+    DataFormatError,
+    InputError,
+    MbiError,
+    OutputError,
+    PlantError,
+)
+
+#: Where an internal error (a bug) is to be reported; the package declares no project URL yet.
+REPORT_BUGS_TO = "the mbi-cli maintainers (the project's issue tracker)"
+
+#: What each exit code of ``mbi`` means (``mbi --help`` and the README list them).
+EXIT_CODES: tuple[tuple[int, str], ...] = (
+    (0, "success"),
+    (MbiError.exit_code, "the command ran but did not do all it was asked (some sweep runs "
+     "failed, no demonstration recorded)"),
+    (InputError.exit_code, "usage: an unknown option, a bad option value, options that do not "
+     "fit together"),
+    (ConfigError.exit_code, "config: the file or a --set override is invalid"),
+    (DataFormatError.exit_code, "data: an input file is missing, malformed, of the wrong kind, "
+     "or does not fit the config"),
+    (OutputError.exit_code, "output: a file cannot be written (exists, no space, permissions, "
+     "another writer)"),
+    (PlantError.exit_code, "plant or rig: the simulator failed, the serial link died"),
+    (INTERNAL_EXIT_CODE, "internal error: a bug in mbi (rerun with --debug for the traceback)"),
+    (130, "interrupted by Ctrl-C or SIGTERM (128 + N for other signals N)"),
+)  # fmt: skip
 
 app = typer.Typer(
     name="mbi",
@@ -19,6 +47,7 @@ app = typer.Typer(
         "and an inverse model online, then control the system (Algorithms 1-3 of "
         "'Imitation Learning with Non-Parametric Regression')."
     ),
+    epilog="**Exit codes**\n\n" + "\n".join(f"- **{code}** {what}" for code, what in EXIT_CODES),
     no_args_is_help=True,
     rich_markup_mode="markdown",
     add_completion=False,
@@ -474,7 +503,7 @@ def imitate(
 
     The inverse memory carries over between episodes and is saved at the end, and also on
     Ctrl-C (the loop stops; what was learned and logged is saved intact; exit code 130) and
-    when a serial link fails (zero voltage is sent if the port still takes it; exit code 1).
+    when a serial link fails (zero voltage is sent if the port still takes it; exit code 6).
     """
     from mbi_cli import pipeline
 
@@ -871,6 +900,11 @@ def _is_usage_error(exc: Exception) -> bool:
     return any(c.__name__ == "ClickException" for c in type(exc).__mro__) and hasattr(exc, "show")
 
 
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _show_cursor() -> None:
     # a progress bar hides the cursor; a signal that ends mbi must not leave it hidden
     if sys.stdout.isatty():
@@ -888,17 +922,26 @@ def _main(argv: list[str] | None) -> None:
         if _state["debug"]:
             raise
         err_console.print(f"[bold red]error:[/] {escape(str(exc))}")  # [low, high] stays
-        sys.exit(1)
+        sys.exit(exc.exit_code)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
         err_console.print("aborted")
         sys.exit(130)
     except Exception as exc:
-        if _state["debug"] or not _is_usage_error(exc):
+        if _is_usage_error(exc) and not _state["debug"]:
+            exc.show()  # a usage mistake: click's own usage line, the error, a --help hint
+            sys.exit(exc.exit_code)
+        if _state["debug"]:
             raise
-        exc.show()  # a usage mistake: click's own usage line, the error, a --help hint
-        sys.exit(exc.exit_code)
+        # not an error mbi raises on purpose: a bug; one line, the traceback behind --debug
+        what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        err_console.print(
+            f"[bold red]internal error:[/] {escape(_one_line(what))} (a bug in mbi "
+            f"{__version__}: please report it to {REPORT_BUGS_TO}, with the command and what "
+            "'mbi --debug' and the same arguments print)"
+        )
+        sys.exit(INTERNAL_EXIT_CODE)
     except KeyboardInterrupt:  # raised where a loop saves; it did before re-raising
         if _state["debug"]:
             raise

@@ -1,33 +1,58 @@
 """Exception types of mbi.
 
 The library raises only these, each with a sentence the user can act on; only
-``mbi_cli.cli`` turns them into output and an exit code.
+``mbi_cli.cli`` turns them into output and an exit code: each class's ``exit_code``, so that
+a script can tell a config error from a dead rig (``mbi --help`` and the README list them).
+Codes 1 and 2 are shared with the rest of the command line (1: the command ran but did not
+do all it was asked; 2: a usage error, as click reports its own); 128 + N is signal N.
 """
 
 
 class MbiError(Exception):
     """Base class of every error mbi raises on purpose."""
 
+    exit_code = 1
+
 
 class ConfigError(MbiError):
     """A configuration file or override is invalid (names the file and the key path)."""
+
+    exit_code = 3
 
 
 class DataFormatError(MbiError):
     """A data or model file is missing, of the wrong kind or version, or malformed."""
 
+    exit_code = 4
+
 
 class InputError(MbiError, ValueError):
-    """An argument passed to a library function has the wrong shape, type or value."""
+    """An argument passed to a library function has the wrong shape, type or value.
+
+    At the command line: options that do not fit together, a usage error.
+    """
+
+    exit_code = 2
 
 
 class NotFittedError(MbiError):
-    """A model was used before it held any samples."""
+    """A model was used before it held any samples (at the command line: an empty model
+    file, a data error)."""
+
+    exit_code = 4
 
 
 class PlantError(MbiError):
     """A plant (simulator or hardware) failed or was used wrongly."""
 
+    exit_code = 6
+
 
 class OutputError(MbiError):
     """An output file cannot be written (location, permissions, disk space, another writer)."""
+
+    exit_code = 5
+
+
+#: Exit code of an unexpected exception (a bug in mbi, not in its input).
+INTERNAL_EXIT_CODE = 7

@@ -99,14 +99,14 @@ def test_bad_configs_name_the_key_and_the_file(tmp_path, capsys):
     out = tmp_path / "demos.h5"
     bad = _write_yaml(tmp_path / "bad.yaml", "inverse:\n  kk: 3\n")
     code, _, err = _mbi(capsys, "record", "-c", bad, "--out", out)
-    assert code == 1 and "bad.yaml" in err and "inverse.kk" in err and not out.exists()
+    assert code == 3 and "bad.yaml" in err and "inverse.kk" in err and not out.exists()
     wrong = _write_yaml(tmp_path / "wrong.yaml", "inverse:\n  gamma: abc\n")
     code, _, err = _mbi(capsys, "record", "-c", wrong, "--out", out)
-    assert code == 1 and "inverse.gamma" in err and "(0, 1]" in err
+    assert code == 3 and "inverse.gamma" in err and "(0, 1]" in err
     code, _, err = _mbi(capsys, "record", "-c", CONFIG, "--out", out, "--set", "reference.k=zero")
-    assert code == 1 and "reference.k" in err
+    assert code == 3 and "reference.k" in err
     code, _, err = _mbi(capsys, "record", "-c", tmp_path / "nope.yaml", "--out", out)
-    assert code == 1 and "nope.yaml" in err
+    assert code == 3 and "nope.yaml" in err
 
 
 def test_bad_demonstration_files_leave_the_output_untouched(tmp_path, capsys, files):
@@ -122,22 +122,22 @@ def test_bad_demonstration_files_leave_the_output_untouched(tmp_path, capsys, fi
     with h5py.File(nan, "a") as f:
         f["demos/demo_003/state"][5, 1] = np.nan
     code, _, err = fit(nan)
-    assert code == 1 and "demo_003" in err and "NaN" in err
+    assert code == 4 and "demo_003" in err and "NaN" in err
 
     code, _, err = fit(demos, "--set", "system.Ts=0.05")
-    assert code == 1 and "Ts=0.03" in err and "0.05" in err
+    assert code == 4 and "Ts=0.03" in err and "0.05" in err
 
     code, _, err = fit(ref)
-    assert code == 1 and "'reference' file" in err and "'demos'" in err
+    assert code == 4 and "'reference' file" in err and "'demos'" in err
 
     code, _, err = fit(tmp_path / "missing.h5")
-    assert code == 1 and "missing.h5" in err and "no such file" in err
+    assert code == 4 and "missing.h5" in err and "no such file" in err
 
     cut = tmp_path / "cut.h5"
     data = demos.read_bytes()
     cut.write_bytes(data[: len(data) // 3])
     code, _, err = fit(cut)
-    assert code == 1 and "cut.h5" in err
+    assert code == 4 and "cut.h5" in err
 
     assert out.read_bytes() == b"previous model"
 
@@ -151,13 +151,13 @@ def test_mismatched_models_are_refused_before_anything_is_written(tmp_path, caps
     three = tmp_path / "three.h5"
     LLR(3, 3, k=2).add(np.eye(3), np.eye(3)).save(three, kind="reference")
     code, _, err = _mbi(capsys, *args, "--reference", three)
-    assert code == 1 and "maps 3 -> 3" in err and "alpha" in err
+    assert code == 4 and "maps 3 -> 3" in err and "alpha" in err
 
     code, _, err = _mbi(capsys, *args, "--reference", demos)
-    assert code == 1 and "'demos' file" in err and "'reference'" in err
+    assert code == 4 and "'demos' file" in err and "'reference'" in err
 
     code, _, err = _mbi(capsys, *args, "--reference", ref, "--inverse", ref)
-    assert code == 1 and "'reference' file, expected 'inverse'" in err
+    assert code == 4 and "'reference' file, expected 'inverse'" in err
 
     assert inv_out.read_bytes() == b"old inverse" and not run_out.exists()
 

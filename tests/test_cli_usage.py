@@ -39,7 +39,7 @@ def test_one_config_spelling_the_old_one_still_works_with_a_note(tmp_path):
     assert r.returncode == 0 and "deprecated" in r.stderr and out.is_file()
     r = subprocess.run([*MBI, "record", "-c", "pendulum", "--out", str(out), *args],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert r.returncode == 1 and "exists already" in r.stderr and "--force" in r.stderr
+    assert r.returncode == 5 and "exists already" in r.stderr and "--force" in r.stderr
     before = out.stat().st_mtime_ns
     r = subprocess.run([*MBI, "record", "-c", "pendulum", "--out", str(out), "--force", *args],
                        capture_output=True, text=True, timeout=120)  # fmt: skip

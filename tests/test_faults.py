@@ -188,7 +188,7 @@ def test_disk_full_is_one_message_and_keeps_the_old_file(reference, tmp_path):
         assert _leftovers(disk) == []
         r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(old), "-f"],
                            capture_output=True, text=True, timeout=120)  # fmt: skip
-        assert r.returncode == 1, r.stderr
+        assert r.returncode == 5, r.stderr
         assert "Traceback" not in r.stderr and r.stderr.startswith("error:")
         assert "disk space" in r.stderr or "No space" in r.stderr
         assert old.read_bytes() == before and _leftovers(disk) == []
@@ -304,7 +304,7 @@ def test_a_second_writer_of_the_same_output_is_refused(reference, tmp_path):
             pipeline.fit_reference(DEMOS, load_config(CONFIG), out)
         r = subprocess.run([*MBI, "fit-reference", str(DEMOS), "-c", CONFIG, "-o", str(out), "-f"],
                            capture_output=True, text=True, timeout=120)  # fmt: skip
-        assert r.returncode == 1 and "another mbi process" in r.stderr
+        assert r.returncode == 5 and "another mbi process" in r.stderr
         assert "Traceback" not in r.stderr
     finally:
         holder.kill()

@@ -216,14 +216,14 @@ def test_non_utf8_csv_names_the_row(tmp_path, config):
         (lambda s: s.replace("t,alpha,", "t,"), "row 1 (header): missing column 'alpha'"),
     ],
 )
-def test_cli_malformed_csv_exits_1_with_one_line(tmp_path, edit, message):
+def test_cli_malformed_csv_exits_4_with_one_line(tmp_path, edit, message):
     path = _csv(tmp_path, edit("t,alpha,alpha_dot\n" + _rows()))
     cfg = tmp_path / "c.yaml"
     cfg.write_text("{}\n")
     out = tmp_path / "out.h5"
     r = subprocess.run([*MBI, "import", str(path), "-c", str(cfg), "-o", str(out)],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.returncode == 4 and "Traceback" not in r.stderr
     err = " ".join(r.stderr.split())  # rich may wrap a long line on a narrow terminal
     assert err.startswith("error: ") and message in err, r.stderr
     assert not out.exists()

@@ -142,7 +142,7 @@ def test_cli_usage_mistakes_exit_2_before_any_run(capsys, tmp_path, args, error)
 def test_a_bad_grid_value_is_a_config_error_naming_the_grid_option(capsys, tmp_path):
     code, text = _mbi(capsys, "sweep", "-c", "pendulum", "--grid", "inverse.k=10,abc",
                       "--seeds", "0", "-o", tmp_path / "s")  # fmt: skip
-    assert code == 1 and "--grid inverse.k=abc: inverse.k: expected an integer" in text
+    assert code == 3 and "--grid inverse.k=abc: inverse.k: expected an integer" in text
     with pytest.raises(ConfigError, match="unknown key inverse.kk"):
         sweep("pendulum", ["inverse.kk=1"], "0", tmp_path / "s")
     with pytest.raises(InputError, match="run.seed is set by --seeds"):

@@ -829,7 +829,7 @@ def test_the_commands_refuse_mutated_files_in_one_line(sources, mutated, special
     for name, (proc, rss) in results.items():
         path = cases[name][1]
         out = proc.stdout + proc.stderr
-        assert proc.returncode in (1, 2), (name, proc.returncode, out[-2000:])
+        assert proc.returncode in (2, 4), (name, proc.returncode, out[-2000:])  # usage, data
         assert "Traceback" not in out, (name, out[-2000:])
         lines = [line for line in proc.stderr.splitlines() if line.strip()]
         assert len(lines) == 1 and str(path) in lines[0], (name, proc.stderr)

@@ -52,7 +52,7 @@ def test_the_minimal_config_is_refused_by_mbi_run(tmp_path, capsys):
     cfg = tmp_path / "car.yaml"
     cfg.write_text(MINIMAL)
     code, out, err = _mbi(capsys, "run", "-c", cfg, "--out", tmp_path / "out")
-    assert code == 1, out  # was 0
+    assert code == 3, out  # was 0 (then 1, before exit codes per error kind)
     assert "episode.duration_s: required for plant.type gymnasium" in err
     assert "the default 4 s would be 4 steps of system.Ts = 1 s" in err
     assert "MountainCarContinuous-v0 truncates after 999 steps" in err

@@ -67,7 +67,7 @@ def test_a_run_whose_config_does_not_validate_is_an_error_not_a_guess(tmp_path, 
     with pytest.raises(SystemExit) as exc:
         main(["evaluate", str(path)])
     out, err = capsys.readouterr()
-    assert exc.value.code == 1, (out, err)
+    assert exc.value.code == 3, (out, err)  # a config error
     assert plant in err and "--set success.kind=bands" in " ".join(err.split())
     assert "success" not in out.lower()  # no table, no rate
 
