@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import os
 import re
 import stat
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mbi_cli.errors import ConfigError
+from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.schema import (
     MAX_CONFIG_CHARS,
     MAX_DEPTH,
@@ -45,6 +46,7 @@ from mbi_cli.schema import (
     MAX_STEPS,
     MAX_TOTAL_STEPS,
     Context,
+    Invalid,
     NamedValues,
     boolean,
     build,
@@ -52,6 +54,7 @@ from mbi_cli.schema import (
     got,
     integer,
     interval,
+    is_number,
     list_of,
     mapping_of,
     number,
@@ -65,9 +68,11 @@ from mbi_cli.schema import text as text_
 
 __all__ = [
     "BootstrapConfig",
+    "CalibrationConfig",
     "Config",
     "EpisodeConfig",
     "EpisodeInitialConfig",
+    "FaultsConfig",
     "InverseConfig",
     "PreprocessConfig",
     "ReferenceConfig",
@@ -410,17 +415,48 @@ class RunConfig:
     seed: int = setting(0, integer(0))
 
 
+def _sign(value: Any) -> float:
+    if not is_number(value) or float(value) not in (1.0, -1.0):
+        raise Invalid(f"expected +1 or -1, {got(value)}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class CalibrationConfig:
     """EdRo legacy protocol calibration (see ``docs/protocols.md``); defaults are assumptions.
 
+    The one definition of the calibration: the runtime
+    :class:`~mbi_cli.hardware.edro_legacy.Calibration` (host and emulator) is this section
+    with the byte mapping added, so every key here reaches the link and every field of the
+    link is a key here.
+
     Attributes
     ----------
-    offsets, gains : 7 numbers each: joint value = (raw reading + offset) * gain
-    joint_channels : sensor channel (0-6) of base, shoulder, elbow
-    actuator_channels : actuator (0-5) of base, shoulder, elbow
-    supply_voltage : V of a full-scale command (normalised command = u / supply_voltage)
-    command_limit : largest |normalised command| sent, in (0, 1]
+    offsets : tuple of 7 float
+        Added to each raw reading (counts) before scaling.
+    gains : tuple of 7 float
+        Physical units per count, e.g. rad/count: value = (raw + offset) * gain (non-zero).
+    joint_channels : tuple of int
+        Sensor channel (0-6) of each modelled joint, base first (default: 0, 1, 2).
+    actuator_channels : tuple of int
+        Actuator (0-5) driving each modelled joint (default: 0, 1, 2); the others get 127.
+    supply_voltage : float
+        Volts of a full-scale command: normalised command = sign * u / supply_voltage.
+        Set it to 1 when the plant's input is already the normalised command.
+    command_limit : float
+        Largest |normalised command| ever sent, in (0, 1]; larger ones are clamped and
+        flagged as saturated.
+    command_sign : tuple of float or None
+        +1 or -1 per joint, for motors wired the other way round; None = all +1. On the
+        emulator (the device side) it is the wiring: -1 is a motor wired the other way round,
+        which a host with the same sign drives the right way.
+    max_speed : float or None
+        A joint speed, units/s, above which a difference of successive readings is treated
+        as a corrupt reading (the transition is not learned from); None = no check.
+
+    The defaults are assumptions (16-bit readings centred at 32768, 1e-4 rad per count,
+    a +-12 V supply); the real arm's values belong in the config. Constructed directly (the
+    library), the same checks apply and raise InputError.
     """
 
     offsets: tuple[float, ...] = setting((-32768.0,) * 7, list_of(number(), "7 numbers"))
@@ -429,6 +465,48 @@ class CalibrationConfig:
     actuator_channels: tuple[int, ...] = setting((0, 1, 2), list_of(integer(0), "channels"))
     supply_voltage: float = setting(12.0, number(0.0, lo_open=True))
     command_limit: float = setting(1.0, number(0.0, 1.0, lo_open=True))
+    command_sign: tuple[float, ...] | None = setting(
+        None, optional(list_of(_sign, "+1 or -1, one per joint"), "all +1")
+    )
+    max_speed: float | None = setting(None, optional(number(0.0, lo_open=True), "no check"))
+
+    def __post_init__(self) -> None:
+        # checks across keys (and, for direct construction, of each value): the YAML path
+        # reports them as serial.calibration errors
+        off = tuple(float(v) for v in self.offsets)
+        gains = tuple(float(v) for v in self.gains)
+        if len(off) != 7 or len(gains) != 7:
+            raise InputError("calibration offsets and gains need 7 values each (one per sensor)")
+        if not all(math.isfinite(v) for v in off + gains) or any(g == 0 for g in gains):
+            raise InputError("calibration offsets and gains must be finite, gains non-zero")
+        jc = tuple(int(v) for v in self.joint_channels)
+        ac = tuple(int(v) for v in self.actuator_channels)
+        if len(jc) < 1 or len(ac) != len(jc):
+            raise InputError("calibration needs one sensor channel and one actuator per joint")
+        if len(set(jc)) != len(jc) or not all(0 <= c < 7 for c in jc):
+            raise InputError(f"joint_channels must be distinct channels in 0..6, got {jc}")
+        if len(set(ac)) != len(ac) or not all(0 <= c < 6 for c in ac):
+            raise InputError(f"actuator_channels must be distinct actuators in 0..5, got {ac}")
+        sign = None if self.command_sign is None else tuple(float(v) for v in self.command_sign)
+        if sign is not None and (len(sign) != len(jc) or any(v not in (1.0, -1.0) for v in sign)):
+            raise InputError(f"command_sign needs +1 or -1 per joint ({len(jc)}), got {sign}")
+        if not (math.isfinite(self.supply_voltage) and self.supply_voltage > 0):
+            raise InputError(f"supply_voltage must be > 0 V, got {self.supply_voltage!r}")
+        if not (0 < self.command_limit <= 1):
+            raise InputError(f"command_limit must be in (0, 1], got {self.command_limit!r}")
+        if self.max_speed is not None and not self.max_speed > 0:
+            raise InputError(f"max_speed must be > 0 or None, got {self.max_speed!r}")
+        for name, value in (
+            ("offsets", off),
+            ("gains", gains),
+            ("joint_channels", jc),
+            ("actuator_channels", ac),
+            ("command_sign", sign),
+            ("supply_voltage", float(self.supply_voltage)),
+            ("command_limit", float(self.command_limit)),
+            ("max_speed", None if self.max_speed is None else float(self.max_speed)),
+        ):
+            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -477,7 +555,27 @@ class SerialConfig:
 
 @dataclass(frozen=True)
 class FaultsConfig:
-    """Faults the device emulator injects (seeded); fractions in [0, 1]."""
+    """Seeded fault injection on what the device emulator sends (state frames, sensor
+    replies): the config's ``emulator.faults`` and the emulator's own
+    :class:`~mbi_cli.hardware.emulator.Faults` (the same class, one definition).
+
+    Attributes
+    ----------
+    drop : float
+        Fraction of frames not sent at all (mbi-line: the sequence number still advances).
+    corrupt_frames : float
+        Fraction of frames with one byte replaced by a different random byte.
+    corrupt_bytes : float
+        Probability that any single byte of a frame is replaced (on top of the above).
+    delay : float
+        Fraction of frames sent ``delay_s`` late (order is kept, as on a UART).
+    delay_s : float
+        The delay, s.
+    disconnect_after_s : float or None
+        Close the pseudo-terminal this long after the emulator starts (a pulled cable).
+    seed : int
+        Seed of the fault generator.
+    """
 
     drop: float = setting(0.0, number(0.0, 1.0))
     corrupt_frames: float = setting(0.0, number(0.0, 1.0))
@@ -486,6 +584,29 @@ class FaultsConfig:
     delay_s: float = setting(0.0, number(0.0, 60.0))
     disconnect_after_s: float | None = setting(None, optional(number(0.0, lo_open=True), "never"))
     seed: int = setting(0, integer(0))
+
+    def __post_init__(self) -> None:
+        # the schema checks YAML values; these keep direct construction (the library) safe
+        for name in ("drop", "corrupt_frames", "corrupt_bytes", "delay"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise InputError(f"faults.{name} is a fraction in [0, 1], got {v!r}")
+        if not self.delay_s >= 0:
+            raise InputError(f"faults.delay_s must be >= 0, got {self.delay_s!r}")
+        d = self.disconnect_after_s
+        if d is not None and not d >= 0:
+            raise InputError(f"faults.disconnect_after_s must be >= 0 or None, got {d!r}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any fault is switched on."""
+        return bool(
+            self.drop
+            or self.corrupt_frames
+            or self.corrupt_bytes
+            or (self.delay and self.delay_s)
+            or self.disconnect_after_s is not None
+        )
 
 
 @dataclass(frozen=True)

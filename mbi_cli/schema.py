@@ -9,7 +9,9 @@ every error names the file (or the ``--set`` override) and the key path, e.g.::
     configs/pendulum.yaml: inverse.gamma: expected a number in (0, 1], got 'abc'
 
 A schema class may define ``__mbi_convert__(values: dict)`` (a staticmethod) to build its
-value from the checked keys (a simulator's parameter object instead of the schema itself).
+value from the checked keys (a simulator's parameter object instead of the schema itself),
+and a ``__post_init__`` that checks across its keys: an InputError raised by either is
+reported like any bad value, naming the origin and the section's path.
 """
 
 from __future__ import annotations
@@ -332,12 +334,10 @@ def build(cls: type, data: Any, path: tuple[str, ...], ctx: Context) -> Any:
             except Invalid as exc:
                 raise ctx.error(sub, str(exc)) from None
     convert = getattr(cls, "__mbi_convert__", None)
-    if convert is not None:
-        try:
-            return convert(values)
-        except InputError as exc:
-            raise ctx.error(path, str(exc)) from None
-    return cls(**values)
+    try:  # a schema's own checks across its keys (__post_init__) raise InputError
+        return convert(values) if convert is not None else cls(**values)
+    except InputError as exc:
+        raise ctx.error(path, str(exc)) from None
 
 
 def to_plain(obj: Any) -> Any:

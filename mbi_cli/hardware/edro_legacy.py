@@ -16,13 +16,14 @@ Timeouts and length checks are the only guards: see ``docs/protocols.md``.
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from mbi_cli.config import CalibrationConfig
 from mbi_cli.errors import DataFormatError, InputError
 
 __all__ = [
@@ -119,81 +120,25 @@ def decode_sensors(data: bytes) -> np.ndarray:
     return np.frombuffer(bytes(data), dtype=">u2").astype(np.int64)
 
 
-@dataclass(frozen=True)
-class Calibration:
+class Calibration(CalibrationConfig):
     """How raw EdRo sensor readings and actuator bytes map to joint angles and volts.
 
-    Attributes
-    ----------
-    offsets : tuple of 7 float
-        Added to each raw reading (counts) before scaling.
-    gains : tuple of 7 float
-        Physical units per count, e.g. rad/count: value = (raw + offset) * gain.
-    joint_channels : tuple of int
-        Sensor channel (0-6) of each modelled joint, base first (default: 0, 1, 2).
-    actuator_channels : tuple of int
-        Actuator (0-5) driving each modelled joint (default: 0, 1, 2); the others get 127.
-    supply_voltage : float
-        Volts of a full-scale command: normalised command = sign * u / supply_voltage.
-        Set it to 1 when the plant's input is already the normalised command.
-    command_limit : float
-        Largest |normalised command| ever sent, in (0, 1]; larger ones are clamped and
-        flagged as saturated.
-    command_sign : tuple of float or None
-        +1 or -1 per joint, for motors wired the other way round; None = all +1.
-    max_speed : float or None
-        A joint speed, units/s, above which a difference of successive readings is treated
-        as a corrupt reading (the transition is not learned from); None = no check.
-
-    The defaults are assumptions (16-bit readings centred at 32768, 1e-4 rad per count,
-    a +-12 V supply); the real arm's values belong in the config.
+    The fields, their defaults and their checks are those of the config's
+    ``serial.calibration`` (:class:`~mbi_cli.config.CalibrationConfig`: offsets, gains,
+    joint_channels, actuator_channels, supply_voltage, command_limit, command_sign,
+    max_speed), defined once there; this class adds the mapping. Build it from a config
+    with :meth:`of`, or directly with keywords (the same checks raise InputError).
     """
 
-    offsets: tuple[float, ...] = (-32768.0,) * N_SENSORS
-    gains: tuple[float, ...] = (1e-4,) * N_SENSORS
-    joint_channels: tuple[int, ...] = (0, 1, 2)
-    actuator_channels: tuple[int, ...] = (0, 1, 2)
-    supply_voltage: float = 12.0
-    command_limit: float = 1.0
-    command_sign: tuple[float, ...] | None = None
-    max_speed: float | None = None
+    @classmethod
+    def of(cls, section: CalibrationConfig) -> Calibration:
+        """The calibration of a config's ``serial.calibration`` section."""
+        return cls(**{f.name: getattr(section, f.name) for f in dataclasses.fields(section)})
 
-    def __post_init__(self) -> None:
-        off = tuple(float(v) for v in self.offsets)
-        gains = tuple(float(v) for v in self.gains)
-        if len(off) != N_SENSORS or len(gains) != N_SENSORS:
-            raise InputError(f"calibration offsets and gains need {N_SENSORS} values each")
-        if not all(math.isfinite(v) for v in off + gains) or any(g == 0 for g in gains):
-            raise InputError("calibration offsets and gains must be finite, gains non-zero")
-        jc = tuple(int(v) for v in self.joint_channels)
-        ac = tuple(int(v) for v in self.actuator_channels)
-        if len(jc) < 1 or len(ac) != len(jc):
-            raise InputError("calibration needs one sensor channel and one actuator per joint")
-        if len(set(jc)) != len(jc) or not all(0 <= c < N_SENSORS for c in jc):
-            raise InputError(f"joint_channels must be distinct channels in 0..6, got {jc}")
-        if len(set(ac)) != len(ac) or not all(0 <= c < N_ACTUATORS for c in ac):
-            raise InputError(f"actuator_channels must be distinct actuators in 0..5, got {ac}")
-        sign = (
-            (1.0,) * len(jc)
-            if self.command_sign is None
-            else tuple(float(v) for v in self.command_sign)
-        )
-        if len(sign) != len(jc) or any(s not in (1.0, -1.0) for s in sign):
-            raise InputError(f"command_sign needs +1 or -1 per joint ({len(jc)}), got {sign}")
-        if not (math.isfinite(self.supply_voltage) and self.supply_voltage > 0):
-            raise InputError(f"supply_voltage must be > 0 V, got {self.supply_voltage!r}")
-        if not (0 < self.command_limit <= 1):
-            raise InputError(f"command_limit must be in (0, 1], got {self.command_limit!r}")
-        if self.max_speed is not None and not self.max_speed > 0:
-            raise InputError(f"max_speed must be > 0 or None, got {self.max_speed!r}")
-        for name, value in (
-            ("offsets", off),
-            ("gains", gains),
-            ("joint_channels", jc),
-            ("actuator_channels", ac),
-            ("command_sign", sign),
-        ):
-            object.__setattr__(self, name, value)
+    @property
+    def signs(self) -> tuple[float, ...]:
+        """``command_sign`` with None resolved: +1 or -1 per joint."""
+        return (1.0,) * self.n_joints if self.command_sign is None else self.command_sign
 
     @property
     def n_joints(self) -> int:
@@ -224,14 +169,14 @@ class Calibration:
 
     def command_from_volts(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
         """Normalised commands, shape (n_joints,), for voltages ``u``, and whether clamped."""
-        c = np.asarray(self.command_sign) * np.asarray(u, dtype=float) / self.supply_voltage
+        c = np.asarray(self.signs) * np.asarray(u, dtype=float) / self.supply_voltage
         lim = self.command_limit
         clamped = bool(np.any(np.abs(c) > lim + 1e-12))
         return np.clip(c, -lim, lim), clamped
 
     def volts_from_command(self, c: np.ndarray) -> np.ndarray:
         """Voltages, shape (n_joints,), for the joints' normalised commands ``c``."""
-        return np.asarray(c, dtype=float) * self.supply_voltage * np.asarray(self.command_sign)
+        return np.asarray(c, dtype=float) * self.supply_voltage * np.asarray(self.signs)
 
     def command_message(self, u: np.ndarray) -> tuple[bytes, bool, np.ndarray]:
         """The 7-byte command for joint voltages ``u``.

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from mbi_cli.config import FaultsConfig
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware import edro_legacy as legacy
 from mbi_cli.hardware import mbi_line as ml
@@ -45,57 +46,10 @@ __all__ = ["Emulator", "EmulatorCounters", "Faults", "main", "serve"]
 _OUT_CAP = 1 << 16  # bytes queued for a host that does not read, before dropping
 
 
-@dataclass(frozen=True)
-class Faults:
-    """Seeded fault injection on what the device sends (state frames, sensor replies).
-
-    Attributes
-    ----------
-    drop : float
-        Fraction of frames not sent at all (mbi-line: the sequence number still advances).
-    corrupt_frames : float
-        Fraction of frames with one byte replaced by a different random byte.
-    corrupt_bytes : float
-        Probability that any single byte of a frame is replaced (on top of the above).
-    delay : float
-        Fraction of frames sent ``delay_s`` late (order is kept, as on a UART).
-    delay_s : float
-        The delay, s.
-    disconnect_after_s : float or None
-        Close the pseudo-terminal this long after :meth:`Emulator.start` (a pulled cable).
-    seed : int
-        Seed of the fault generator.
-    """
-
-    drop: float = 0.0
-    corrupt_frames: float = 0.0
-    corrupt_bytes: float = 0.0
-    delay: float = 0.0
-    delay_s: float = 0.0
-    disconnect_after_s: float | None = None
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("drop", "corrupt_frames", "corrupt_bytes", "delay"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise InputError(f"faults.{name} is a fraction in [0, 1], got {v!r}")
-        if not self.delay_s >= 0:
-            raise InputError(f"faults.delay_s must be >= 0, got {self.delay_s!r}")
-        d = self.disconnect_after_s
-        if d is not None and not d >= 0:
-            raise InputError(f"faults.disconnect_after_s must be >= 0 or None, got {d!r}")
-
-    @property
-    def enabled(self) -> bool:
-        """Whether any fault is switched on."""
-        return bool(
-            self.drop
-            or self.corrupt_frames
-            or self.corrupt_bytes
-            or (self.delay and self.delay_s)
-            or self.disconnect_after_s is not None
-        )
+#: Seeded fault injection on what the device sends (state frames, sensor replies): the
+#: config's ``emulator.faults`` section itself (:class:`~mbi_cli.config.FaultsConfig`, one
+#: definition of the fields, their meaning and checks), built with keywords or from a config.
+Faults = FaultsConfig
 
 
 @dataclass
@@ -208,7 +162,10 @@ class Emulator:
     state_scale, u_scale : sequence of int, optional
         mbi-line integer scales (counts per unit); default 10**6 per state, 1000 per input.
     calibration : Calibration, optional
-        edro-legacy sensor/actuator mapping; must be the host's.
+        edro-legacy sensor/actuator mapping of the rig: its offsets, gains and channels must
+        be the host's; its ``command_sign`` is the rig's wiring (-1: that joint's motor is
+        wired the other way round, and turns the right way only for a host whose
+        ``command_sign`` says so too).
     link : str, optional
         Also make a symlink at this path to the pty (removed on stop).
     seed : int, optional

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mbi_cli.config import Config
-from mbi_cli.errors import ConfigError, InputError, PlantError
+from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware.edro_legacy import Calibration
 from mbi_cli.hardware.emulator import Emulator, Faults
 from mbi_cli.hardware.serial_plant import Layout, SerialPlant, parse_plant_spec
@@ -19,16 +19,9 @@ def layout(config: Config) -> Layout:
 
 
 def calibration(config: Config) -> Calibration:
-    """The EdRo legacy calibration of ``serial.calibration``."""
-    c = config.serial.calibration
-    try:
-        return Calibration(
-            offsets=c.offsets, gains=c.gains, joint_channels=c.joint_channels,
-            actuator_channels=c.actuator_channels, supply_voltage=c.supply_voltage,
-            command_limit=c.command_limit,
-        )  # fmt: skip
-    except InputError as exc:
-        raise ConfigError(f"{config.source}: serial.calibration: {exc}") from None
+    """The EdRo legacy calibration of ``serial.calibration`` (the section with its mapping;
+    its keys were checked when the config was loaded)."""
+    return Calibration.of(config.serial.calibration)
 
 
 def protocol(config: Config) -> str:
@@ -63,11 +56,7 @@ def emulator(config: Config, *, link: str | None = None, passive: bool = False,
     from mbi_cli.plants import make_plant
     from mbi_cli.teachers import record_demos
 
-    f = config.emulator.faults
-    faults = faults or Faults(
-        drop=f.drop, corrupt_frames=f.corrupt_frames, corrupt_bytes=f.corrupt_bytes,
-        delay=f.delay, delay_s=f.delay_s, disconnect_after_s=f.disconnect_after_s, seed=f.seed,
-    )  # fmt: skip
+    faults = faults or config.emulator.faults  # the section is the emulator's Faults
     proto = protocol(config)
     try:
         return Emulator(
