@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import typer
@@ -52,6 +53,7 @@ app = typer.Typer(
     rich_markup_mode="markdown",
     add_completion=False,
 )
+_python_showwarning = warnings.showwarning
 console = Console()
 err_console = Console(stderr=True, soft_wrap=True)  # an error stays one line in logs
 _state = {"debug": False}
@@ -891,8 +893,18 @@ def main(argv: list[str] | None = None) -> None:
     from mbi_cli import signals
 
     signals.install()  # idempotent; mbi_cli.launch already did it before these imports
-    with signals.on_exit(_show_cursor):
+    with signals.on_exit(_show_cursor), warnings.catch_warnings():
+        warnings.showwarning = _show_warning
         _main(argv)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    from mbi_cli.schema import ConfigDeprecationWarning
+
+    if issubclass(category, ConfigDeprecationWarning):  # an old config spelling: one line
+        err_console.print(f"[yellow]note[/]: {escape(str(message))}")
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
 
 
 def _is_usage_error(exc: Exception) -> bool:

@@ -11,13 +11,19 @@ every error names the file (or the ``--set`` override) and the key path, e.g.::
 A schema class may define ``__mbi_convert__(values: dict)`` (a staticmethod) to build its
 value from the checked keys (a simulator's parameter object instead of the schema itself),
 and a ``__post_init__`` that checks across its keys: an InputError raised by either is
-reported like any bad value, naming the origin and the section's path.
+reported like any bad value, naming the origin and the section's path. Older spellings are
+read for a while: ``__mbi_renamed__`` (a dict old key -> new key; a ``--set`` of either
+beats the file's) and ``__mbi_upgrade__(data: dict) -> list of (key, note)`` (a staticmethod
+that rewrites old values in place before they are checked); each is issued as a
+:class:`ConfigDeprecationWarning` naming where the old spelling came from (the ``mbi``
+command prints it as a one-line note).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import field
 from typing import Any
@@ -50,6 +56,11 @@ MAX_MEMORY = 10_000_000
 MAX_K = 100_000
 #: Largest |input limit| (system.u_low, system.u_high).
 MAX_INPUT = 1e6
+
+
+class ConfigDeprecationWarning(FutureWarning):
+    """A config uses an old spelling that is still read (for one version) as the new one."""
+
 
 # -- value checkers ------------------------------------------------------------------------
 # Each checker takes the raw YAML value and returns the typed value, or raises Invalid
@@ -287,6 +298,13 @@ class Context:
         """Whether the file or an override set the key ``path`` (a default did not)."""
         return tuple(path) in self.given_paths
 
+    def alias(self, old: tuple[str, ...], new: tuple[str, ...]) -> None:
+        """Key ``new`` came from wherever ``old`` (an older spelling of it) came from."""
+        if old in self.overrides:
+            self.overrides[new] = self.overrides[old]
+        if old in self.given_paths:
+            self.given_paths = self.given_paths | {new}
+
     def origin(self, path: tuple[str, ...]) -> str:
         best: tuple[str, ...] | None = None
         for opath in self.overrides:
@@ -315,6 +333,7 @@ def build(cls: type, data: Any, path: tuple[str, ...], ctx: Context) -> Any:
     if not isinstance(data, dict):
         where = ".".join(path) if path else "top level"
         raise ConfigError(f"{ctx.origin(path)}: {where}: expected a mapping of keys, {got(data)}")
+    data = _upgraded(cls, data, path, ctx)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for key in data:
         if key not in fields:
@@ -338,6 +357,39 @@ def build(cls: type, data: Any, path: tuple[str, ...], ctx: Context) -> Any:
         return convert(values) if convert is not None else cls(**values)
     except InputError as exc:
         raise ctx.error(path, str(exc)) from None
+
+
+def _upgraded(cls: type, data: dict, path: tuple[str, ...], ctx: Context) -> dict:
+    """``data`` with the older spellings of ``cls`` rewritten, each with a deprecation note."""
+    renamed = getattr(cls, "__mbi_renamed__", {})
+    upgrade = getattr(cls, "__mbi_upgrade__", None)
+    if not (upgrade or any(old in data for old in renamed)):
+        return data
+    data = dict(data)
+    notes: list[tuple[str, str]] = []
+    for old, new in renamed.items():
+        if old not in data:
+            continue
+        value = data.pop(old)
+        old_set, new_set = (*path, old) in ctx.overrides, (*path, new) in ctx.overrides
+        if new in data and old_set == new_set:  # both in the file, or both --set
+            raise ctx.error((*path, old), f"the old name of {new}: give only {new}")
+        if new not in data or old_set:  # an override beats the file, whatever its spelling
+            data[new] = value
+            ctx.alias((*path, old), (*path, new))
+        notes.append(
+            (old, f"now called {new}: write that (the old name is read until the next version)")
+        )
+    if upgrade is not None:
+        notes += upgrade(data)
+    for key, note in notes:
+        where = (*path, key)
+        warnings.warn(
+            f"{ctx.origin(where)}: {'.'.join(where)}: {note}",
+            ConfigDeprecationWarning,
+            stacklevel=3,
+        )
+    return data
 
 
 def to_plain(obj: Any) -> Any:

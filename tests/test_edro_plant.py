@@ -423,7 +423,9 @@ def test_the_teacher_reads_through_the_same_sensor():
     with pytest.raises(ConfigError, match=r"plant\.sensor\.delay_samples: expected an integer"):
         load_config("configs/edro.yaml", ["plant.sensor.delay_samples=0.5"])
     with pytest.raises(ConfigError, match=r"plant\.sensor\.velocity_filter_s: expected a number"):
-        load_config("configs/edro.yaml", ["plant.sensor.velocity_filter_s=0"])
+        load_config("configs/edro.yaml", ["plant.sensor.velocity_filter_s=-1"])
+    with pytest.raises(ConfigError, match=r"plant\.sensor\.velocity: the EdRo arm measures"):
+        load_config("configs/edro.yaml", ["plant.sensor.velocity=true"])  # no tachometer
 
 
 # -- kinematics ------------------------------------------------------------------------------

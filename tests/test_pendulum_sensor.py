@@ -118,8 +118,8 @@ def test_bad_sensor_arguments_are_refused():
 def test_the_config_section_and_its_defaults():
     cfg = load_config(CONFIG)
     s = cfg.plant.sensor
-    assert (s.noise_std, s.encoder_counts, s.velocity, s.velocity_filter_s, s.delay_steps) == (
-        (0.0, 0.0), None, "true", 0.0, 0,
+    assert (s.noise_std, s.encoder_counts, s.velocity, s.velocity_filter_s, s.delay_samples) == (
+        None, None, "true", None, 0,
     )  # fmt: skip
     cfg = load_config(
         CONFIG,
@@ -127,7 +127,7 @@ def test_the_config_section_and_its_defaults():
             "plant.sensor.encoder_counts=1024",
             "plant.sensor.velocity=difference",
             "plant.sensor.velocity_filter_s=0.05",
-            "plant.sensor.delay_steps=1",
+            "plant.sensor.delay_samples=1",
         ],
     )
     plant = make_plant(cfg)
@@ -135,8 +135,8 @@ def test_the_config_section_and_its_defaults():
     assert load_config(CONFIG, ["plant.sensor.velocity=true"]).plant.sensor.velocity == "true"
     with pytest.raises(ConfigError, match=r"plant.sensor.velocity: expected one of true"):
         load_config(CONFIG, ["plant.sensor.velocity=tacho"])
-    with pytest.raises(ConfigError, match=r"plant.sensor.delay_steps"):
-        load_config(CONFIG, ["plant.sensor.delay_steps=-1"])
+    with pytest.raises(ConfigError, match=r"plant.sensor.delay_samples"):
+        load_config(CONFIG, ["plant.sensor.delay_samples=-1"])
 
 
 def test_the_teacher_records_through_the_same_sensor():
@@ -148,7 +148,7 @@ def test_the_teacher_records_through_the_same_sensor():
             "teacher.n_per_direction=1",
             f"plant.sensor.encoder_counts={counts}",
             "plant.sensor.velocity=difference",
-            "plant.sensor.delay_steps=1",
+            "plant.sensor.delay_samples=1",
         ],
     )
     demos = record_demos(cfg)

@@ -48,7 +48,9 @@ plant:
                                     # (angle_t - angle_t-1) / Ts of the measured angles
     encoder_counts: null            # counts per joint revolution to quantise the angles (e.g.
                                     # 4096); null = off (assumed)
-    noise_std: [0.0, 0.0, 0.0]      # additive Gaussian noise on alpha, delta, phi, rad; 0 = off
+    noise_std: null                 # std of additive Gaussian noise on alpha, delta, phi, rad,
+                                    # e.g. [0.001, 0.001, 0.001]; null = none
+    velocity: difference            # the only one the arm has (no tachometer)
     delay_samples: 0                # measurement delay, periods: the state seen at step t is
                                     # that of step t - delay (a rig's link: typically 1); 0 = off.
                                     # Not compensated by the loop yet: 1 breaks the imitation

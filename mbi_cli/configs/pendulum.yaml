@@ -25,17 +25,19 @@ plant:
     K: 0.0536                       # motor torque constant, N m/A
     R: 9.5                          # motor resistance, ohm
   substeps: 5                       # RK4 steps per Ts (~1e-6 rad error over 5 s)
-  sensor:                           # what the plant and the teacher's recording measure; every
-                                    # stage off by default (assumed: the paper's model has none)
-    noise_std: [0.0, 0.0]           # additive Gaussian noise on (alpha rad, alpha_dot rad/s); with
-                                    # velocity: difference the angle noise also reaches alpha_dot
+  sensor:                           # what the plant and the teacher's recording measure (the same
+                                    # keys for every plant); every stage off by default
+                                    # (assumed: the paper's model has none)
+    noise_std: null                 # std of additive Gaussian noise on (alpha rad, alpha_dot rad/s),
+                                    # e.g. [0.002, 0.05]; null = none. With velocity: difference
+                                    # the angle noise also reaches alpha_dot
     encoder_counts: null            # counts/rev: alpha read as the nearest count (e.g. 1024);
                                     # null = off
     velocity: "true"                # alpha_dot: "true" (a tachometer) | difference (the wrapped
                                     # backward difference of the measured angles over one period)
-    velocity_filter_s: 0.0          # time constant of a first-order low-pass on the differenced
-                                    # velocity, s; 0 = none
-    delay_steps: 0                  # measurement delay, sampling periods (1 = one sample late)
+    velocity_filter_s: null         # time constant of a first-order low-pass on the differenced
+                                    # velocity, s; null = none
+    delay_samples: 0                # measurement delay, sampling periods (1 = one sample late)
 
 teacher:                            # simulated demonstrator standing in for the hand (assumed)
   n_per_direction: 5                # 5 clockwise + 5 counter-clockwise swing-ups (paper)

@@ -25,6 +25,7 @@ from mbi_cli.plants.edro import (
     check_obstacle,
 )
 from mbi_cli.plants.registry import PlantSpec, register
+from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
     MAX_DURATION_S,
     Invalid,
@@ -35,7 +36,6 @@ from mbi_cli.schema import (
     interval,
     list_of,
     number,
-    optional,
     section,
     setting,
     vector,
@@ -122,35 +122,6 @@ class EdroParamsConfig:
 
 
 @dataclass(frozen=True)
-class EdroSensorConfig:
-    """The EdRo arm's sensing, for the plant and the teacher alike
-    (:class:`~mbi_cli.plants.edro.EdroSensor`); velocities are always differenced measured
-    angles. Everything is off by default (the measured state is the true one).
-
-    Attributes
-    ----------
-    encoder_counts : int or None
-        Counts per joint revolution; None = no quantisation.
-    noise_std : tuple of 3 floats
-        Standard deviation of additive Gaussian noise on alpha, delta, phi, rad (0 = none).
-    delay_samples : int
-        Measurement delay, sampling periods: the state seen at step t is that of step
-        t - delay (0 = none; a real rig's serial round trip is typically 1). The imitation
-        loop does not compensate it yet (it learns each transition with the wrong input).
-    velocity_filter_s : float or None
-        Time constant of a first-order low-pass on the differenced velocities, s; None = the
-        raw differences.
-    """
-
-    encoder_counts: int | None = setting(None, optional(integer(1, 2**31), "no quantisation"))
-    noise_std: tuple[float, ...] = setting((0.0, 0.0, 0.0), list_of(number(0.0), "numbers >= 0"))
-    delay_samples: int = setting(0, integer(0, 100))
-    velocity_filter_s: float | None = setting(
-        None, optional(number(0.0, MAX_DURATION_S, lo_open=True), "raw differences")
-    )
-
-
-@dataclass(frozen=True)
 class JointLimitsConfig:
     """Schema of ``plant.joint_limits`` (converted to :class:`JointLimits`), rad."""
 
@@ -172,7 +143,9 @@ class EdroPlantConfig:
         Geometry, masses, motors (assumptions).
     substeps : int
         RK4 steps per sampling period (10 at Ts = 0.05 s: 5 ms).
-    sensor : EdroSensorConfig
+    sensor : SensorConfig
+        The sensor model (:mod:`mbi_cli.plants.sensor`, the section every plant shares);
+        velocities are always differenced (``velocity: difference``).
     joint_limits : JointLimits
         Joint ranges, rad; demonstrations must stay within them.
     joint_stops : bool
@@ -185,7 +158,7 @@ class EdroPlantConfig:
     type: str = setting("edro", choice("edro"))
     params: EdroParams = section(EdroParamsConfig)
     substeps: int = setting(10, integer(1, 10_000))
-    sensor: EdroSensorConfig = section(EdroSensorConfig)
+    sensor: SensorConfig = section(SensorConfig)
     joint_limits: JointLimits = section(JointLimitsConfig)
     joint_stops: bool = setting(True, boolean)
     obstacles: tuple[Obstacle, ...] = setting((), obstacles)
@@ -327,10 +300,17 @@ def validate(cfg: Config, ctx: Context) -> None:
             "the EdRo joint angles are not periodic (the joints have limits inside (-pi, pi)); "
             "expected all false",
         )
-    if len(plant.sensor.noise_std) != 3:
+    noise = plant.sensor.noise_std
+    if noise is not None and len(noise) != 3:
         raise ctx.error(
             ("plant", "sensor", "noise_std"),
-            f"expected 3 values (one per joint angle, rad), got {len(plant.sensor.noise_std)}",
+            f"expected 3 values (one per joint angle, rad), got {len(noise)}",
+        )
+    if plant.sensor.velocity != "difference":
+        raise ctx.error(
+            ("plant", "sensor", "velocity"),
+            "the EdRo arm measures joint angles only and differences them: expected "
+            f"difference, got {plant.sensor.velocity!r}",
         )
     for i, obstacle in enumerate(plant.obstacles):
         try:
@@ -387,7 +367,7 @@ def make_plant(config: Config) -> EdroArm:
         u_low=s.u_low,
         u_high=s.u_high,
         encoder_counts=p.sensor.encoder_counts,
-        noise_std=p.sensor.noise_std,
+        noise_std=noise_or_zeros(p.sensor, 3),
         delay_samples=p.sensor.delay_samples,
         velocity_filter_s=p.sensor.velocity_filter_s,
         joint_limits=p.joint_limits,
@@ -414,7 +394,7 @@ def record_demos(config: Config) -> list[Demo]:
             elbow=t.path.elbow,  # type: ignore[arg-type]
             joint_limits=p.joint_limits,
             encoder_counts=p.sensor.encoder_counts,
-            noise_std=p.sensor.noise_std,
+            noise_std=noise_or_zeros(p.sensor, 3),
             delay_samples=p.sensor.delay_samples,
             velocity_filter_s=p.sensor.velocity_filter_s,
             seed=t.seed,
@@ -488,6 +468,7 @@ SPEC = register(
             "reference": {"weights": [1.0, 0.5] * 3},
             "inverse": {"weights": [1.0, 0.5] * 3 + [5.0, 1.0] * 3},
             "episode": {"duration_s": 10.0, "initial": {"kind": "demo_start"}},
+            "plant": {"sensor": {"velocity": "difference"}},  # no tachometer
         },
         teacher_section=EdroTeacherConfig,
         record_demos=record_demos,

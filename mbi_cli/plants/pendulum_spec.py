@@ -13,13 +13,12 @@ from typing import TYPE_CHECKING
 from mbi_cli.config import TeacherConfig
 from mbi_cli.plants.pendulum import Pendulum, PendulumParams
 from mbi_cli.plants.registry import PlantSpec, register
+from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
     MAX_TOTAL_STEPS,
     choice,
     integer,
-    list_of,
     number,
-    optional,
     section,
     setting,
 )
@@ -47,45 +46,6 @@ class PendulumParamsConfig:
     __mbi_convert__ = staticmethod(lambda values: PendulumParams(**values))
 
 
-def _velocity_mode(value):
-    """``plant.sensor.velocity``; a bare YAML ``true`` is the string "true"."""
-    return choice("true", "difference")("true" if value is True else value)
-
-
-@dataclass(frozen=True)
-class SensorConfig:
-    """Sensor model of the simulated pendulum, used by the plant and the teacher's recording
-    alike (every stage off by default: measured = true state). Order: angle quantised, angle
-    noise; velocity true or differenced (then filtered), velocity noise; then the delay.
-
-    Attributes
-    ----------
-    noise_std : tuple of 2 floats
-        Standard deviation of additive Gaussian noise on [alpha (rad), alpha_dot (rad/s)]
-        (0 = none). With ``velocity: difference`` the angle noise also reaches the velocity
-        through the differencing; ``noise_std[1]`` is added on top.
-    encoder_counts : int or None
-        Angle encoder resolution in counts per revolution (the reading is the nearest
-        count's centre); None = no quantisation.
-    velocity : {"true", "difference"}
-        ``true``: alpha_dot is the true velocity (a tachometer); ``difference``: the wrapped
-        backward difference of the measured angles over one period, as a rig with only an
-        encoder computes it.
-    velocity_filter_s : float
-        Time constant of a first-order low-pass on the differenced velocity, s (0 = none).
-    delay_steps : int
-        Measurement delay in sampling periods: each step returns the state measured that
-        many periods earlier (0 = none; 1 = the usual one sample of a rig that reads its
-        sensors at the start of a period and acts at its end).
-    """
-
-    noise_std: tuple[float, ...] = setting((0.0, 0.0), list_of(number(0.0), "numbers >= 0"))
-    encoder_counts: int | None = setting(None, optional(integer(1, 2**31), "no quantisation"))
-    velocity: str = setting("true", _velocity_mode)
-    velocity_filter_s: float = setting(0.0, number(0.0, 10.0))
-    delay_steps: int = setting(0, integer(0, 100))
-
-
 @dataclass(frozen=True)
 class PendulumPlantConfig:
     """The simulated pendulum (``plant.type: pendulum``).
@@ -98,6 +58,7 @@ class PendulumPlantConfig:
     substeps : int
         RK4 steps per sampling period.
     sensor : SensorConfig
+        The sensor model (:mod:`mbi_cli.plants.sensor`, the section every plant shares).
     """
 
     type: str = setting("pendulum", choice("pendulum"))
@@ -142,11 +103,11 @@ class PendulumTeacherConfig(TeacherConfig):
 def sensor_kwargs(sensor: SensorConfig) -> dict:
     """The keyword arguments of :class:`Pendulum` (and the teacher) for a sensor section."""
     return {
-        "noise_std": sensor.noise_std,
+        "noise_std": noise_or_zeros(sensor, 2),
         "encoder_counts": sensor.encoder_counts,
         "velocity": sensor.velocity,
-        "velocity_filter_s": sensor.velocity_filter_s,
-        "delay_steps": sensor.delay_steps,
+        "velocity_filter_s": 0.0 if sensor.velocity_filter_s is None else sensor.velocity_filter_s,
+        "delay_steps": sensor.delay_samples,
     }
 
 
@@ -193,10 +154,11 @@ def validate(config: Config, ctx: Context) -> None:
             ("plant", "type"),
             f"the pendulum has 2 states and 1 input, but system declares {n} and {m}",
         )
-    if len(config.plant.sensor.noise_std) != n:
+    noise = config.plant.sensor.noise_std
+    if noise is not None and len(noise) != n:
         raise ctx.error(
             ("plant", "sensor", "noise_std"),
-            f"expected {n} values (one per state), got {len(config.plant.sensor.noise_std)}",
+            f"expected {n} values (one per state), got {len(noise)}",
         )
     t, ts = config.teacher, config.system.Ts
     samples = 2 * t.n_per_direction * (t.duration_s / ts + 1)
