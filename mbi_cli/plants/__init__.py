@@ -2,7 +2,8 @@
 
 Which plants exist is the registry's business (:mod:`mbi_cli.plants.registry`); importing
 this package imports no plant. The names below (``Pendulum``, ``EdroArm``, ...) still work
-and import their module on first use.
+and import their module on first use; :func:`~mbi_cli.plants.check.check_plant` checks a
+plant against the protocol (as Gymnasium's ``check_env``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from mbi_cli.plants.base import Plant, wrap_angle, wrapped_diff
 if TYPE_CHECKING:
     from mbi_cli.config import Config
 
-__all__ = ["Plant", "make_plant", "wrap_angle", "wrapped_diff"]
+__all__ = ["Plant", "check_plant", "make_plant", "wrap_angle", "wrapped_diff"]
 
 #: Names re-exported lazily: name -> module.
 _LAZY = {
@@ -28,6 +29,7 @@ _LAZY = {
         ("InitialStateSpec", "Pendulum", "PendulumParams", "pendulum_rhs"),
         "mbi_cli.plants.pendulum",
     ),
+    "check_plant": "mbi_cli.plants.check",
 }  # fmt: skip
 
 
