@@ -345,7 +345,7 @@ def test_the_commands_refuse_every_bomb_in_one_line_with_no_memory(files, tmp_pa
         if "-" not in name:  # the valid files: a normal read, the baseline
             assert proc.returncode == 0, (case, out[-2000:])
             continue
-        assert proc.returncode == 1, (case, proc.returncode, out[-2000:])
+        assert proc.returncode == 4, (case, proc.returncode, out[-2000:])  # a data error
         lines = [line for line in proc.stderr.splitlines() if line.strip()]
         assert len(lines) == 1 and str(files[name]) in lines[0], (case, proc.stderr)
         assert _SAYS[name.split("-")[1]] in lines[0], (case, lines[0])

@@ -293,7 +293,7 @@ def test_a_disk_filled_during_the_run_then_ctrl_c_saves_the_run_elsewhere(refere
             last = emu.last_command
         finally:
             emu.stop()
-        assert p.returncode == 1, out + err
+        assert p.returncode == 5, out + err
         lines = err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: the run could not be saved")
         assert "Traceback" not in err and "LOST" not in err and "interrupted" in err
@@ -315,7 +315,7 @@ def test_a_small_disk_is_refused_before_the_run(reference, tmp_path):
         cmd = [*MBI, "imitate", "-c", CONFIG, "-r", str(reference), "--inverse-out",
                str(disk / "inv.h5"), "--run-out", str(disk / "run.h5")]  # fmt: skip
         r = subprocess.run([*cmd, "-n", "20"], capture_output=True, text=True, timeout=120)
-        assert r.returncode == 1 and r.stderr.startswith("error:"), r.stderr
+        assert r.returncode == 5 and r.stderr.startswith("error:"), r.stderr
         assert "not enough disk space" in r.stderr and "20 episode(s)" in r.stderr
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
         assert sorted(os.listdir(disk)) == []
@@ -380,5 +380,5 @@ def test_a_file_size_limit_below_the_outputs_is_refused_up_front(reference, tmp_
                         str(reference), "--inverse-out", str(tmp_path / "inv.h5"), "--run-out",
                         str(tmp_path / "run.h5"), "-n", "3"],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert r.returncode == 1 and "file-size limit" in r.stderr and "ulimit -f" in r.stderr
+    assert r.returncode == 5 and "file-size limit" in r.stderr and "ulimit -f" in r.stderr
     assert "Traceback" not in r.stderr and sorted(os.listdir(tmp_path)) == []

@@ -9,6 +9,7 @@ Real files, ``mbi`` in subprocesses."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import shutil
 import subprocess
@@ -35,8 +36,10 @@ def _mbi(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           env=None if env is None else {**os.environ, **env})  # fmt: skip
 
 
-def _one_line_error(r: subprocess.CompletedProcess, *needles: str) -> None:
-    assert r.returncode == 1, r.stdout + r.stderr
+def _one_line_error(r: subprocess.CompletedProcess, code: int, *needles: str) -> None:
+    """One ``error:`` line holding ``needles``, exit ``code`` (mbi_cli.errors: 3 config,
+    4 data, 5 output)."""
+    assert r.returncode == code, r.stdout + r.stderr
     assert "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
@@ -54,9 +57,9 @@ def test_export_and_import_refuse_existing_outputs_without_force(tmp_path):
     exported, imported = csv.read_bytes(), h5.read_bytes()
     os.utime(csv, (1, 1))
     r = _mbi("export", str(DEMOS), "--out", str(csv))
-    _one_line_error(r, str(csv), "exists already", "--force")
+    _one_line_error(r, 5, str(csv), "exists already", "--force")
     r = _mbi("import", str(csv), "-c", CONFIG, "--out", str(h5))
-    _one_line_error(r, str(h5), "exists already", "--force")
+    _one_line_error(r, 5, str(h5), "exists already", "--force")
     assert csv.read_bytes() == exported and h5.read_bytes() == imported
     assert os.stat(csv).st_mtime == 1  # not even rewritten with the same bytes
     assert _mbi("export", str(DEMOS), "--out", str(csv), "--force").returncode == 0
@@ -84,8 +87,11 @@ def test_inspect_shows_a_config_with_a_bad_utf8_byte_escaped(reference, tmp_path
     with h5py.File(bad, "r+") as f:
         raw = f.attrs["config"].encode()
         del f.attrs["config"]
-        f.attrs.create("config", raw.replace(b"pendulum", b"pend\xffulum", 1),
-                       dtype=h5py.string_dtype("utf-8"))  # fmt: skip
+        damaged = raw.replace(b"pendulum", b"pend\xffulum", 1)
+        f.attrs.create("config", damaged, dtype=h5py.string_dtype("utf-8"))
+        # the digest of the bytes as stored: only the encoding is at fault here (a digest
+        # that does not match is refused: tests/test_files_checksums.py)
+        f.attrs["config_sha256"] = np.bytes_(hashlib.sha256(damaged).hexdigest())
     r = _mbi("inspect", str(bad), "--show-config", env={"PYTHONIOENCODING": encoding})
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr and r.stderr == ""
@@ -115,12 +121,12 @@ def test_a_huge_finite_value_in_a_demo_is_refused_naming_demo_and_state(tmp_path
         dset[...] = values
     out = tmp_path / "ref.h5"
     r = _mbi("fit-reference", str(huge), "-c", CONFIG, "--out", str(out))
-    _one_line_error(r, str(huge), "demo_003", "1e+308", "sample 5", "state 'alpha_dot'")
+    _one_line_error(r, 4, str(huge), "demo_003", "1e+308", "sample 5", "state 'alpha_dot'")
     assert not out.exists()
     csv = tmp_path / "huge.csv"
     csv.write_text("t,alpha,alpha_dot\n0,0.1,0\n0.03,0.1,1e308\n0.06,0.1,0\n")
     r = _mbi("import", str(csv), "-c", CONFIG, "--out", str(tmp_path / "imp.h5"))
-    _one_line_error(r, "1e+308", "state 'alpha_dot'")
+    _one_line_error(r, 4, "1e+308", "state 'alpha_dot'")
     assert not (tmp_path / "imp.h5").exists()
 
 
@@ -139,7 +145,7 @@ def test_an_inverse_with_next_id_at_the_int64_limit_is_refused_at_load(reference
     r = _mbi("imitate", "-c", CONFIG, "-r", str(reference), "--inverse", str(inv),
              "--inverse-out", str(out / "inv.h5"), "--run-out", str(out / "run.h5"),
              "-n", "1")  # fmt: skip
-    _one_line_error(r, str(inv), "next_id", str(2**63 - 1))
+    _one_line_error(r, 4, str(inv), "next_id", str(2**63 - 1))
     assert not (out / "inv.h5").exists() and not (out / "run.h5").exists()
 
 
@@ -150,11 +156,12 @@ def test_an_integer_too_long_for_python_is_a_config_error(tmp_path):
     digits = "9" * 5000
     r = _mbi("fit-reference", str(DEMOS), "-c", CONFIG, "--out", str(tmp_path / "a.h5"),
              "--set", f"inverse.k={digits}")  # fmt: skip
-    _one_line_error(r, "--set inverse.k=", "an integer of 5000 characters", "4300")
+    _one_line_error(r, 3, "--set inverse.k=", "an integer of 5000 characters", "4300")
     text = Path(CONFIG).read_text().replace("  k: 10 ", f"  k: {digits} ", 1)
     assert digits in text
     cfg = tmp_path / "long-int.yaml"
     cfg.write_text(text)
     r = _mbi("fit-reference", str(DEMOS), "-c", str(cfg), "--out", str(tmp_path / "b.h5"))
-    _one_line_error(r, str(cfg), "line 51", "an integer of 5000 characters")
+    line = 1 + text[: text.index(digits)].count("\n")
+    _one_line_error(r, 3, str(cfg), f"line {line}", "an integer of 5000 characters")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long-int.yaml"]

@@ -71,7 +71,8 @@ LIBVER = ("v110", "v110")
 
 def config_digest(config_yaml: str) -> str:
     """SHA-256 (hex) of a stored config text, as the ``config_sha256`` root attribute holds."""
-    return hashlib.sha256(config_yaml.encode("utf-8")).hexdigest()
+    # surrogateescape: the bytes as stored, also when they are not valid UTF-8 (inspect shows them)
+    return hashlib.sha256(config_yaml.encode("utf-8", "surrogateescape")).hexdigest()
 
 
 @contextlib.contextmanager
