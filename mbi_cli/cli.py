@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -71,6 +72,15 @@ SetOpt = typer.Option(
 SeedOpt = typer.Option(
     None, "--seed", help="Seed of initial states and bootstrap (default run.seed)."
 )
+# --view alone opens a viewer: _main gives a bare --view the value "" (see _bare_view)
+ViewOpt = typer.Option(
+    None,
+    "--view",
+    help="Watch it live in Rerun (pip install 'mbi-cli[view]'); --view FILE.rrd saves the "
+    "recording instead of opening a viewer.",
+    metavar="[FILE.rrd]",
+    show_default=False,
+)
 
 
 def _config(path: Path, overrides: list[str]):
@@ -91,6 +101,32 @@ def _config_either(option: Path | None, positional: Path | None, command: str) -
             f"release; write 'mbi {command} -c {positional}'"
         )
     return option if option is not None else positional
+
+
+def _open_view(cfg, view: str | None, force: bool, name: str):
+    """The live view of ``--view`` (None without it): a viewer, or an .rrd file."""
+    if view is None:
+        return None
+    from mbi_cli.view import open_view
+
+    return open_view(cfg, view or None, name=name, overwrite=force)
+
+
+@contextlib.contextmanager
+def _closing_view(live):
+    """Finish the view when the block ends, also on an error or Ctrl-C (what was logged is
+    kept: it shows how the run went); say where it went and whether it stopped early."""
+    if live is None:
+        yield
+        return
+    try:
+        yield
+    finally:
+        saved, problem = live.close()
+        if saved is not None:
+            console.print(escape(f"view: {saved} (open it with: rerun {saved})"))
+        if problem:
+            err_console.print(f"[yellow]warning[/]: {escape(problem)}")
 
 
 def _loo_text(rep) -> str:
@@ -128,6 +164,7 @@ def record(
     demos: int = typer.Option(
         None, "--demos", min=1, help="serial: number of demonstrations (default: until Ctrl-C)."
     ),
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Record demonstrations (states only).
@@ -142,29 +179,33 @@ def record(
     cfg = _config(_config_either(config, config_pos, "record"), overrides)
     if plant is None and cfg.serial.port:
         plant = f"serial:{cfg.serial.port}"
-    if plant in (None, "sim"):
-        with console.status("recording demonstrations from the simulated teacher..."):
-            ds = pipeline.record(cfg, out, overwrite=force)
-        for i, d in enumerate(ds.demos[:20]):  # one line per demonstration, as by hand
-            console.print(
-                f"demonstration {i + 1}: {len(d.state)} states"
-                + (f" ({d.direction})" if d.direction else "")
-            )
-        if len(ds.demos) > 20:
-            console.print(f"... and {len(ds.demos) - 20} more")
-    else:
-        ds = _record_by_hand(cfg, plant, out, duration, demos, force)
-        if ds is None:
-            console.print("[yellow]no demonstration recorded[/]")
-            raise typer.Exit(1)
-    n = sum(len(d.state) for d in ds.demos)
-    console.print(
-        f"[green]wrote[/] {out}: {_plural(len(ds.demos), 'demonstration')}, {n} states at "
-        f"Ts={ds.Ts:g} s"
-    )
+    live = _open_view(cfg, view, force, name=f"record {out.name}")
+    with _closing_view(live):
+        if plant in (None, "sim"):
+            with console.status("recording demonstrations from the simulated teacher..."):
+                ds = pipeline.record(cfg, out, overwrite=force)
+            if live is not None:
+                live.log_demos(ds)
+            for i, d in enumerate(ds.demos[:20]):  # one line per demonstration, as by hand
+                console.print(
+                    f"demonstration {i + 1}: {len(d.state)} states"
+                    + (f" ({d.direction})" if d.direction else "")
+                )
+            if len(ds.demos) > 20:
+                console.print(f"... and {len(ds.demos) - 20} more")
+        else:
+            ds = _record_by_hand(cfg, plant, out, duration, demos, force, live)
+            if ds is None:
+                console.print("[yellow]no demonstration recorded[/]")
+                raise typer.Exit(1)
+        n = sum(len(d.state) for d in ds.demos)
+        console.print(
+            f"[green]wrote[/] {out}: {_plural(len(ds.demos), 'demonstration')}, {n} states at "
+            f"Ts={ds.Ts:g} s"
+        )
 
 
-def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
+def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool, view=None):
     import threading
 
     from rich.live import Live
@@ -174,7 +215,11 @@ def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
     names = cfg.system.state_names
     live = Live(console=console, refresh_per_second=10, transient=True)
 
+    demo = {"i": 0}
+
     def on_sample(t, s, info):
+        if view is not None:
+            view.demo_sample(demo["i"], t, s)
         vals = "  ".join(f"{n}={v:+8.3f}" for n, v in zip(names, s, strict=False))
         live.update(f"[bold]recording[/] t={t:6.2f} s  {vals}")
 
@@ -187,6 +232,9 @@ def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
         return event.is_set
 
     def on_demo(i, rec, saved):
+        if view is not None:
+            view.end_demo(i)
+        demo["i"] = i + 1
         live.stop()
         lost = f", {rec.lost} lost / {rec.filled} filled / {rec.corrupt} corrupt frames"
         n = 0 if rec.demo is None else len(rec.demo.state)
@@ -468,6 +516,7 @@ def imitate(
     ),
     plant: str = PlantOpt,
     force: bool = ForceOpt,
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Closed-loop imitation with online inverse learning (Algorithm 3).
@@ -482,16 +531,20 @@ def imitate(
         raise typer.BadParameter("needed to save what is learned", param_hint="--inverse-out")
     cfg = _config(config, overrides)
     progress, on_step = _progress_imitate(cfg, episodes)
+    live = _open_view(cfg, view, force, name=f"imitate {run_out.name}")
+    if live is not None:
+        on_step = live.chain(on_step)
     _compile_kernels_visibly()
-    try:
-        outcome = pipeline.imitate_files(
-            cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
-            seed=seed, on_step=on_step, on_episode=progress.on_episode, controller=controller,
-            demos_path=demos, plant_spec=plant, overwrite=force,
-        )  # fmt: skip
-    finally:
-        if progress.live.is_started:
-            progress.stop()
+    with _closing_view(live):
+        try:
+            outcome = pipeline.imitate_files(
+                cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
+                seed=seed, on_step=on_step, on_episode=progress.on_episode,
+                controller=controller, demos_path=demos, plant_spec=plant, overwrite=force,
+            )  # fmt: skip
+        finally:
+            if progress.live.is_started:
+                progress.stop()
     res = outcome.result
     model = (
         f"inverse model {outcome.inverse_out} ({len(res.inverse)} samples) and "
@@ -606,6 +659,7 @@ def run_cmd(
     seed: int = SeedOpt,
     plant: str = PlantOpt,
     force: bool = ForceOpt,
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """record -> fit-reference -> imitate -> evaluate in a row, into one folder.
@@ -620,21 +674,30 @@ def run_cmd(
     if out is None:
         out = _new_run_folder(Path("runs"))
 
+    live = _open_view(cfg, view, force, name=f"run {out.name}")
+
     def on_stage(name: str) -> None:
         if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
+        if name == "fit-reference" and live is not None:  # the demonstrations just recorded
+            from mbi_cli.io.demos import read_demos
+
+            live.log_demos(read_demos(out / "demos.h5"))
         if name == "imitate":
             _compile_kernels_visibly()
 
     progress, on_step = _progress_imitate(cfg, episodes)
-    try:
-        outcome = pipeline.run_all(
-            cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
-            plant_spec=plant, overwrite=force,
-        )  # fmt: skip
-    finally:
-        progress.stop()
+    if live is not None:
+        on_step = live.chain(on_step)
+    with _closing_view(live):
+        try:
+            outcome = pipeline.run_all(
+                cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
+                plant_spec=plant, overwrite=force,
+            )  # fmt: skip
+        finally:
+            progress.stop()
     rep = outcome.reference_report
     console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
     console.print(summary_table(outcome.evaluation))
@@ -841,6 +904,27 @@ def sweep(
         raise typer.Exit(1)
 
 
+@app.command("view")
+def view_cmd(
+    file: Path = typer.Argument(..., help="Run log or demonstrations file (HDF5)."),
+    save: Path = typer.Option(
+        None, "--save", help="Write a Rerun recording (.rrd) instead of opening a viewer."
+    ),
+    force: bool = ForceOpt,
+) -> None:
+    """Replay a run log or demonstrations file in Rerun (pip install 'mbi-cli[view]').
+
+    The same entities as the live view of --view: states and desired states, inputs,
+    tracking error, memory size, deadline misses, link faults, the arm in 3-D.
+    """
+    from mbi_cli.view import view_file
+
+    kind, n, saved = view_file(file, save, overwrite=force)
+    what = _plural(n, "step") if kind == "run" else _plural(n, "demonstration")
+    where = f"written to {saved}" if saved is not None else "sent to the Rerun viewer"
+    console.print(escape(f"{file.name}: {what} {where}"))
+
+
 @app.command()
 def inspect(
     file: Path = typer.Argument(..., help="Any mbi file (demos, reference, inverse, run)."),
@@ -878,7 +962,22 @@ def _show_cursor() -> None:
         sys.stdout.flush()
 
 
+def _bare_view(argv: list[str]) -> list[str]:
+    """``--view`` alone (not followed by an .rrd file) as ``--view=``: a viewer. Typer has
+    no option with an optional value."""
+    out = list(argv)
+    for i, arg in enumerate(out):
+        if arg == "--":
+            break
+        if arg == "--view":
+            nxt = out[i + 1] if i + 1 < len(out) else ""
+            if not nxt.lower().endswith(".rrd"):
+                out[i] = "--view="
+    return out
+
+
 def _main(argv: list[str] | None) -> None:
+    argv = _bare_view(sys.argv[1:] if argv is None else argv)
     try:
         # standalone_mode=False: click returns typer.Exit's code here instead of exiting
         rc = app(args=argv, prog_name="mbi", standalone_mode=False)

@@ -49,8 +49,35 @@ from mbi_cli.plants.base import Plant
 #: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
 EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s", "lost", "corrupt")
 
-#: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``
-StepCallback = Callable[[int, float, float, int], None]
+#: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``; a callback with
+#: the attribute ``wants_detail = True`` (e.g. :class:`mbi_cli.view.RunView`) is also given a
+#: fifth argument, the step's :class:`StepDetail`.
+StepCallback = Callable[..., None]
+
+
+@dataclass(frozen=True, slots=True)
+class StepDetail:
+    """What one control step did, for a ``wants_detail`` step callback (a live view).
+
+    The arrays are the loop's own: valid during the call only (copy what you keep).
+
+    Attributes
+    ----------
+    state : (d,) the measured state reached, ``s_{t+1}``
+    desired : (d,) the desired next state ``R(s_t)``
+    u : (n_u,) the input applied at step t (after clipping)
+    error : (d,) the wrapped tracking error ``s_{t+1} - R(s_t)``
+    flags : the step's bit set (see :mod:`mbi_cli.imitation.log`)
+    info : the plant's ``info`` of the step (e.g. ``lost``, ``corrupt``, ``rtt_s``)
+    """
+
+    state: np.ndarray
+    desired: np.ndarray
+    u: np.ndarray
+    error: np.ndarray
+    flags: int
+    info: dict
+
 
 _TWO_PI = 2.0 * np.pi
 
@@ -205,6 +232,7 @@ def run_episode(
     interrupted = measured = False
     last_info: dict | None = None
     pc = time.perf_counter
+    detailed = getattr(on_step, "wants_detail", False) is True
     try:
         s, _ = plant.reset(state=initial_state)  # a link can die here too
         state[0] = s
@@ -241,7 +269,11 @@ def run_episode(
             done = t + 1
             if on_step is not None:
                 err = _wrapped(s_next - des, controller.periodic)
-                on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
+                if detailed:
+                    step = StepDetail(s_next, desired[t], u_log[t], err, int(flags[t]), info)
+                    on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t], step)
+                else:
+                    on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
             if info.get("done", False) and done < n_steps:  # the plant ended the episode
                 ep_info["plant_done"] = True
                 break

@@ -467,6 +467,19 @@ def plots(run: RunLog, folder: Path, demos: DemoSet | None, config: Config) -> l
     return plot_arm(run, folder, demos)
 
 
+def view_3d(states: np.ndarray, config: Config) -> dict[str, np.ndarray]:
+    """The arm for the live view: its links (base, shoulder, elbow, end effector) and the
+    end effector, per state (forward kinematics of the config's arm)."""
+    from mbi_cli.plants.edro import elbow_position, end_effector
+
+    params = config.plant.params
+    q = np.asarray(states, dtype=float)[:, 0::2]  # alpha, delta, phi
+    ee, elbow = end_effector(q, params), elbow_position(q, params)
+    base = np.zeros_like(ee)
+    shoulder = np.broadcast_to(params.shoulder, ee.shape)
+    return {"arm": np.stack([base, shoulder, elbow, ee], axis=1), "end_effector": ee[:, None]}
+
+
 SPEC = register(
     PlantSpec(
         name="edro",
@@ -499,5 +512,6 @@ SPEC = register(
         table=table,
         plots=plots,
         serial_protocol="edro-legacy",
+        view_3d=view_3d,
     )
 )

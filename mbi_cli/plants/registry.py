@@ -117,6 +117,10 @@ class PlantSpec:
     sampling_hint : callable ``(config) -> str or None``, optional
         A sentence on the plant's own sampling period (e.g. a simulator's step), added to
         the error when the config gives no ``system.Ts``.
+    view_3d : callable ``(states, config) -> {part: (n, k, 3) array}``, optional
+        The plant in 3-D for the live view (``--view``, :mod:`mbi_cli.view`): for states of
+        shape (n, d), each part's k points per state, m (k = 1: a point, e.g. an end
+        effector; k > 1: a polyline, e.g. the links of an arm).
     """
 
     name: str
@@ -136,6 +140,7 @@ class PlantSpec:
     serial_protocol: str = "mbi-line"
     terminates: bool = False
     sampling_hint: Callable[[Config], str | None] | None = None
+    view_3d: Callable[[Any, Config], Mapping[str, Any]] | None = None
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.section):
