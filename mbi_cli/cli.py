@@ -406,14 +406,28 @@ def import_demos(
 
 @app.command("export")
 def export_demos(
-    demos: Path = typer.Argument(..., help="Demonstrations file (from 'mbi record' or import)."),
-    out: Path = typer.Option(..., "--out", "-o", help="File to write: .csv or .npz."),
-    fmt: str = typer.Option(None, "--format", help="csv or npz (default: from the suffix)."),
+    demos: Path = typer.Argument(
+        ..., help="Demonstrations file (from 'mbi record' or import), or a sweep's sweep.h5."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="File to write: .csv or .npz (a sweep table: .csv, .parquet)."
+    ),
+    fmt: str = typer.Option(
+        None, "--format", help="csv, npz or parquet (default: from the suffix)."
+    ),
+    table: str = typer.Option(
+        "runs", "--table", help="sweep.h5: runs (one row per run) or summary (per grid point)."
+    ),
 ) -> None:
-    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads."""
+    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads; or the table
+    of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet, ..."""
     from mbi_cli import pipeline
+    from mbi_cli.io.tables import export_table, is_sweep_file
 
-    path = pipeline.export_demos_file(demos, out, fmt=fmt)
+    if is_sweep_file(demos):
+        path = export_table(demos, out, table=table, fmt=fmt)
+    else:
+        path = pipeline.export_demos_file(demos, out, fmt=fmt)
     console.print(f"[green]wrote[/] {path}")
 
 
@@ -704,6 +718,7 @@ def run_cmd(
     _print_plant_table(outcome.evaluation)
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")
+    console.print(f"evaluation: {outcome.evaluation_file}")
     for p in outcome.plots:
         console.print(f"plot: {p}")
     for warning in [*rep.warnings, *outcome.imitation.warnings]:
@@ -844,7 +859,8 @@ def sweep(
     and 95 % confidence intervals over seeds.
 
     Resumable: run the same command again after Ctrl-C (exit 130) and the finished runs are
-    skipped. Layout of the table and how to read it with pandas: mbi_cli/sweep.py.
+    skipped. The table as CSV: mbi export OUT/sweep.h5 --out runs.csv; in pandas:
+    pd.DataFrame(mbi_cli.sweep.read_table("OUT/sweep.h5")[0]); layout: mbi_cli/sweep.py.
     """
     from rich.progress import (
         BarColumn,

@@ -35,6 +35,7 @@ from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
 from mbi_cli.io.outputs import check_folder, claim_outputs
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
+from mbi_cli.io.siblings import file_checksums, own_file
 from mbi_cli.llr import LLR, warm_up
 from mbi_cli.plants import Plant, make_plant
 from mbi_cli.teachers import record_demos
@@ -357,6 +358,8 @@ def _imitate_files(
         "message": result.message,
         "plant": _plant_label(plant_spec),
         "link": to_jsonable(totals),
+        # what mbi evaluate checks before using the run's own files (mbi_cli.io.siblings)
+        "sha256": file_checksums(reference=reference_path, demos=demos_path),
     }
     run = RunLog.from_config(config, result.episodes, meta)
     yaml_text = config.to_yaml()
@@ -420,7 +423,10 @@ def evaluate(
 
     The files a run log names (``meta.demos``, ``meta.reference``) are opened only with
     ``follow_meta=True``: a run file is input like any other, and the paths inside it must not
-    make mbi open (or reveal the existence of) files the user did not ask for.
+    make mbi open (or reveal the existence of) files the user did not ask for. Without
+    ``demos_path`` / ``reference_path``, the run's own files are used where they lie beside
+    the run log under the names it gives and have the checksums it recorded (the files an
+    ``mbi run`` folder holds; see :mod:`mbi_cli.io.siblings`).
 
     ``overrides`` (``dotted.key=value``) apply to the config stored in the run log, e.g.
     ``success.hold_s=2``. ``episodes``: the episodes that get a detail plot (indices, or
@@ -443,6 +449,8 @@ def evaluate(
         demos = _read_named(run, "demos", read_demos)
     else:
         demos = read_demos(demos_path) if demos_path is not None else None
+    if demos is None and demos_path is None:  # the run's own, beside it, checked by checksum
+        demos = own_file(run, run_path, "demos", read_demos)
     spec = cfg.plant_spec if cfg is not None else None
     if spec is not None:
         result["plant"] = spec.name
@@ -463,6 +471,8 @@ def evaluate(
             ref = LLR.load(reference_path, kinds=("reference",))
         elif follow_meta and run.meta.get("reference"):
             ref = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
+        else:
+            ref = own_file(run, run_path, "reference", lambda p: LLR.load(p, kinds=("reference",)))
         paths = plot_run(run, folder, demos=demos, result=result, criterion=criterion,
                          episodes=episodes, reference=ref)  # fmt: skip
         if spec is not None and spec.plots is not None:
@@ -526,6 +536,20 @@ def _demos_from_reference(run: RunLog) -> DemoSet:
     )  # fmt: skip
 
 
+#: The evaluation ``run_all`` leaves in its folder (what ``mbi evaluate RUN --json`` prints).
+EVALUATION_NAME = "evaluation.json"
+
+
+def write_evaluation(path: PathLike, evaluation: dict) -> Path:
+    """Write an evaluation as JSON (the layout of ``mbi evaluate --json``), atomically."""
+    import json
+
+    from mbi_cli.io.outputs import write_atomic
+
+    text = json.dumps(to_jsonable(evaluation), indent=2, allow_nan=False)
+    return write_atomic(path, (text + "\n").encode(), "evaluation")
+
+
 @dataclass
 class RunAllOutcome:
     """Files and results of :func:`run_all`."""
@@ -538,6 +562,7 @@ class RunAllOutcome:
     imitation: ImitationOutcome
     evaluation: dict
     plots: list[Path]
+    evaluation_file: Path | None = None  #: ``evaluation.json`` in the folder
 
 
 def run_all(
@@ -561,6 +586,7 @@ def run_all(
     paths = {k: out / f"{k}.h5" for k in ("demos", "reference", "inverse", "run")}
     check_folder(out / "plots", "plots folder")
     outputs = {f"{k} file": p for k, p in paths.items()}
+    outputs["evaluation"] = out / EVALUATION_NAME
     with claim_outputs(outputs, overwrite=overwrite):  # all of them, before starting
         return _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec)
 
@@ -573,15 +599,16 @@ def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> 
     stage("imitate")
     imi = imitate_files(
         config, paths["reference"], paths["inverse"], paths["run"], on_step=on_step,
-        episodes=episodes, seed=seed, plant_spec=plant_spec,
+        episodes=episodes, seed=seed, plant_spec=plant_spec, demos_path=paths["demos"],
     )  # fmt: skip
     stage("evaluate")
     evaluation, plots = evaluate(
         paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"]
     )
+    write_evaluation(out / EVALUATION_NAME, evaluation)
     return RunAllOutcome(
         paths["demos"], paths["reference"], paths["inverse"], paths["run"], rep, imi,
-        evaluation, plots,
+        evaluation, plots, out / EVALUATION_NAME,
     )  # fmt: skip
 
 

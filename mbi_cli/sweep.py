@@ -45,15 +45,23 @@ attribute ``columns`` (JSON) maps the column names, in order, to their types: nu
 datasets (``<f8``, ``<i8``; ``bool`` grid values stored as 0/1 int8, all with Fletcher-32
 checksums), text columns (``str``: run, status, error, text grid values) are h5py string
 arrays in the group's attribute of that name (HDF5 filters, checksums included, do not apply
-to variable-length strings, and mbi's reader accepts only numbers in datasets). With pandas::
+to variable-length strings, and mbi's reader accepts only numbers in datasets).
+
+With pandas, in one line (:func:`read_table`: numpy columns, text as str, bools as bool)::
+
+    import pandas as pd
+    from mbi_cli.sweep import read_table
+
+    runs = pd.DataFrame(read_table("OUT/sweep.h5")[0])  # [1]: the summary
+
+For any other tool, ``mbi export OUT/sweep.h5 --out runs.csv`` (or ``.parquet``; ``--table
+summary``) writes it as CSV (see :mod:`mbi_cli.io.tables`). Without mbi, with h5py::
 
     import json, h5py, pandas as pd
     with h5py.File("OUT/sweep.h5") as f:
         g = f["runs"]  # or f["summary"]
         df = pd.DataFrame({k: g.attrs[k] if kind == "str" else g[k][()]
                            for k, kind in json.loads(g.attrs["columns"]).items()})
-
-or :func:`read_table` (numpy columns, text as str, bools as bool).
 """
 
 from __future__ import annotations
@@ -456,7 +464,8 @@ def _execute(task: dict) -> dict:
             cfg = config_from_yaml_text(task["config_yaml"], source=task["source"])
             pipeline.record(cfg, paths["demos"])
             pipeline.fit_reference(paths["demos"], cfg, paths["reference"])
-            imi = pipeline.imitate_files(cfg, paths["reference"], paths["inverse"], paths["run"])
+            imi = pipeline.imitate_files(cfg, paths["reference"], paths["inverse"], paths["run"],
+                                         demos_path=paths["demos"])  # fmt: skip
             if imi.result.interrupted:
                 return {**record, "status": "interrupted", "wall_s": time.perf_counter() - t0}
             evaluation, _ = pipeline.evaluate(paths["run"], demos_path=paths["demos"])

@@ -476,6 +476,7 @@ _META_TYPES: dict[str, tuple[type, ...]] = {
     "seed": (int, type(None)),
     "link": (dict,),
     "warnings": (list,),
+    "sha256": (dict,),
 }
 
 
