@@ -788,6 +788,54 @@ def configs_cmd() -> None:
     typer.echo("plant types: " + ", ".join(_plant_types()))
 
 
+@app.command("plants")
+def plants_cmd() -> None:
+    """List the plant types a config can name (plant.type): where each comes from (built
+    in, or a package's entry point), what it is, its states and inputs."""
+    from mbi_cli.catalog import format_plants, plants
+
+    for line in format_plants(plants(), _width()):
+        typer.echo(line)
+
+
+config_app = typer.Typer(
+    help="What a config can hold: 'mbi config keys' lists every key.", no_args_is_help=True
+)
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("keys")
+def config_keys_cmd(
+    plant: str = typer.Option(
+        None, "--plant", help="Plant type whose keys and defaults to list (default: pendulum)."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="One JSON list instead of text."),
+) -> None:
+    """List every config key: name, default, unit, what it accepts and a line of doc,
+    generated from the schema (the plant's sections and defaults with --plant)."""
+    import json
+
+    from mbi_cli.catalog import config_keys, format_keys
+    from mbi_cli.plants.registry import DEFAULT_PLANT, available
+
+    keys = config_keys(plant)
+    if json_out:
+        typer.echo(json.dumps([k.as_dict() for k in keys], indent=1))
+        return
+    if plant is None:
+        others = ", ".join(p for p in available() if p != DEFAULT_PLANT)
+        typer.echo(f"plant.type {DEFAULT_PLANT} (the default; --plant NAME for {others})")
+    for line in format_keys(keys, _width()):
+        typer.echo(line)
+
+
+def _width() -> int:
+    """The terminal's columns for text mbi wraps itself (80 where unknown, at most 120)."""
+    import shutil
+
+    return max(40, min(120, shutil.get_terminal_size((80, 24)).columns))
+
+
 def _plant_types() -> list[str]:
     from mbi_cli.plants import registry
 
