@@ -18,7 +18,15 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ConfigKey", "PlantInfo", "config_keys", "format_keys", "format_plants", "plants"]
+__all__ = [
+    "ConfigKey",
+    "PlantInfo",
+    "config_keys",
+    "config_summary",
+    "format_keys",
+    "format_plants",
+    "plants",
+]
 
 
 @dataclass(frozen=True)
@@ -316,3 +324,16 @@ def format_plants(rows: list[PlantInfo], width: int = 80) -> list[str]:
             io = "states and inputs: from the config (system.state_names, ...)"
         lines += _fill(io, width, "    ", "    ")
     return lines
+
+
+def config_summary(yaml_text: str) -> str:
+    """The first sentence of a config file's leading comment (what ``mbi configs`` shows)."""
+    para = []
+    for line in yaml_text.splitlines():
+        if not line.startswith("#"):
+            break
+        text = line[1:].strip()
+        if not text:
+            break
+        para.append(text)
+    return _first_sentence(" ".join(para))

@@ -61,12 +61,13 @@ OptionalConfigOpt = typer.Option(
     show_default=False,
 )
 OldConfigArg = typer.Argument(
-    None, help="Deprecated spelling of -c/--config.", show_default=False, metavar="[CONFIG]"
+    None, help="Deprecated spelling of -c/--config.", show_default=False, metavar="CONFIG"
 )
 ForceOpt = typer.Option(False, "--force", "-f", help="Replace output files that exist already.")
 SetOpt = typer.Option(
     [],
     "--set",
+    metavar="KEY=VALUE",
     help="Override a config key, e.g. --set inverse.k=20 (repeatable; validated like the file).",
 )
 SeedOpt = typer.Option(
@@ -375,7 +376,9 @@ def _conditioning_lines(rep, cfg, most: int = 20) -> list[str]:
 @app.command("import")
 def import_demos(
     files: list[Path] = typer.Argument(
-        ..., help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap)."
+        ...,
+        metavar="FILE",
+        help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap).",
     ),
     config: Path = typer.Option(..., "--config", "-c", help="YAML config (states, Ts, importer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
@@ -593,6 +596,7 @@ def evaluate(
     episode: list[str] = typer.Option(
         [],
         "--episode",
+        metavar="N|all",
         help="Episode for a detail plot: an index (repeatable) or 'all' (default: the first).",
     ),
     wide: bool = typer.Option(False, "--wide", help="Tables wider than 80 columns."),
@@ -780,12 +784,21 @@ def reproduce(
 @app.command("configs")
 def configs_cmd() -> None:
     """List the configs that ship with mbi (use a name wherever a config file goes)."""
+    import textwrap
+
+    from mbi_cli.catalog import config_summary
     from mbi_cli.config import packaged_configs
 
+    width = _width()
     for name, path in packaged_configs().items():
-        first = next((ln for ln in path.read_text().splitlines() if ln.startswith("#")), "# ")
-        typer.echo(f"{name:16s} {first[1:].strip()}")
-    typer.echo("plant types: " + ", ".join(_plant_types()))
+        for line in textwrap.wrap(
+            f"{name:16s} {config_summary(path.read_text())}",
+            width,
+            subsequent_indent=" " * 17,
+            break_on_hyphens=False,
+        ):
+            typer.echo(line)  # fmt: skip
+    typer.echo("plant types: " + ", ".join(_plant_types()) + " (mbi plants)")
 
 
 @app.command("plants")
@@ -875,6 +888,7 @@ def sweep(
     grid: list[str] = typer.Option(
         [],
         "--grid",
+        metavar="KEY=V1,V2,...",
         help="key=v1,v2,...: values of one config key, read like --set values (repeatable: "
         "a cartesian product), e.g. --grid inverse.k=10,15,20 --grid reference.k=5,10.",
     ),
@@ -1002,7 +1016,7 @@ def inspect(
     """What an mbi file holds: kind, version, sizes, and the config that made it."""
     from mbi_cli.io.inspect import describe, format_description
 
-    typer.echo(format_description(describe(file), show_config=config))
+    typer.echo(format_description(describe(file), show_config=config, columns=_width()))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -1040,11 +1054,36 @@ def _bare_view(argv: list[str]) -> list[str]:
     return out
 
 
+def _tidy_help(cmd) -> None:
+    """Placeholders of the help that say something: none for a flag (Typer writes <bool>),
+    ``<X>...`` for a repeatable value (not ``<list[X]>``), ``<int>`` with its range (not
+    ``<int range>``); for ``cmd`` and its subcommands, --help included."""
+    ctx = cmd.context_class(cmd, info_name=cmd.name)
+    params = [*cmd.params, cmd.get_help_option(ctx)]
+    for p in params:
+        if p is None or p.metavar is not None or p.param_type_name != "option":
+            continue
+        if getattr(p, "is_flag", False):
+            p.metavar = ""
+            continue
+        shown = p.display_type_rich(ctx) or ""
+        if shown.startswith("<list[") and shown.endswith("]>"):
+            p.metavar = f"<{shown[6:-2]}>..."
+        elif shown.endswith(" range>"):
+            p.metavar = shown[: -len(" range>")] + ">"
+    for sub in getattr(cmd, "commands", {}).values():
+        _tidy_help(sub)
+
+
 def _main(argv: list[str] | None) -> None:
+    from typer.main import get_command
+
     argv = _bare_view(sys.argv[1:] if argv is None else argv)
+    command = get_command(app)
+    _tidy_help(command)
     try:
         # standalone_mode=False: click returns typer.Exit's code here instead of exiting
-        rc = app(args=argv, prog_name="mbi", standalone_mode=False)
+        rc = command.main(args=argv, prog_name="mbi", standalone_mode=False)
         if isinstance(rc, int) and rc:
             sys.exit(rc)
     except MbiError as exc:

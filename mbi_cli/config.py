@@ -668,6 +668,21 @@ class _Dumper(yaml.SafeDumper):
     pass
 
 
+def reflow_yaml(text: str, width: int) -> str:
+    """Config YAML laid out again for a terminal of ``width`` columns (the same data; flow
+    lists and mappings broken over lines), or ``text`` as it is when it does not parse."""
+    try:
+        data = _load_yaml(text, "<yaml>")
+    except ConfigError:
+        return text
+    # PyYAML's width is a target it may pass by one item: aim short, else one item a line
+    out = yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=None,
+                    width=max(20, width - 20))  # fmt: skip
+    if max(map(len, out.splitlines()), default=0) > width:
+        out = yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False)
+    return out
+
+
 def _depth(data: Any) -> int:
     """Nesting depth of mappings and lists (each shared YAML alias counted once)."""
     deepest, seen = 0, set()

@@ -254,9 +254,20 @@ def _fmt_value(value: Any) -> str:
     return str(value)
 
 
-def format_description(info: dict, show_config: bool = True) -> str:
-    """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config."""
-    lines = [f"{info['path']}: {info['kind']} file, format version {info['version']}"]
+def format_description(info: dict, show_config: bool = True, columns: int | None = None) -> str:
+    """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config.
+
+    ``columns``: wrap the lines to that width (hanging indents; the config's YAML laid out
+    again, the same data).
+    """
+    import textwrap
+
+    def wrap(text: str, more: str) -> list[str]:
+        if columns is None or len(text) <= columns:
+            return [text]
+        return textwrap.wrap(text, columns, subsequent_indent=more, break_on_hyphens=False)
+
+    lines = wrap(f"{info['path']}: {info['kind']} file, format version {info['version']}", "  ")
     skip = {"path", "kind", "version", "config"}
     width = max((len(k) for k in info if k not in skip), default=0)
     for key, value in info.items():
@@ -264,12 +275,17 @@ def format_description(info: dict, show_config: bool = True) -> str:
             continue
         if key == "datasets":  # one line each: what it holds and its unit
             lines.append(f"  {key}:")
-            lines.extend(f"    {name}: {text}" for name, text in value.items())
+            for name, text in value.items():
+                lines += wrap(f"    {name}: {text}", "        ")
             continue
-        lines.append(f"  {key:<{width}}  {_fmt_value(value)}")
+        lines += wrap(f"  {key:<{width}}  {_fmt_value(value)}", " " * (width + 4))
     if show_config:
         config = info.get("config") or ""
         if config.strip():
+            if columns is not None:
+                from mbi_cli.config import reflow_yaml
+
+                config = reflow_yaml(config, columns - 4)
             lines.append("  config:")
             lines.extend("    " + line for line in config.rstrip().splitlines())
         else:
