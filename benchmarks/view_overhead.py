@@ -7,7 +7,9 @@ Run from the repository root (needs ``pip install 'mbi-cli[view]'``)::
 
 The pendulum's imitation (``configs/pendulum.yaml``: its teacher's demonstrations, a fitted
 reference model, an empty inverse memory) runs in blocks of ``--episodes`` episodes, taking
-turns without and with a :class:`mbi_cli.view.RunView` saving to an .rrd file (order reversed
+turns with a step callback that does nothing (as the progress bar of ``mbi imitate``, for
+which the loop computes the tracking error) and with a :class:`mbi_cli.view.RunView` saving
+to an .rrd file (order reversed
 every block, as in ``benchmarks/_alternate.py``, so a change of load hits both alike). Printed
 per side, in microseconds:
 
@@ -58,7 +60,8 @@ class _Timed:
 
 def _block(cfg, ref, episodes: int, seed: int, with_view: bool, folder: Path):
     inverse = new_inverse(cfg)
-    on_step = view = None
+    view = None
+    on_step = _none  # as mbi's progress bar: the loop computes each step's error for it
     if with_view:
         view = open_view(cfg, folder / f"bench-{seed}.rrd")
         on_step = _Timed(view)
@@ -71,7 +74,11 @@ def _block(cfg, ref, episodes: int, seed: int, with_view: bool, folder: Path):
         view.close()
         busy = view.busy_s
     steps = np.concatenate([e.step_time for e in res.episodes])
-    return wall / len(steps), steps, (np.array(on_step.times) if on_step else None), busy
+    return wall / len(steps), steps, (np.array(on_step.times) if view else None), busy
+
+
+def _none(*args) -> None:
+    pass
 
 
 def _us(x: np.ndarray) -> str:

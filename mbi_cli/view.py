@@ -311,10 +311,13 @@ class RunView:
     StepDetail`), then :meth:`close`. The loop's thread only copies the step into a buffer;
     a background thread sends the buffers.
 
+    Open one with :func:`open_view` (the layout of a config, a run log or demonstrations).
+
     Parameters
     ----------
-    layout_of : Config (a live run) -- or use :func:`open_view`
+    layout : names, units and the 3-D hook of what is logged
     path : an .rrd file to save to; None opens a viewer
+    name : the recording's name in the viewer
     """
 
     wants_detail = True
