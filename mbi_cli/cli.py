@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
 from pathlib import Path
@@ -91,16 +92,26 @@ OptionalConfigOpt = typer.Option(
     show_default=False,
 )
 OldConfigArg = typer.Argument(
-    None, help="Deprecated spelling of -c/--config.", show_default=False, metavar="[CONFIG]"
+    None, help="Deprecated spelling of -c/--config.", show_default=False, metavar="CONFIG"
 )
 ForceOpt = typer.Option(False, "--force", "-f", help="Replace output files that exist already.")
 SetOpt = typer.Option(
     [],
     "--set",
+    metavar="KEY=VALUE",
     help="Override a config key, e.g. --set inverse.k=20 (repeatable; validated like the file).",
 )
 SeedOpt = typer.Option(
     None, "--seed", help="Seed of initial states and bootstrap (default run.seed)."
+)
+# --view alone opens a viewer: _main gives a bare --view the value "" (see _bare_view)
+ViewOpt = typer.Option(
+    None,
+    "--view",
+    help="Watch it live in Rerun (pip install 'mbi-cli[view]'); --view FILE.rrd saves the "
+    "recording instead of opening a viewer.",
+    metavar="[FILE.rrd]",
+    show_default=False,
 )
 
 
@@ -122,6 +133,32 @@ def _config_either(option: Path | None, positional: Path | None, command: str) -
             f"release; write 'mbi {command} -c {positional}'"
         )
     return option if option is not None else positional
+
+
+def _open_view(cfg, view: str | None, force: bool, name: str):
+    """The live view of ``--view`` (None without it): a viewer, or an .rrd file."""
+    if view is None:
+        return None
+    from mbi_cli.view import open_view
+
+    return open_view(cfg, view or None, name=name, overwrite=force)
+
+
+@contextlib.contextmanager
+def _closing_view(live):
+    """Finish the view when the block ends, also on an error or Ctrl-C (what was logged is
+    kept: it shows how the run went); say where it went and whether it stopped early."""
+    if live is None:
+        yield
+        return
+    try:
+        yield
+    finally:
+        saved, problem = live.close()
+        if saved is not None:
+            console.print(escape(f"view: {saved} (open it with: rerun {saved})"))
+        if problem:
+            err_console.print(f"[yellow]warning[/]: {escape(problem)}")
 
 
 def _loo_text(rep) -> str:
@@ -159,6 +196,7 @@ def record(
     demos: int = typer.Option(
         None, "--demos", min=1, help="serial: number of demonstrations (default: until Ctrl-C)."
     ),
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Record demonstrations (states only).
@@ -173,29 +211,33 @@ def record(
     cfg = _config(_config_either(config, config_pos, "record"), overrides)
     if plant is None and cfg.serial.port:
         plant = f"serial:{cfg.serial.port}"
-    if plant in (None, "sim"):
-        with console.status("recording demonstrations from the simulated teacher..."):
-            ds = pipeline.record(cfg, out, overwrite=force)
-        for i, d in enumerate(ds.demos[:20]):  # one line per demonstration, as by hand
-            console.print(
-                f"demonstration {i + 1}: {len(d.state)} states"
-                + (f" ({d.direction})" if d.direction else "")
-            )
-        if len(ds.demos) > 20:
-            console.print(f"... and {len(ds.demos) - 20} more")
-    else:
-        ds = _record_by_hand(cfg, plant, out, duration, demos, force)
-        if ds is None:
-            console.print("[yellow]no demonstration recorded[/]")
-            raise typer.Exit(1)
-    n = sum(len(d.state) for d in ds.demos)
-    console.print(
-        f"[green]wrote[/] {out}: {_plural(len(ds.demos), 'demonstration')}, {n} states at "
-        f"Ts={ds.Ts:g} s"
-    )
+    live = _open_view(cfg, view, force, name=f"record {out.name}")
+    with _closing_view(live):
+        if plant in (None, "sim"):
+            with console.status("recording demonstrations from the simulated teacher..."):
+                ds = pipeline.record(cfg, out, overwrite=force)
+            if live is not None:
+                live.log_demos(ds)
+            for i, d in enumerate(ds.demos[:20]):  # one line per demonstration, as by hand
+                console.print(
+                    f"demonstration {i + 1}: {len(d.state)} states"
+                    + (f" ({d.direction})" if d.direction else "")
+                )
+            if len(ds.demos) > 20:
+                console.print(f"... and {len(ds.demos) - 20} more")
+        else:
+            ds = _record_by_hand(cfg, plant, out, duration, demos, force, live)
+            if ds is None:
+                console.print("[yellow]no demonstration recorded[/]")
+                raise typer.Exit(1)
+        n = sum(len(d.state) for d in ds.demos)
+        console.print(
+            f"[green]wrote[/] {out}: {_plural(len(ds.demos), 'demonstration')}, {n} states at "
+            f"Ts={ds.Ts:g} s"
+        )
 
 
-def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
+def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool, view=None):
     import threading
 
     from rich.live import Live
@@ -205,7 +247,11 @@ def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
     names = cfg.system.state_names
     live = Live(console=console, refresh_per_second=10, transient=True)
 
+    demo = {"i": 0}
+
     def on_sample(t, s, info):
+        if view is not None:
+            view.demo_sample(demo["i"], t, s)
         vals = "  ".join(f"{n}={v:+8.3f}" for n, v in zip(names, s, strict=False))
         live.update(f"[bold]recording[/] t={t:6.2f} s  {vals}")
 
@@ -218,6 +264,9 @@ def _record_by_hand(cfg, plant: str, out: Path, duration, n_demos, force: bool):
         return event.is_set
 
     def on_demo(i, rec, saved):
+        if view is not None:
+            view.end_demo(i)
+        demo["i"] = i + 1
         live.stop()
         lost = f", {rec.lost} lost / {rec.filled} filled / {rec.corrupt} corrupt frames"
         n = 0 if rec.demo is None else len(rec.demo.state)
@@ -358,7 +407,9 @@ def _conditioning_lines(rep, cfg, most: int = 20) -> list[str]:
 @app.command("import")
 def import_demos(
     files: list[Path] = typer.Argument(
-        ..., help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap)."
+        ...,
+        metavar="FILE",
+        help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap).",
     ),
     config: Path = typer.Option(..., "--config", "-c", help="YAML config (states, Ts, importer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
@@ -390,15 +441,29 @@ def import_demos(
 
 @app.command("export")
 def export_demos(
-    demos: Path = typer.Argument(..., help="Demonstrations file (from 'mbi record' or import)."),
-    out: Path = typer.Option(..., "--out", "-o", help="File to write: .csv or .npz."),
-    fmt: str = typer.Option(None, "--format", help="csv or npz (default: from the suffix)."),
+    demos: Path = typer.Argument(
+        ..., help="Demonstrations file (from 'mbi record' or import), or a sweep's sweep.h5."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="File to write: .csv or .npz (a sweep table: .csv, .parquet)."
+    ),
+    fmt: str = typer.Option(
+        None, "--format", help="csv, npz or parquet (default: from the suffix)."
+    ),
+    table: str = typer.Option(
+        "runs", "--table", help="sweep.h5: runs (one row per run) or summary (per grid point)."
+    ),
     force: bool = ForceOpt,
 ) -> None:
-    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads."""
+    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads; or the table
+    of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet, ..."""
     from mbi_cli import pipeline
+    from mbi_cli.io.tables import export_table, is_sweep_file
 
-    path = pipeline.export_demos_file(demos, out, fmt=fmt, overwrite=force)
+    if is_sweep_file(demos):
+        path = export_table(demos, out, table=table, fmt=fmt, overwrite=force)
+    else:
+        path = pipeline.export_demos_file(demos, out, fmt=fmt, overwrite=force)
     console.print(f"[green]wrote[/] {path}")
 
 
@@ -501,6 +566,7 @@ def imitate(
     ),
     plant: str = PlantOpt,
     force: bool = ForceOpt,
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """Closed-loop imitation with online inverse learning (Algorithm 3).
@@ -515,16 +581,20 @@ def imitate(
         raise typer.BadParameter("needed to save what is learned", param_hint="--inverse-out")
     cfg = _config(config, overrides)
     progress, on_step = _progress_imitate(cfg, episodes)
+    live = _open_view(cfg, view, force, name=f"imitate {run_out.name}")
+    if live is not None:
+        on_step = live.chain(on_step)
     _compile_kernels_visibly()
-    try:
-        outcome = pipeline.imitate_files(
-            cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
-            seed=seed, on_step=on_step, on_episode=progress.on_episode, controller=controller,
-            demos_path=demos, plant_spec=plant, overwrite=force,
-        )  # fmt: skip
-    finally:
-        if progress.live.is_started:
-            progress.stop()
+    with _closing_view(live):
+        try:
+            outcome = pipeline.imitate_files(
+                cfg, reference, inverse_out, run_out, inverse_path=inverse, episodes=episodes,
+                seed=seed, on_step=on_step, on_episode=progress.on_episode,
+                controller=controller, demos_path=demos, plant_spec=plant, overwrite=force,
+            )  # fmt: skip
+        finally:
+            if progress.live.is_started:
+                progress.stop()
     res = outcome.result
     model = (
         f"inverse model {outcome.inverse_out} ({len(res.inverse)} samples) and "
@@ -559,6 +629,7 @@ def evaluate(
     episode: list[str] = typer.Option(
         [],
         "--episode",
+        metavar="N|all",
         help="Episode for a detail plot: an index (repeatable) or 'all' (default: the first).",
     ),
     wide: bool = typer.Option(False, "--wide", help="Tables wider than 80 columns."),
@@ -639,6 +710,7 @@ def run_cmd(
     seed: int = SeedOpt,
     plant: str = PlantOpt,
     force: bool = ForceOpt,
+    view: str = ViewOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
     """record -> fit-reference -> imitate -> evaluate in a row, into one folder.
@@ -653,27 +725,37 @@ def run_cmd(
     if out is None:
         out = _new_run_folder(Path("runs"))
 
+    live = _open_view(cfg, view, force, name=f"run {out.name}")
+
     def on_stage(name: str) -> None:
         if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
+        if name == "fit-reference" and live is not None:  # the demonstrations just recorded
+            from mbi_cli.io.demos import read_demos
+
+            live.log_demos(read_demos(out / "demos.h5"))
         if name == "imitate":
             _compile_kernels_visibly()
 
     progress, on_step = _progress_imitate(cfg, episodes)
-    try:
-        outcome = pipeline.run_all(
-            cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
-            plant_spec=plant, overwrite=force,
-        )  # fmt: skip
-    finally:
-        progress.stop()
+    if live is not None:
+        on_step = live.chain(on_step)
+    with _closing_view(live):
+        try:
+            outcome = pipeline.run_all(
+                cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
+                plant_spec=plant, overwrite=force,
+            )  # fmt: skip
+        finally:
+            progress.stop()
     rep = outcome.reference_report
     console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
     console.print(summary_table(outcome.evaluation))
     _print_plant_table(outcome.evaluation)
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")
+    console.print(f"evaluation: {outcome.evaluation_file}")
     for p in outcome.plots:
         console.print(f"plot: {p}")
     for warning in [*rep.warnings, *outcome.imitation.warnings]:
@@ -735,12 +817,69 @@ def reproduce(
 @app.command("configs")
 def configs_cmd() -> None:
     """List the configs that ship with mbi (use a name wherever a config file goes)."""
+    import textwrap
+
+    from mbi_cli.catalog import config_summary
     from mbi_cli.config import packaged_configs
 
+    width = _width()
     for name, path in packaged_configs().items():
-        first = next((ln for ln in path.read_text().splitlines() if ln.startswith("#")), "# ")
-        typer.echo(f"{name:16s} {first[1:].strip()}")
-    typer.echo("plant types: " + ", ".join(_plant_types()))
+        for line in textwrap.wrap(
+            f"{name:16s} {config_summary(path.read_text())}",
+            width,
+            subsequent_indent=" " * 17,
+            break_on_hyphens=False,
+        ):
+            typer.echo(line)  # fmt: skip
+    typer.echo("plant types: " + ", ".join(_plant_types()) + " (mbi plants)")
+
+
+@app.command("plants")
+def plants_cmd() -> None:
+    """List the plant types a config can name (plant.type): where each comes from (built
+    in, or a package's entry point), what it is, its states and inputs."""
+    from mbi_cli.catalog import format_plants, plants
+
+    for line in format_plants(plants(), _width()):
+        typer.echo(line)
+
+
+config_app = typer.Typer(
+    help="What a config can hold: 'mbi config keys' lists every key.", no_args_is_help=True
+)
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("keys")
+def config_keys_cmd(
+    plant: str = typer.Option(
+        None, "--plant", help="Plant type whose keys and defaults to list (default: pendulum)."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="One JSON list instead of text."),
+) -> None:
+    """List every config key: name, default, unit, what it accepts and a line of doc,
+    generated from the schema (the plant's sections and defaults with --plant)."""
+    import json
+
+    from mbi_cli.catalog import config_keys, format_keys
+    from mbi_cli.plants.registry import DEFAULT_PLANT, available
+
+    keys = config_keys(plant)
+    if json_out:
+        typer.echo(json.dumps([k.as_dict() for k in keys], indent=1))
+        return
+    if plant is None:
+        others = ", ".join(p for p in available() if p != DEFAULT_PLANT)
+        typer.echo(f"plant.type {DEFAULT_PLANT} (the default; --plant NAME for {others})")
+    for line in format_keys(keys, _width()):
+        typer.echo(line)
+
+
+def _width() -> int:
+    """The terminal's columns for text mbi wraps itself (80 where unknown, at most 120)."""
+    import shutil
+
+    return max(40, min(120, shutil.get_terminal_size((80, 24)).columns))
 
 
 def _plant_types() -> list[str]:
@@ -782,6 +921,7 @@ def sweep(
     grid: list[str] = typer.Option(
         [],
         "--grid",
+        metavar="KEY=V1,V2,...",
         help="key=v1,v2,...: values of one config key, read like --set values (repeatable: "
         "a cartesian product), e.g. --grid inverse.k=10,15,20 --grid reference.k=5,10.",
     ),
@@ -814,7 +954,8 @@ def sweep(
     and 95 % confidence intervals over seeds.
 
     Resumable: run the same command again after Ctrl-C (exit 130) and the finished runs are
-    skipped. Layout of the table and how to read it with pandas: mbi_cli/sweep.py.
+    skipped. The table as CSV: mbi export OUT/sweep.h5 --out runs.csv; in pandas:
+    pd.DataFrame(mbi_cli.sweep.read_table("OUT/sweep.h5")[0]); layout: mbi_cli/sweep.py.
     """
     from rich.progress import (
         BarColumn,
@@ -874,6 +1015,27 @@ def sweep(
         raise typer.Exit(1)
 
 
+@app.command("view")
+def view_cmd(
+    file: Path = typer.Argument(..., help="Run log or demonstrations file (HDF5)."),
+    save: Path = typer.Option(
+        None, "--save", help="Write a Rerun recording (.rrd) instead of opening a viewer."
+    ),
+    force: bool = ForceOpt,
+) -> None:
+    """Replay a run log or demonstrations file in Rerun (pip install 'mbi-cli[view]').
+
+    The same entities as the live view of --view: states and desired states, inputs,
+    tracking error, memory size, deadline misses, link faults, the arm in 3-D.
+    """
+    from mbi_cli.view import view_file
+
+    kind, n, saved = view_file(file, save, overwrite=force)
+    what = _plural(n, "step") if kind == "run" else _plural(n, "demonstration")
+    where = f"written to {saved}" if saved is not None else "sent to the Rerun viewer"
+    console.print(escape(f"{file.name}: {what} {where}"))
+
+
 @app.command()
 def inspect(
     file: Path = typer.Argument(..., help="Any mbi file (demos, reference, inverse, run)."),
@@ -887,7 +1049,7 @@ def inspect(
     """What an mbi file holds: kind, version, sizes, and the config that made it."""
     from mbi_cli.io.inspect import describe, format_description
 
-    typer.echo(format_description(describe(file), show_config=config))
+    typer.echo(format_description(describe(file), show_config=config, columns=_width()))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -948,10 +1110,50 @@ def _show_cursor() -> None:
         sys.stdout.flush()
 
 
+def _bare_view(argv: list[str]) -> list[str]:
+    """``--view`` alone (not followed by an .rrd file) as ``--view=``: a viewer. Typer has
+    no option with an optional value."""
+    out = list(argv)
+    for i, arg in enumerate(out):
+        if arg == "--":
+            break
+        if arg == "--view":
+            nxt = out[i + 1] if i + 1 < len(out) else ""
+            if not nxt.lower().endswith(".rrd"):
+                out[i] = "--view="
+    return out
+
+
+def _tidy_help(cmd) -> None:
+    """Placeholders of the help that say something: none for a flag (Typer writes <bool>),
+    ``<X>...`` for a repeatable value (not ``<list[X]>``), ``<int>`` with its range (not
+    ``<int range>``); for ``cmd`` and its subcommands, --help included."""
+    ctx = cmd.context_class(cmd, info_name=cmd.name)
+    params = [*cmd.params, cmd.get_help_option(ctx)]
+    for p in params:
+        if p is None or p.metavar is not None or p.param_type_name != "option":
+            continue
+        if getattr(p, "is_flag", False):
+            p.metavar = ""
+            continue
+        shown = p.display_type_rich(ctx) or ""
+        if shown.startswith("<list[") and shown.endswith("]>"):
+            p.metavar = f"<{shown[6:-2]}>..."
+        elif shown.endswith(" range>"):
+            p.metavar = shown[: -len(" range>")] + ">"
+    for sub in getattr(cmd, "commands", {}).values():
+        _tidy_help(sub)
+
+
 def _main(argv: list[str] | None) -> None:
+    from typer.main import get_command
+
+    argv = _bare_view(sys.argv[1:] if argv is None else argv)
+    command = get_command(app)
+    _tidy_help(command)
     try:
         # standalone_mode=False: click returns typer.Exit's code here instead of exiting
-        rc = app(args=argv, prog_name="mbi", standalone_mode=False)
+        rc = command.main(args=argv, prog_name="mbi", standalone_mode=False)
         if isinstance(rc, int) and rc:
             sys.exit(rc)
     except MbiError as exc:

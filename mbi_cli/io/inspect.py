@@ -263,9 +263,20 @@ def _printable(text: str) -> str:
         return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
-def format_description(info: dict, show_config: bool = True) -> str:
-    """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config."""
-    lines = [f"{info['path']}: {info['kind']} file, format version {info['version']}"]
+def format_description(info: dict, show_config: bool = True, columns: int | None = None) -> str:
+    """Plain-text rendering of :func:`describe`'s result: ``key: value`` lines, then the config.
+
+    ``columns``: wrap the lines to that width (hanging indents; the config's YAML laid out
+    again, the same data).
+    """
+    import textwrap
+
+    def wrap(text: str, more: str) -> list[str]:
+        if columns is None or len(text) <= columns:
+            return [text]
+        return textwrap.wrap(text, columns, subsequent_indent=more, break_on_hyphens=False)
+
+    lines = wrap(f"{info['path']}: {info['kind']} file, format version {info['version']}", "  ")
     skip = {"path", "kind", "version", "config"}
     width = max((len(k) for k in info if k not in skip), default=0)
     for key, value in info.items():
@@ -273,14 +284,19 @@ def format_description(info: dict, show_config: bool = True) -> str:
             continue
         if key == "datasets":  # one line each: what it holds and its unit
             lines.append(f"  {key}:")
-            lines.extend(f"    {name}: {text}" for name, text in value.items())
+            for name, text in value.items():
+                lines += wrap(f"    {name}: {text}", "        ")
             continue
-        lines.append(f"  {key:<{width}}  {_fmt_value(value)}")
+        lines += wrap(f"  {key:<{width}}  {_fmt_value(value)}", " " * (width + 4))
     if show_config:
         config = info.get("config") or ""
         if config.strip():
             shown = _printable(config)
             note = "" if shown == config else " (not valid UTF-8: bytes shown as \\xNN)"
+            if columns is not None:
+                from mbi_cli.config import reflow_yaml
+
+                shown = reflow_yaml(shown, columns - 4)
             lines.append(f"  config:{note}")
             lines.extend("    " + line for line in shown.rstrip().splitlines())
         else:
