@@ -219,10 +219,16 @@ def test_fit_reference_reports_noise_both_errors_and_stores_the_setting(tmp_path
 def test_a_reference_that_holds_a_demonstration_start_still_is_warned_about(tmp_path, capsys):
     # a rig left at rest for the first 20 samples before the hand moves it: R(s_0) = 0
     start = np.array([-math.pi, 0.0])
-    moving = np.column_stack([wrap_angle(-math.pi + 0.02 * np.arange(1, 41) ** 1.5), np.zeros(40)])
-    moving[:, 1] = np.gradient(np.unwrap(moving[:, 0]), TS)
-    still = np.vstack([np.tile(start, (20, 1)), moving])
-    path = _demo_file(tmp_path / "still.h5", [_demo(still), _demo(still.copy())])
+
+    def still_then(rate: float) -> np.ndarray:
+        moving = np.column_stack([wrap_angle(-math.pi + rate * np.arange(1, 41) ** 1.5),
+                                  np.zeros(40)])  # fmt: skip
+        moving[:, 1] = np.gradient(np.unwrap(moving[:, 0]), TS)
+        return np.vstack([np.tile(start, (20, 1)), moving])
+
+    # two different paths (two copies of one path are refused as degenerate)
+    demos = [_demo(still_then(0.02)), _demo(still_then(0.025))]
+    path = _demo_file(tmp_path / "still.h5", demos)
     cfg = load_config(CONFIG, ["reference.preprocess.mode=off"])
     rep = pipeline.fit_reference(path, cfg, tmp_path / "ref.h5")
     assert len(rep.warnings) == 2 and "start of demonstration 0" in rep.warnings[0]
