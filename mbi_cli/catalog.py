@@ -266,7 +266,7 @@ def config_keys(plant: str | None = None) -> list[ConfigKey]:
 
     spec = registry.get(plant or registry.DEFAULT_PLANT)
     sections = {"plant": spec.section, "teacher": spec.teacher_section or TeacherConfig}
-    defaults = {k: v for k, v in spec.defaults.items() if k not in ("plant",)}
+    defaults = dict(spec.defaults)  # the plant's own defaults (edro: sensor.velocity)
     keys = list(_walk(Config, "", defaults, sections))
     plant_type = ConfigKey(
         "plant.type", "a plant type (mbi plants lists them)", spec.name, "",

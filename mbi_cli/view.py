@@ -66,7 +66,11 @@ _DEADLINE_MISS = 8  # mbi_cli.imitation.log.DEADLINE_MISS, without importing the
 
 
 class ViewError(MbiError):
-    """The view cannot be opened (Rerun missing, no display): a sentence to act on."""
+    """The view cannot be opened (Rerun missing, no display): a sentence to act on.
+
+    At the command line a usage error (exit 2): the option cannot work here as given."""
+
+    exit_code = 2
 
 
 def require_rerun() -> Any:

@@ -87,7 +87,7 @@ def test_mbi_config_keys_prints_text_or_json_and_names_an_unknown_plant(capsys):
     assert {"name": "inverse.k", "type": "an integer >= 1", "default": 15, "unit": "",
             "doc": "Nearest neighbours per local fit."} in rows  # fmt: skip
     code, _, err = _mbi(capsys, "config", "keys", "--plant", "nope")
-    assert code == 1 and "unknown plant type 'nope'" in err
+    assert code == 3 and "unknown plant type 'nope'" in err
 
 
 @dataclass(frozen=True)

@@ -441,7 +441,7 @@ def test_sigkill_at_random_moments_of_mbi_run_never_damages_earlier_files(tmp_pa
     subprocess.run(cmd, capture_output=True, timeout=300)
     full = time.monotonic() - t0
     rng = random.Random(20)
-    names = {"demos", "reference", "inverse", "run"}
+    names = {"demos", "reference", "inverse", "run", "evaluation"}  # evaluation.json too
     for i in range(20):
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(rng.uniform(0.1, full))
@@ -453,7 +453,8 @@ def test_sigkill_at_random_moments_of_mbi_run_never_damages_earlier_files(tmp_pa
         # SIGKILL can leave the locks it held and the temporary file it was writing; the
         # next run reuses and removes them, so they never pile up
         left = _leftovers(out)
-        assert len(left) <= 5 and all(n.split(".")[1] in names for n in left), (i, left)
+        assert len(left) <= 6, (i, left)  # a lock per output and one temporary
+        assert all(n.split(".")[1] in names for n in left), (i, left)
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert _leftovers(out) == []

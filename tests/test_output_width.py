@@ -102,7 +102,7 @@ def test_every_command_s_output_fits(capsys, columns80, tmp_path):
     _check(capsys, "inspect", tmp_path / "sweep" / "sweep.h5")
     _check(capsys, "export", tmp_path / "sweep" / "sweep.h5", "-o", tmp_path / "sweep.csv")
     _check(capsys, "reproduce", "fig1", "-o", tmp_path / "fig1")
-    _check(capsys, "evaluate", tmp_path / "nope.h5", code=1)
+    _check(capsys, "evaluate", tmp_path / "nope.h5", code=4)
 
 
 @pytest.mark.slow

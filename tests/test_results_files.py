@@ -79,9 +79,9 @@ def test_mbi_export_writes_the_sweep_table_as_csv_and_parquet(table, tmp_path, c
 
 def test_export_of_a_sweep_table_refuses_other_formats_and_tables(table, tmp_path, capsys):
     code, _, err = _mbi(capsys, "export", table, "--out", tmp_path / "t.npz")
-    assert code == 1 and "a sweep table exports to a .csv or .parquet file" in err
+    assert code == 2 and "a sweep table exports to a .csv or .parquet file" in err
     code, _, err = _mbi(capsys, "export", table, "--out", tmp_path / "t.csv", "--table", "x")
-    assert code == 1 and "--table: expected runs or summary" in err
+    assert code == 2 and "--table: expected runs or summary" in err
     assert not list(tmp_path.iterdir())
 
 
@@ -118,16 +118,16 @@ def test_an_arm_run_folder_keeps_its_evaluation_and_is_evaluated_without_demos(
     alone.mkdir()
     shutil.copy(arm_run / "run.h5", alone / "run.h5")
     code, _, err = _mbi(capsys, "evaluate", alone / "run.h5", "--json")
-    assert code == 1 and "give --demos FILE" in err
+    assert code == 4 and "give --demos FILE" in err
     other = tmp_path / "other.h5"
     assert _mbi(capsys, "record", "-c", "edro", "-o", other, "--set", "teacher.seed=7")[0] == 0
     shutil.copy(other, alone / "demos.h5")
     code, _, err = _mbi(capsys, "evaluate", alone / "run.h5", "--json")
-    assert code == 1 and "give --demos FILE" in err
+    assert code == 4 and "give --demos FILE" in err
     (alone / "demos.h5").unlink()
     (alone / "demos.h5").symlink_to(arm_run / "demos.h5")  # the right bytes, but a symlink
     code, _, err = _mbi(capsys, "evaluate", alone / "run.h5", "--json")
-    assert code == 1 and "give --demos FILE" in err
+    assert code == 4 and "give --demos FILE" in err
 
 
 def test_a_run_log_uses_only_its_own_folder_and_files_of_the_recorded_checksum(tmp_path):

@@ -104,7 +104,7 @@ def test_run_with_view_saves_a_recording_of_every_step_and_mbi_view_replays_it(t
         np.testing.assert_allclose(a, b)
         np.testing.assert_allclose(again[k]["time"], live[k]["time"])
     code, text, err = _mbi(capsys, "view", out / "run.h5", "--save", replay)
-    assert code == 1 and "exists already" in err
+    assert code == 5 and "exists already" in err
     demos_rrd = tmp_path / "demos.rrd"
     code, text, err = _mbi(capsys, "view", out / "demos.h5", "--save", demos_rrd)
     assert code == 0 and text == f"demos.h5: 10 demonstrations written to {demos_rrd}"
@@ -188,9 +188,9 @@ def test_view_without_a_display_or_of_another_kind_of_file_says_what_to_do(
         monkeypatch.delenv("DISPLAY", raising=False)
         monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
         code, _, err = _mbi(capsys, "view", path)
-        assert code == 1 and "no display" in err and "--view FILE.rrd" in err
+        assert code == 2 and "no display" in err and "--view FILE.rrd" in err
     code, _, err = _mbi(capsys, "view", path, "--save", tmp_path / "x.png")
-    assert code == 1 and "an .rrd file" in err
+    assert code == 2 and "an .rrd file" in err
     ref = tmp_path / "ref.h5"
     from mbi_cli.llr import LLR
 
@@ -198,7 +198,7 @@ def test_view_without_a_display_or_of_another_kind_of_file_says_what_to_do(
     model.learn(np.zeros(1), np.zeros(1))
     model.save(ref, kind="reference")
     code, _, err = _mbi(capsys, "view", ref, "--save", tmp_path / "r.rrd")
-    assert code == 1 and "not 'reference' files" in err
+    assert code == 4 and "not 'reference' files" in err
     assert not (tmp_path / "r.rrd").exists()
 
 
@@ -215,7 +215,7 @@ def test_rerun_is_optional_importing_mbi_does_not_import_it_and_its_absence_is_o
         f"main(['view', {str(path)!r}, '--save', {str(tmp_path / 'x.rrd')!r}])\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 1, r.stderr
+    assert r.returncode == 2, r.stderr
     assert r.stderr.strip().splitlines() == [
         "error: the view needs the Rerun SDK, which is not installed: pip install 'mbi-cli[view]'"
     ]
