@@ -9,21 +9,16 @@ import pytest
 import yaml
 
 from mbi_cli.catalog import config_keys, plants
-from mbi_cli.cli import main
 from mbi_cli.config import config_from_yaml_text
 from mbi_cli.errors import ConfigError
 from mbi_cli.plants import registry
 from mbi_cli.schema import choice, number, setting
 
+from .inproc import run_mbi
+
 
 def _mbi(capsys, *argv) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_mbi(capsys, *argv, squash=False)
 
 
 def _leaf(plain: dict, dotted: str):

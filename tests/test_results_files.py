@@ -10,20 +10,15 @@ import pytest
 from mbi_cli.cli import main
 from mbi_cli.sweep import read_table, sweep
 
+from .inproc import run_mbi
+
 pd = pytest.importorskip("pandas")
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["run.episodes=2", "teacher.n_per_direction=2", "episode.duration_s=2"]
 
 
-def _mbi(capsys, *argv) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, " ".join(out.split()), " ".join(err.split())
+_mbi = run_mbi
 
 
 @pytest.fixture(scope="module")

@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 
 from mbi_cli import pipeline
-from mbi_cli.cli import main
 from mbi_cli.config import config_from_yaml_text
 from mbi_cli.errors import ConfigError, DataFormatError
 from mbi_cli.io.demos import DemoSet, write_demos
 from mbi_cli.io.runs import read_run
 from mbi_cli.teachers.demo import Demo
+
+from .inproc import run_mbi
 
 pytest.importorskip("gymnasium")
 
@@ -38,14 +39,7 @@ LENGTHS = "episode: {duration_s: 30.0}\nteacher: {duration_s: 20.0}\n"
 SPREAD = "teacher: {duration_s: 20.0, n_demos: 4, start: {spread: [0.3, 0.0]}}\n"
 
 
-def _mbi(capsys, *argv) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, " ".join(out.split()), " ".join(err.split())  # rich wraps long lines
+_mbi = run_mbi
 
 
 def test_the_minimal_config_is_refused_by_mbi_run(tmp_path, capsys):

@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mbi_cli.cli import _bare_view, main
+from mbi_cli.cli import _bare_view
 from mbi_cli.config import load_config
 from mbi_cli.imitation.log import DEADLINE_MISS, EpisodeLog
 from mbi_cli.imitation.loop import StepDetail
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import RunLog, read_run, write_run
+
+from .inproc import run_mbi
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
@@ -23,14 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
 
 
-def _mbi(capsys, *argv) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, " ".join(out.split()), " ".join(err.split())
+_mbi = run_mbi
 
 
 def _series(path: Path) -> dict[str, dict]:
