@@ -93,6 +93,12 @@ def _prepare(run: RunLog, dim: int, values: np.ndarray) -> np.ndarray:
     return np.asarray(wrap_angle(values), dtype=float) if run.periodic[dim] else values
 
 
+#: Colours of up to 10 episodes: tab10 without its grey (the demonstrations') and its cyan
+#: (the reference field's), with black and a dark orange instead.
+_EPISODE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                   "tab:pink", "tab:olive", "black", "#b15928")  # fmt: skip
+
+
 def plot_phase_plane(
     run: RunLog,
     path: str | os.PathLike,
@@ -131,12 +137,12 @@ def plot_phase_plane(
             ax.plot(x, y, color="0.6", lw=1.0, alpha=0.8, zorder=1)
         handles.append(Line2D([], [], color="0.6", lw=1.5, label="demonstrations"))
     n = len(run.episodes)
-    few = n <= 10
-    cmap = colormaps["tab10" if few else "viridis"]
+    few = n <= len(_EPISODE_COLORS)
+    cmap = colormaps["viridis"]
     norm = Normalize(vmin=0, vmax=max(n - 1, 1))
     for i, ep in enumerate(run.episodes):
         state = np.asarray(ep.state, dtype=float)
-        color = cmap(i % 10) if few else cmap(norm(i))
+        color = _EPISODE_COLORS[i] if few else cmap(norm(i))
         x, y = _break_wraps(_prepare(run, xd, state[:, xd]), state[:, yd])
         ax.plot(x, y, color=color, lw=1.4 if few else 0.8, alpha=1.0 if few else 0.7, zorder=2)
         ax.plot(state[0, xd], state[0, yd], "o", color=color, ms=4, zorder=3)
@@ -177,7 +183,10 @@ def plot_phase_plane(
         + ("" if demos is None else f" and {len(demos.demos)} demonstrations")
     )
     ax.grid(True, alpha=0.3)
-    ax.legend(handles=handles, loc="best", fontsize="small", framealpha=0.9)
+    # below the axes: never over a trajectory, and no search for the emptiest corner
+    # (loc="best" scored every plotted point: 0.9 s of a warm mbi run's 7.4 s, profiled)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+              ncols=min(4, max(len(handles), 1)), fontsize="small", frameon=False)  # fmt: skip
     return save_figure(fig, path)
 
 
