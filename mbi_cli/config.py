@@ -1109,6 +1109,19 @@ def _merged(defaults: Any, data: Any, schema: Any) -> Any:
     return out
 
 
+def _plant_defaults(spec: Any, data: Mapping) -> Mapping:
+    """The plant's defaults, their ``system`` completed from what the plant section names
+    where the plant can read it (``PlantSpec.system_from``; never for a stored config)."""
+    from mbi_cli.plants.registry import probing_allowed
+
+    if spec.system_from is None or not probing_allowed():
+        return spec.defaults
+    found = spec.system_from(data.get("plant"), data.get("system"))
+    if not found:
+        return spec.defaults
+    return {**spec.defaults, "system": {**(spec.defaults.get("system") or {}), **found}}
+
+
 def config_from_yaml_text(
     text: str, source: str = "<string>", overrides: Iterable[str] = ()
 ) -> Config:
@@ -1137,11 +1150,10 @@ def config_from_yaml_text(
     spec = _spec_for(data.get("plant"), ("plant",), ctx)
     ctx.plant_spec = spec
     schema = {"plant": spec.section, "teacher": spec.teacher_section or TeacherConfig}
+    defaults = _plant_defaults(spec, data)
     data = {
-        name: _merged(
-            spec.defaults.get(name), data.get(name), schema.get(name) or _section_of(name)
-        )
-        for name in dict.fromkeys([*data, *spec.defaults])  # file order first, for messages
+        name: _merged(defaults.get(name), data.get(name), schema.get(name) or _section_of(name))
+        for name in dict.fromkeys([*data, *defaults])  # file order first, for messages
     }
     for f in dataclasses.fields(Config):  # every section built here, none from a default
         if f.name != "source":

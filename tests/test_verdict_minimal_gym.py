@@ -66,8 +66,11 @@ def test_a_missing_ts_says_what_the_environment_steps():
     pendulum = no_ts.replace("MountainCarContinuous-v0", "Pendulum-v1").replace(
         "[position, velocity]", "[theta, theta_dot]"
     )
-    with pytest.raises(ConfigError, match=r"Pendulum-v1 steps dt = 0.05 s: set system.Ts: 0.05"):
+    # an environment with a dt gives it (tests/test_gym_defaults.py): the error is the next
+    # thing this config lacks, no longer Ts
+    with pytest.raises(ConfigError, match=r"p.yaml: plant.observation: required") as exc:
         config_from_yaml_text(pendulum, "p.yaml")
+    assert "Ts" not in str(exc.value)
     # and a Ts that disagrees with the environment's dt stays an error
     with pytest.raises(ConfigError, match=r"system.Ts: .*dt = 0.05 s"):
         config_from_yaml_text(pendulum.replace("system:\n", "system:\n  Ts: 0.1\n") + LENGTHS,

@@ -8,7 +8,7 @@ that uses it without Gymnasium installed is a ConfigError that says how to insta
 
 The config (``configs/gym-pendulum.yaml`` is a complete example)::
 
-    system:                          # declared in full: PlantSpec defaults are static
+    system:                          # optional: read from the environment (see below)
       Ts: 0.05                       # must equal the environment's dt
       state_names: [theta, theta_dot]
       periodic: [true, false]
@@ -32,6 +32,12 @@ The config (``configs/gym-pendulum.yaml`` is a complete example)::
 
 Semantics:
 
+- **System from the environment.** What the config's ``system`` leaves out is read from the
+  environment (:func:`system_from_env`): ``Ts`` = its ``dt``, ``u_low``/``u_high`` = its
+  action space's bounds, ``name`` = its id and, unless ``system.state_names`` is given, the
+  states = the ``observation`` mapping's keys (``obs0``, ``obs1``, ... for ``observation:
+  null``), periodic where read with ``atan2``. An environment without ``dt`` leaves
+  ``system.Ts`` required (the error says so). A config stored in a file is read as written.
 - **State.** Each state is one observation column or ``atan2`` of two (an angle from its
   sine and cosine, in (-pi, pi]: declare it ``periodic`` unless it never reaches pi, as a
   joint with limits inside (-pi, pi)). Periodic states are wrapped into [-pi, pi).
@@ -1176,6 +1182,47 @@ def sampling_hint(config: Config) -> str | None:
     )
 
 
+def system_from_env(plant: Any, system: Any) -> dict[str, Any] | None:
+    """``system`` defaults read from the environment the raw ``plant`` section names: ``Ts``
+    = its ``dt`` (none when it has none: the config must state it), ``u_low``/``u_high`` =
+    its (finite) Box action bounds, ``name`` = its id and, unless the file's ``system``
+    names the states, ``state_names`` = the ``observation`` mapping's keys (or ``obs0``,
+    ``obs1``, ... for ``observation: null``) with ``periodic`` true for the ``atan2`` ones.
+    None when the section is not one that can be probed (validation says why)."""
+    if not isinstance(plant, dict):
+        return None
+    try:
+        env_id = _env_id(plant.get("env_id"))
+        kwargs = _kwargs(plant.get("make_kwargs"))
+        observation = plant.get("observation")
+        observation = None if observation is None else _observation(observation)
+    except Invalid:
+        return None
+    try:
+        info = probe_env(env_id, kwargs)
+    except ConfigError:
+        return None
+    given = system if isinstance(system, dict) else {}
+    out: dict[str, Any] = {"name": env_id}
+    if info.dt is not None:
+        out["Ts"] = info.dt
+    bounds = (*info.action_low, *info.action_high)
+    if info.box and all(math.isfinite(v) for v in bounds):
+        out["u_low"], out["u_high"] = list(info.action_low), list(info.action_high)
+    if "state_names" not in given:
+        if observation is not None:
+            names = [name for name, _ in observation]
+            periodic = ["atan2" in entry.as_dict() for _, entry in observation]
+        elif info.obs_dim is not None:
+            names, periodic = [f"obs{i}" for i in range(info.obs_dim)], [False] * info.obs_dim
+        else:
+            return out
+        out["state_names"] = names
+        if "periodic" not in given:
+            out["periodic"] = periodic
+    return out
+
+
 SPEC = register(
     PlantSpec(
         name="gymnasium",
@@ -1189,5 +1236,6 @@ SPEC = register(
         demo_start=demo_start,
         terminates=True,
         sampling_hint=sampling_hint,
+        system_from=system_from_env,
     )
 )

@@ -117,6 +117,13 @@ class PlantSpec:
     sampling_hint : callable ``(config) -> str or None``, optional
         A sentence on the plant's own sampling period (e.g. a simulator's step), added to
         the error when the config gives no ``system.Ts``.
+    system_from : callable ``(plant, system) -> mapping or None``, optional
+        Defaults of the ``system`` section read from what the raw ``plant`` section names
+        (e.g. a Gymnasium environment's ``dt``, spaces and observation layout); ``system``
+        is the file's own raw section (keys it gives win; a callable should not guess
+        what depends on them). Called while a config is loaded, never for a config stored
+        in a file (:func:`probing_allowed`); None (or a failure, left to ``validate`` to
+        name) adds nothing.
     view_3d : callable ``(states, config) -> {part: (n, k, 3) array}``, optional
         The plant in 3-D for the live view (``--view``, :mod:`mbi_cli.view`): for states of
         shape (n, d), each part's k points per state, m (k = 1: a point, e.g. an end
@@ -141,6 +148,7 @@ class PlantSpec:
     terminates: bool = False
     sampling_hint: Callable[[Config], str | None] | None = None
     view_3d: Callable[[Any, Config], Mapping[str, Any]] | None = None
+    system_from: Callable[[Any, Any], Mapping[str, Any] | None] | None = None
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.section):
