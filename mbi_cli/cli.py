@@ -72,8 +72,27 @@ def _root(
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
+    plugin: list[str] = typer.Option(
+        [],
+        "--plugin",
+        "-p",
+        metavar="FILE.py|MODULE",
+        help="Import a file or module that registers plants (repeatable), e.g. mbi --plugin "
+        "rail.py run -c rail.yaml; also read from $MBI_PLUGINS (os.pathsep-separated).",
+    ),
 ) -> None:
     _state["debug"] = debug
+    if plugin:
+        import os
+
+        from mbi_cli.plants import registry
+
+        for target in plugin:
+            registry.load_plugin(target)
+        # the processes this command starts (sweep workers) and reads of its files find them
+        known = [p for p in os.environ.get(registry.PLUGINS_ENV, "").split(os.pathsep) if p]
+        given = [str(Path(t).resolve()) if t.endswith(".py") or os.sep in t else t for t in plugin]
+        os.environ[registry.PLUGINS_ENV] = os.pathsep.join(dict.fromkeys([*known, *given]))
 
 
 ConfigOpt = typer.Option(

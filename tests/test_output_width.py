@@ -113,11 +113,23 @@ def test_the_emulator_s_lines_fit(tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, start_new_session=True)  # fmt: skip
     try:
+        # SIGINT once it says it serves (the link can exist a moment before the line is out:
+        # under load the test stopped it in between)
+        import selectors
+
+        seen = ""
         deadline = time.monotonic() + 60
-        while not (tmp_path / "tty").exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
+        with selectors.DefaultSelector() as sel:
+            sel.register(proc.stdout, selectors.EVENT_READ)
+            while "serving" not in seen and time.monotonic() < deadline:
+                if sel.select(timeout=0.5):
+                    line = proc.stdout.readline()
+                    if not line:
+                        break
+                    seen += line
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
+        out = seen + out
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

@@ -24,16 +24,18 @@ import contextlib
 import contextvars
 import dataclasses
 import importlib
+import importlib.util
+import os
+import sys
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mbi_cli.errors import ConfigError, InputError
 
 if TYPE_CHECKING:
-    from pathlib import Path
-
     from mbi_cli.config import Config
     from mbi_cli.io.demos import DemoSet
     from mbi_cli.io.runs import RunLog
@@ -45,9 +47,12 @@ __all__ = [
     "BUILTIN",
     "DEFAULT_PLANT",
     "ENTRY_POINT_GROUP",
+    "PLUGINS_ENV",
     "PlantSpec",
     "available",
     "get",
+    "load_env_plugins",
+    "load_plugin",
     "probing_allowed",
     "register",
     "stored_config",
@@ -196,6 +201,63 @@ def _load(target: str, name: str) -> PlantSpec:
     return _registered.setdefault(name, obj)
 
 
+#: Environment variable naming plugin files or modules to import (os.pathsep-separated),
+#: read by every mbi process when a plant type is not found otherwise (so a sweep's workers
+#: and an evaluation see the plugins ``mbi --plugin`` loaded).
+PLUGINS_ENV = "MBI_PLUGINS"
+_plugins_loaded: set[str] = set()
+
+
+def load_plugin(target: str | os.PathLike) -> None:
+    """Import a plugin that registers plants: a Python file (``rail.py``) or a module name
+    (``mypkg.myrobot``). Each target is imported once per process.
+
+    Raises
+    ------
+    InputError
+        No such file or module, or importing it failed (the message names it and why).
+    """
+    text = os.fspath(target).strip()
+    if not text:
+        raise InputError("--plugin: expected a Python file or a module name, got nothing")
+    path = Path(text).expanduser()
+    is_file = text.endswith(".py") or os.sep in text
+    key = str(path.resolve()) if is_file else text
+    if key in _plugins_loaded:
+        return
+    try:
+        if is_file:
+            if not path.is_file():
+                raise InputError(f"--plugin {text}: no such Python file")
+            name = "mbi_plugin_" + "".join(c if c.isalnum() else "_" for c in path.stem)
+            spec = importlib.util.spec_from_file_location(name, path)
+            if spec is None or spec.loader is None:
+                raise InputError(f"--plugin {text}: not a Python file Python can import")
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # dataclasses and pickling look their module up
+            try:
+                spec.loader.exec_module(module)
+            except BaseException:
+                sys.modules.pop(name, None)
+                raise
+        else:
+            importlib.import_module(text)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the plugin's own code: one line naming it
+        raise InputError(
+            f"--plugin {text}: importing it failed: {type(exc).__name__}: {exc}"
+        ) from None
+    _plugins_loaded.add(key)
+
+
+def load_env_plugins() -> None:
+    """Import the plugins ``$MBI_PLUGINS`` names (see :data:`PLUGINS_ENV`)."""
+    for item in os.environ.get(PLUGINS_ENV, "").split(os.pathsep):
+        if item.strip():
+            load_plugin(item)
+
+
 def available() -> list[str]:
     """Names of every plant type that can be looked up (registered, built in, installed)."""
     return sorted({*_registered, *BUILTIN, *_entry_points()})
@@ -216,6 +278,13 @@ def get(name: str) -> PlantSpec:
     eps = _entry_points()
     if name in eps:
         return _load(eps[name].value, name)
+    if os.environ.get(PLUGINS_ENV):  # a worker or a later command of `mbi --plugin FILE`
+        try:
+            load_env_plugins()
+        except InputError as exc:
+            raise ConfigError(f"plant.type {name!r}: ${PLUGINS_ENV}: {exc}") from None
+        if name in _registered:
+            return _registered[name]
     raise ConfigError(f"unknown plant type {name!r} (expected one of: {', '.join(available())})")
 
 
