@@ -87,7 +87,7 @@ MAX_IMPORT_ROWS = 10_000_000
 #: Most arrays an NPZ file may hold.
 MAX_NPZ_MEMBERS = 64
 #: Formats by name; ``detect_format`` picks one from the suffix.
-FORMATS = ("csv", "npz", "ros")
+FORMATS = ("csv", "npz", "ros", "lerobot")
 
 _SUFFIXES = {".csv": "csv", ".npz": "npz", ".bag": "ros", ".db3": "ros", ".mcap": "ros"}
 _OPTIONAL_COLUMNS = ("demo", "direction")
@@ -121,7 +121,9 @@ def detect_format(path: str | os.PathLike, fmt: str | None = None) -> str:
         return fmt
     p = Path(path)
     if p.is_dir():
-        return "ros"
+        from mbi_cli.io.lerobot import is_lerobot_dataset
+
+        return "lerobot" if is_lerobot_dataset(p) else "ros"
     kind = _SUFFIXES.get(p.suffix.lower())
     if p.suffix.lower() in (".h5", ".hdf5"):
         raise InputError(
@@ -1131,11 +1133,12 @@ def import_demos(
 
     Parameters
     ----------
-    path : a .csv or .npz file, a ROS 1 .bag file, or a ROS 2 bag (folder, .db3 or .mcap)
+    path : a .csv or .npz file, a ROS 1 .bag file, a ROS 2 bag (folder, .db3 or .mcap), or a
+        LeRobot dataset folder (:mod:`mbi_cli.io.lerobot`)
     config : Config
         Gives the state layout (``system.state_names``, ``periodic``), ``Ts``, and for bags
         the ``importer.ros`` mapping.
-    fmt : {"csv", "npz", "ros"}, optional
+    fmt : {"csv", "npz", "ros", "lerobot"}, optional
         The format; default from the suffix.
     notes : list of str, optional
         Receives one sentence per thing done that the user should know (ignored columns,
@@ -1164,6 +1167,12 @@ def import_demos(
         return _read_csv(p, config, notes)
     if kind == "npz":
         return _read_npz(p, config, notes)
+    if kind == "lerobot":
+        from mbi_cli.io.lerobot import read_lerobot
+
+        if not p.is_dir():
+            raise DataFormatError(f"{p}: a LeRobot dataset is a folder (meta/info.json, data/)")
+        return read_lerobot(p, config, notes)
     return _read_ros(p, config, notes)
 
 

@@ -1,0 +1,198 @@
+"""Demonstrations from a LeRobot dataset on disk (``mbi import DATASET_FOLDER``).
+
+LeRobot's layout (codebase versions 2.x and 3.0) is a folder with ``meta/info.json`` (``fps``
+and ``features``: each feature's dtype, shape and names) and parquet files under ``data/``
+(2.x: one file per episode, ``data/chunk-000/episode_000000.parquet``; 3.0: several episodes
+per file). Each row is one frame: ``episode_index``, ``frame_index``, ``timestamp`` (s) and
+the features, ``observation.state`` a list of floats. Only pyarrow is needed to read it
+(``pip install 'mbi-cli[lerobot]'``), never torch or the ``lerobot`` package.
+
+Decisions:
+
+- The states are the ``observation.state`` columns named like the config's
+  ``system.state_names`` (the feature's ``names``: a list, or a mapping with one list such as
+  ``{"motors": [...]}``); without names, or without all of the config's, the feature must
+  have exactly the config's number of entries and they are taken in order (noted).
+- One demonstration per episode, frames in ``frame_index`` order, ``t`` = ``timestamp``
+  relative to the episode's first frame (``frame_index / fps`` exactly where the float32
+  timestamp is that within 0.1 ms, as LeRobot writes it). Recorded at the config's rate
+  (``fps`` x ``Ts`` = 1) the frames are kept as they are; at another rate they are resampled
+  to ``Ts`` by linear interpolation (periodic states on the unwrapped angle), with a note.
+- Nothing else of the dataset is read (actions, images, videos): mbi learns from states.
+- Never trust a file: ``info.json`` is read only up to 4 MiB, at most ``MAX_IMPORT_ROWS``
+  frames in all, every value finite; a malformed dataset is one line naming the file, the
+  episode or frame and what was expected.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mbi_cli.errors import DataFormatError, InputError
+
+if TYPE_CHECKING:
+    from mbi_cli.config import Config
+    from mbi_cli.io.demos import DemoSet
+
+#: The feature read as the state.
+STATE_FEATURE = "observation.state"
+_MAX_INFO_BYTES = 4 << 20
+
+
+def is_lerobot_dataset(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder in LeRobot's layout (it holds ``meta/info.json``)."""
+    p = Path(path)
+    return p.is_dir() and (p / "meta" / "info.json").is_file()
+
+
+def _pyarrow() -> Any:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise InputError(
+            "reading a LeRobot dataset needs pyarrow, which is not installed: "
+            "pip install 'mbi-cli[lerobot]'"
+        ) from None
+    return pq
+
+
+def _info(path: Path) -> dict:
+    info_path = path / "meta" / "info.json"
+    if info_path.stat().st_size > _MAX_INFO_BYTES:
+        raise DataFormatError(f"{info_path}: larger than 4 MiB; not a LeRobot info.json")
+    try:
+        info = json.loads(info_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise DataFormatError(f"{info_path}: not readable JSON ({exc})") from None
+    if not isinstance(info, dict) or not isinstance(info.get("features"), dict):
+        raise DataFormatError(f"{info_path}: expected an object with 'features' (LeRobot)")
+    return info
+
+
+def _state_columns(info: dict, config: Config, where: Path, notes: list[str] | None):
+    """Indices into ``observation.state`` of the config's states, in the config's order."""
+    feature = info["features"].get(STATE_FEATURE)
+    if not isinstance(feature, dict):
+        raise DataFormatError(f"{where}: features: no '{STATE_FEATURE}' (mbi imports states)")
+    shape = feature.get("shape")
+    if not (isinstance(shape, list) and len(shape) == 1 and isinstance(shape[0], int)):
+        raise DataFormatError(
+            f"{where}: features.{STATE_FEATURE}.shape: expected [n], got {shape!r}"
+        )
+    n = shape[0]
+    names = feature.get("names")
+    if isinstance(names, dict) and len(names) == 1:
+        (names,) = names.values()
+    wanted = config.system.state_names
+    if isinstance(names, list) and len(names) == n and all(s in names for s in wanted):
+        return [names.index(s) for s in wanted]
+    if n != len(wanted):
+        found = f"names {names}" if isinstance(names, list) else "no names"
+        raise DataFormatError(
+            f"{where}: features.{STATE_FEATURE} has {n} entries ({found}); the config's "
+            f"states are {list(wanted)}: name them alike, or give the config {n} states"
+        )
+    if notes is not None:
+        notes.append(
+            f"{where}: {STATE_FEATURE} does not name the config's states; its {n} entries "
+            f"taken in order as {', '.join(wanted)}"
+        )
+    return list(range(n))
+
+
+def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, float, Any]]]:
+    """Every frame's (frame_index, timestamp, state row) by episode, from all parquet files."""
+    from mbi_cli.io.importers import MAX_IMPORT_ROWS
+
+    files = sorted((path / "data").rglob("*.parquet")) if (path / "data").is_dir() else []
+    if not files:
+        raise DataFormatError(f"{path}: no parquet files under data/ (LeRobot layout)")
+    episodes: dict[int, list] = {}
+    total = 0
+    for f in files:
+        try:
+            table = pq.read_table(
+                f, columns=["episode_index", "frame_index", "timestamp", STATE_FEATURE]
+            )
+        except Exception as exc:  # noqa: BLE001 - pyarrow's errors name the problem
+            raise DataFormatError(f"{f}: cannot read it as a LeRobot data file ({exc})") from None
+        total += table.num_rows
+        if total > MAX_IMPORT_ROWS:
+            raise DataFormatError(f"{path}: more than {MAX_IMPORT_ROWS:_} frames; split it")
+        ep = table.column("episode_index").to_numpy()
+        frame = table.column("frame_index").to_numpy()
+        stamp = table.column("timestamp").to_numpy().astype(float)
+        try:
+            state = np.array(table.column(STATE_FEATURE).to_pylist(), dtype=float)
+        except (TypeError, ValueError):
+            raise DataFormatError(f"{f}: {STATE_FEATURE}: expected lists of numbers") from None
+        if state.ndim != 2 or state.shape[1] <= max(cols):
+            raise DataFormatError(
+                f"{f}: {STATE_FEATURE}: expected rows of {max(cols) + 1}+ numbers, got "
+                f"shape {state.shape}"
+            )
+        bad = ~np.isfinite(state[:, cols]).all(axis=1) | ~np.isfinite(stamp)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DataFormatError(
+                f"{f}: episode {int(ep[i])}, frame {int(frame[i])}: a value that is not finite"
+            )
+        for e, k, t, s in zip(ep.tolist(), frame.tolist(), stamp, state[:, cols], strict=True):
+            episodes.setdefault(int(e), []).append((int(k), float(t), s))
+    return episodes
+
+
+def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet:
+    """The demonstrations of a LeRobot dataset folder (see the module docstring)."""
+    from mbi_cli.io.importers import _finish, _Raw
+    from mbi_cli.plants.base import wrap_angle
+
+    pq = _pyarrow()
+    info = _info(path)
+    cols = _state_columns(info, config, path / "meta" / "info.json", notes)
+    fps = info.get("fps")
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+        raise DataFormatError(f"{path / 'meta' / 'info.json'}: fps: expected a rate > 0, {fps!r}")
+    Ts, periodic = config.system.Ts, config.system.periodic_mask
+    same_rate = abs(fps * Ts - 1.0) < 1e-6
+    raws = []
+    for e, frames in sorted(_frames(path, pq, cols).items()):
+        frames.sort(key=lambda f: f[0])
+        t = np.array([f[1] for f in frames])
+        k = np.array([f[0] for f in frames], dtype=float)
+        # LeRobot's timestamp is frame_index / fps, stored as float32: where it is that, the
+        # exact value (float32 rounding would be interpolated into every resampled state)
+        if np.all(np.abs(t - t[0] - (k - k[0]) / fps) <= 1e-4):
+            t = (k - k[0]) / fps
+        state = np.array([f[2] for f in frames], dtype=float)
+        if len(frames) < 2:
+            raise DataFormatError(f"{path}: episode {e}: {len(frames)} frame; expected 2 or more")
+        t = t - t[0]
+        if np.any(np.diff(t) <= 0):
+            raise DataFormatError(f"{path}: episode {e}: timestamps do not increase by frame")
+        if same_rate:
+            t = Ts * np.arange(len(frames))  # the recorder's clock, not its rounding
+        else:
+            n = int(math.floor(t[-1] / Ts + 1e-9)) + 1
+            grid = Ts * np.arange(n)
+            out = np.empty((n, state.shape[1]))
+            for j in range(state.shape[1]):
+                col = np.unwrap(state[:, j]) if periodic[j] else state[:, j]
+                out[:, j] = np.interp(grid, t, col)
+                if periodic[j]:
+                    out[:, j] = wrap_angle(out[:, j])
+            t, state = grid, out
+        raws.append(_Raw(t=t, state=state, direction="", source=f"lerobot:{path.name}:{e}",
+                         where=lambda i, e=e: f"episode {e}, frame {i}"))  # fmt: skip
+    if not raws:
+        raise DataFormatError(f"{path}: no episodes in its data files")
+    if notes is not None:
+        how = "at the config's rate" if same_rate else f"at {fps:g} fps, resampled to Ts = {Ts:g} s"
+        notes.append(f"{path}: {len(raws)} episode(s) of {STATE_FEATURE}, {how}")
+    return _finish(raws, config, path, notes)
