@@ -7,7 +7,6 @@ skip where mounting is not allowed)."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import random
 import signal
@@ -30,6 +29,8 @@ from mbi_cli.io.demos import read_demos
 from mbi_cli.io.outputs import lock_output, write_atomic
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
+
+from .disks import fill, tmpfs
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
@@ -155,39 +156,12 @@ def test_nothing_learned_is_an_error(reference, tmp_path):
 # -- 2. outputs checked before the run; failures are one clear message ---------------------
 
 
-@contextlib.contextmanager
-def _tmpfs(path: Path, size: str, *options: str):
-    path.mkdir(parents=True, exist_ok=True)
-    opts = ",".join((f"size={size}", *options))
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)],
-                       capture_output=True, text=True)  # fmt: skip
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], capture_output=True)
-
-
-def _fill(folder: Path, leave: int) -> None:
-    """Fill the file system of ``folder`` up to ``leave`` bytes."""
-    with open(folder / "filler", "wb") as fh:
-        with contextlib.suppress(OSError):
-            while True:
-                vfs = os.statvfs(folder)
-                free = vfs.f_bavail * vfs.f_frsize
-                if free <= leave:
-                    break
-                fh.write(b"\0" * min(free - leave, 1 << 16))
-                fh.flush()
-
-
 def test_disk_full_is_one_message_and_keeps_the_old_file(reference, tmp_path):
-    with _tmpfs(tmp_path / "small", "1m") as disk:
+    with tmpfs(tmp_path / "small", "1m", untested="a full disk") as disk:
         old = disk / "ref.h5"
         old.write_bytes(reference.read_bytes())
         before = old.read_bytes()
-        _fill(disk, leave=8192)
+        fill(disk, leave=8192)
         cfg = load_config(CONFIG)
         with pytest.raises(OutputError, match="disk space|No space") as exc:
             pipeline.fit_reference(DEMOS, cfg, old)
@@ -228,7 +202,7 @@ def test_write_error_midway_leaves_no_temporary(tmp_path):
 
 
 def test_read_only_output_is_found_before_the_run(reference, tmp_path):
-    with _tmpfs(tmp_path / "ro", "1m", "ro") as ro:
+    with tmpfs(tmp_path / "ro", "1m", "ro", untested="a read-only disk") as ro:
         steps: list[int] = []
         cfg = load_config(CONFIG, SHORT)
         with pytest.raises(OutputError, match="Read-only") as exc:

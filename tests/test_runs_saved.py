@@ -7,7 +7,6 @@ tmpfs for a full disk (the tmpfs tests skip where mounting is not allowed)."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
@@ -26,6 +25,8 @@ from mbi_cli.hardware.from_config import emulator
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
 from mbi_cli.plants import make_plant
+
+from .disks import fill, tmpfs
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
@@ -238,33 +239,10 @@ def test_a_symlink_repointed_mid_run_is_not_followed(reference, tmp_path):
 
 # -- a full disk ------------------------------------------------------------------------------
 
-
-@contextlib.contextmanager
-def _tmpfs(path: Path, size: str):
-    path.mkdir(parents=True, exist_ok=True)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                       capture_output=True, text=True)  # fmt: skip
-    if r.returncode != 0:
-        pytest.skip(
-            f"cannot mount a tmpfs here ({r.stderr.strip()}): a disk filled during the run and "
-            "a small disk are not tested; the file-size-limit test covers the failing save"
-        )
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], capture_output=True)
-
-
-def _fill(folder: Path, leave: int) -> None:
-    with open(folder / "filler", "wb") as fh:
-        with contextlib.suppress(OSError):
-            while True:
-                vfs = os.statvfs(folder)
-                free = vfs.f_bavail * vfs.f_frsize
-                if free <= leave:
-                    break
-                fh.write(b"\0" * min(free - leave, 1 << 16))
-                fh.flush()
+_UNTESTED = (
+    "a disk filled during the run and a small disk are not tested; the file-size-limit test "
+    "covers the failing save"
+)
 
 
 def test_a_disk_filled_during_the_run_then_ctrl_c_saves_the_run_elsewhere(reference, tmp_path):
@@ -273,7 +251,7 @@ def test_a_disk_filled_during_the_run_then_ctrl_c_saves_the_run_elsewhere(refere
     $XDG_STATE_HOME/mbi/rescued/, and the one-line error says so; exit 1, zero volts sent."""
     state = tmp_path / "state"
     cfg = load_config(CONFIG)
-    with _tmpfs(tmp_path / "small", "2m") as disk:
+    with tmpfs(tmp_path / "small", "2m", untested=_UNTESTED) as disk:
         emu = emulator(cfg)
         emu.start()
         try:
@@ -286,7 +264,7 @@ def test_a_disk_filled_during_the_run_then_ctrl_c_saves_the_run_elsewhere(refere
             while emu.counters.commands_received < 40:
                 assert p.poll() is None, p.communicate()
                 time.sleep(0.02)
-            _fill(disk, leave=4096)
+            fill(disk, leave=4096)
             p.send_signal(signal.SIGINT)
             out, err = p.communicate(timeout=60)
             time.sleep(0.1)
@@ -311,7 +289,7 @@ def test_a_disk_filled_during_the_run_then_ctrl_c_saves_the_run_elsewhere(refere
 def test_a_small_disk_is_refused_before_the_run(reference, tmp_path):
     """A 300 KiB disk cannot hold 20 episodes' outputs: refused before the first step, one
     line naming the space needed and free; 1 episode fits and is saved."""
-    with _tmpfs(tmp_path / "small", "300k") as disk:
+    with tmpfs(tmp_path / "small", "300k", untested=_UNTESTED) as disk:
         cmd = [*MBI, "imitate", "-c", CONFIG, "-r", str(reference), "--inverse-out",
                str(disk / "inv.h5"), "--run-out", str(disk / "run.h5")]  # fmt: skip
         r = subprocess.run([*cmd, "-n", "20"], capture_output=True, text=True, timeout=120)
