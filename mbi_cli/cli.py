@@ -467,18 +467,22 @@ def export_demos(
         ..., help="Demonstrations file (from 'mbi record' or import), or a sweep's sweep.h5."
     ),
     out: Path = typer.Option(
-        ..., "--out", "-o", help="File to write: .csv or .npz (a sweep table: .csv, .parquet)."
+        ...,
+        "--out",
+        "-o",
+        help="File to write: .csv or .npz, or a folder (no suffix) for a LeRobot dataset (a "
+        "sweep table: .csv, .parquet).",
     ),
     fmt: str = typer.Option(
-        None, "--format", help="csv, npz or parquet (default: from the suffix)."
+        None, "--format", help="csv, npz, lerobot or parquet (default: from the suffix)."
     ),
     table: str = typer.Option(
         "runs", "--table", help="sweep.h5: runs (one row per run) or summary (per grid point)."
     ),
     force: bool = ForceOpt,
 ) -> None:
-    """Write demonstrations as CSV or NPZ, in the layouts 'mbi import' reads; or the table
-    of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet, ..."""
+    """Write demonstrations as CSV, NPZ or a LeRobot dataset, as 'mbi import' reads them; or
+    the table of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet."""
     from mbi_cli import pipeline
     from mbi_cli.io.tables import export_table, is_sweep_file
 

@@ -732,9 +732,14 @@ def import_demos_file(
 def export_demos_file(
     demos_path: PathLike, out: PathLike, *, fmt: str | None = None, overwrite: bool = True
 ) -> Path:
-    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads);
+    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads), or as a
+    LeRobot dataset folder (``fmt="lerobot"``, or an ``out`` without a suffix);
     ``overwrite=False`` refuses an ``out`` that exists (the command line's default)."""
     from mbi_cli.io.importers import export_demos
 
+    if fmt == "lerobot" or (fmt is None and not Path(out).suffix):  # a dataset folder
+        from mbi_cli.io.lerobot import export_lerobot
+
+        return export_lerobot(read_demos(demos_path), out, overwrite=overwrite)
     with claim_outputs({"exported demonstrations": out}, overwrite=overwrite):
         return export_demos(read_demos(demos_path), out, fmt=fmt)

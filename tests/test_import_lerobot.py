@@ -157,3 +157,37 @@ def test_a_broken_dataset_is_one_line_naming_what(tmp_path):
     (empty / "meta" / "info.json").write_text(json.dumps({"features": {}}))
     with pytest.raises(DataFormatError, match=r"no 'observation.state'"):
         import_demos(empty, cfg)
+
+
+def test_export_writes_a_dataset_import_reads_back_bit_for_bit(tmp_path):
+    from mbi_cli.errors import OutputError
+
+    cfg = load_config(CONFIG)
+    out = tmp_path / "ds"
+    r = subprocess.run([sys.executable, "-c", "from mbi_cli.launch import main; main()", "export",
+                        str(DEMOS), "-o", str(out)], capture_output=True, text=True,
+                       timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["features"]["observation.state"]["names"] == ["alpha", "alpha_dot"]
+    assert info["total_episodes"] == 10 and info["fps"] == 1 / cfg.system.Ts
+    table = pq.read_table(out / "data" / "chunk-000" / "episode_000003.parquet")
+    assert table.column("episode_index").to_pylist()[0] == 3
+    back = import_demos(out, cfg)
+    for a, b in zip(back.demos, read_demos(DEMOS).demos, strict=True):
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.t, b.t)
+    # replaced only with --force, and only a dataset: never another folder
+    again = subprocess.run([sys.executable, "-c", "from mbi_cli.launch import main; main()",
+                            "export", str(DEMOS), "-o", str(out)], capture_output=True,
+                           text=True, timeout=300)  # fmt: skip
+    assert again.returncode == 5 and "exists already" in again.stderr, again.stderr
+    pipeline.export_demos_file(DEMOS, out, overwrite=True)
+    assert len(import_demos(out, cfg).demos) == 10
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(OutputError, match="is not a LeRobot dataset folder"):
+        pipeline.export_demos_file(DEMOS, mine, overwrite=True)
+    assert (mine / "notes.txt").read_text() == "keep"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []

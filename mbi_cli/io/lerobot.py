@@ -196,3 +196,116 @@ def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet
         how = "at the config's rate" if same_rate else f"at {fps:g} fps, resampled to Ts = {Ts:g} s"
         notes.append(f"{path}: {len(raws)} episode(s) of {STATE_FEATURE}, {how}")
     return _finish(raws, config, path, notes)
+
+
+def export_lerobot(demo_set: DemoSet, folder: str | os.PathLike, *, overwrite: bool = True) -> Path:
+    """Write ``demo_set`` as a LeRobot dataset folder (codebase version 2.1), atomically.
+
+    ``meta/info.json`` (fps = 1 / Ts, features ``observation.state`` float64 named by the
+    state names, ``timestamp`` float32, ``frame_index``, ``episode_index``, ``index``,
+    ``task_index``), ``meta/episodes.jsonl``, ``meta/tasks.jsonl`` (one task, "mbi
+    demonstration") and ``data/chunk-000/episode_NNNNNN.parquet``, one per demonstration. No
+    ``action`` feature: demonstrations hold states only. :func:`read_lerobot` reads it back
+    bit for bit. The folder is built beside ``folder`` and renamed into place.
+
+    Raises
+    ------
+    OutputError
+        ``folder`` exists and ``overwrite`` is False, or it exists and is not a LeRobot
+        dataset (never replaced), or it cannot be written (nothing is changed).
+    InputError
+        An empty set, or pyarrow is missing.
+    """
+    import shutil
+
+    from mbi_cli.errors import OutputError
+    from mbi_cli.io.outputs import lock_output
+
+    pq = _pyarrow()
+    import pyarrow as pa
+
+    if not demo_set.demos:
+        raise InputError(f"{folder}: expected a DemoSet with at least one demonstration")
+    target = Path(folder)
+    with lock_output(target, "exported LeRobot dataset"):
+        if target.exists() or target.is_symlink():
+            if not overwrite:
+                raise OutputError(
+                    f"{target} (exported LeRobot dataset): exists already; choose another "
+                    "path, or replace it with --force (overwrite=True in the library)"
+                )
+            if target.is_symlink() or not is_lerobot_dataset(target):
+                raise OutputError(
+                    f"{target}: exists and is not a LeRobot dataset folder; mbi replaces only "
+                    "a dataset (meta/info.json), never another folder or file"
+                )
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            _write_dataset(tmp, demo_set, pa, pq)
+            if target.exists():
+                old = target.with_name(f".{target.name}.{os.getpid()}.old")
+                os.replace(target, old)
+                os.replace(tmp, target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, target)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise OutputError(f"{target}: cannot write the dataset ({exc})") from None
+    return target
+
+
+def _write_dataset(folder: Path, demo_set: DemoSet, pa: Any, pq: Any) -> None:
+    Ts = float(demo_set.Ts)
+    fps = 1.0 / Ts
+    names = list(demo_set.state_names)
+    lengths = [len(d.t) for d in demo_set.demos]
+    task = "mbi demonstration"
+    info = {
+        "codebase_version": "v2.1",
+        "robot_type": None,
+        "fps": fps,
+        "total_episodes": len(lengths),
+        "total_frames": int(sum(lengths)),
+        "total_tasks": 1,
+        "total_videos": 0,
+        "total_chunks": 1,
+        "chunks_size": 1000,
+        "splits": {"train": f"0:{len(lengths)}"},
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "video_path": None,
+        "features": {
+            STATE_FEATURE: {"dtype": "float64", "shape": [len(names)], "names": names},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+            "frame_index": {"dtype": "int64", "shape": [1], "names": None},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": None},
+            "index": {"dtype": "int64", "shape": [1], "names": None},
+            "task_index": {"dtype": "int64", "shape": [1], "names": None},
+        },
+        "mbi": {"source": "mbi export", "Ts": Ts},
+    }
+    data = folder / "data" / "chunk-000"
+    data.mkdir(parents=True)
+    (folder / "meta").mkdir()
+    (folder / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
+    episodes = [{"episode_index": i, "tasks": [str(task)], "length": n}
+                for i, n in enumerate(lengths)]  # fmt: skip
+    (folder / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    (folder / "meta" / "tasks.jsonl").write_text(
+        json.dumps({"task_index": 0, "task": str(task)}) + "\n"
+    )
+    start = 0
+    for i, demo in enumerate(demo_set.demos):
+        n = len(demo.t)
+        frames = np.arange(n)
+        table = pa.table({
+            STATE_FEATURE: pa.array(list(np.asarray(demo.state, float)), pa.list_(pa.float64())),
+            "timestamp": pa.array(frames / fps, pa.float32()),
+            "frame_index": pa.array(frames, pa.int64()),
+            "episode_index": pa.array(np.full(n, i), pa.int64()),
+            "index": pa.array(start + frames, pa.int64()),
+            "task_index": pa.array(np.zeros(n, np.int64), pa.int64()),
+        })  # fmt: skip
+        pq.write_table(table, data / f"episode_{i:06d}.parquet")
+        start += n
