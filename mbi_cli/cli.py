@@ -428,13 +428,14 @@ def import_demos(
     files: list[Path] = typer.Argument(
         ...,
         metavar="FILE",
-        help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap), or LeRobot "
-        "dataset folders (meta/info.json, data/*.parquet).",
+        help="CSV, NPZ or ROS bag files (ROS 2: the bag folder, .db3 or .mcap), LeRobot "
+        "dataset folders (meta/info.json, data/*.parquet), or Minari datasets (minari:ID, or "
+        "the dataset's folder).",
     ),
     config: Path = typer.Option(..., "--config", "-c", help="YAML config (states, Ts, importer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Demonstrations file to write (HDF5)."),
     fmt: str = typer.Option(
-        None, "--format", help="csv, npz, ros or lerobot (default: from the name)."
+        None, "--format", help="csv, npz, ros, lerobot or minari (default: from the name)."
     ),
     force: bool = ForceOpt,
     overrides: list[str] = SetOpt,

@@ -87,7 +87,7 @@ MAX_IMPORT_ROWS = 10_000_000
 #: Most arrays an NPZ file may hold.
 MAX_NPZ_MEMBERS = 64
 #: Formats by name; ``detect_format`` picks one from the suffix.
-FORMATS = ("csv", "npz", "ros", "lerobot")
+FORMATS = ("csv", "npz", "ros", "lerobot", "minari")
 
 _SUFFIXES = {".csv": "csv", ".npz": "npz", ".bag": "ros", ".db3": "ros", ".mcap": "ros"}
 _OPTIONAL_COLUMNS = ("demo", "direction")
@@ -119,6 +119,10 @@ def detect_format(path: str | os.PathLike, fmt: str | None = None) -> str:
         if fmt not in FORMATS:
             raise InputError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
         return fmt
+    from mbi_cli.io.minari_import import is_minari_source
+
+    if is_minari_source(path):
+        return "minari"
     p = Path(path)
     if p.is_dir():
         from mbi_cli.io.lerobot import is_lerobot_dataset
@@ -1133,12 +1137,13 @@ def import_demos(
 
     Parameters
     ----------
-    path : a .csv or .npz file, a ROS 1 .bag file, a ROS 2 bag (folder, .db3 or .mcap), or a
-        LeRobot dataset folder (:mod:`mbi_cli.io.lerobot`)
+    path : a .csv or .npz file, a ROS 1 .bag file, a ROS 2 bag (folder, .db3 or .mcap), a
+        LeRobot dataset folder (:mod:`mbi_cli.io.lerobot`), or a Minari dataset
+        (``minari:ID`` or its folder, :mod:`mbi_cli.io.minari_import`)
     config : Config
         Gives the state layout (``system.state_names``, ``periodic``), ``Ts``, and for bags
         the ``importer.ros`` mapping.
-    fmt : {"csv", "npz", "ros", "lerobot"}, optional
+    fmt : {"csv", "npz", "ros", "lerobot", "minari"}, optional
         The format; default from the suffix.
     notes : list of str, optional
         Receives one sentence per thing done that the user should know (ignored columns,
@@ -1161,8 +1166,12 @@ def import_demos(
     InputError
         An unknown ``fmt``, or a name whose suffix gives no format.
     """
+    kind = detect_format(path, fmt)
+    if kind == "minari":
+        from mbi_cli.io.minari_import import read_minari
+
+        return read_minari(path, config, notes)
     p = Path(path)
-    kind = detect_format(p, fmt)
     if kind == "csv":
         return _read_csv(p, config, notes)
     if kind == "npz":

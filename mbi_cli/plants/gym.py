@@ -784,6 +784,29 @@ def _observation_plan(cfg: Config) -> list[tuple[str, tuple[int, ...]]]:
     return out
 
 
+def states_of_observations(config: Config, obs: np.ndarray) -> np.ndarray:
+    """The states (n, n_state) of observations (n, k) read through the config's
+    ``plant.observation`` mapping (periodic states wrapped into [-pi, pi)), as the plant reads
+    them: for recorded observations (a Minari dataset). Raises InputError when an observation
+    is too short for the mapping."""
+    obs = np.asarray(obs, dtype=float)
+    plan = _observation_plan(config)
+    need = 1 + max(max(cols) for _, cols in plan)
+    if obs.ndim != 2 or obs.shape[1] < need:
+        raise InputError(
+            f"observations of shape {obs.shape}; the plant.observation mapping reads column "
+            f"{need - 1}"
+        )
+    out = np.empty((obs.shape[0], len(plan)))
+    for j, (kind, cols) in enumerate(plan):
+        out[:, j] = (
+            obs[:, cols[0]] if kind == "column" else np.arctan2(obs[:, cols[0]], obs[:, cols[1]])
+        )
+    periodic = config.system.periodic_mask
+    out[:, periodic] = wrap_angle(out[:, periodic])
+    return out
+
+
 def make_plant(config: Config) -> GymPlant:
     """The environment of ``config`` wrapped as a Plant (a fresh ``gymnasium.make``)."""
     p, s = config.plant, config.system
