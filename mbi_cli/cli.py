@@ -82,11 +82,15 @@ def _root(
     ),
 ) -> None:
     _state["debug"] = debug
-    if plugin:
-        import os
+    import os
 
+    if plugin or os.environ.get("MBI_PLUGINS"):
         from mbi_cli.plants import registry
 
+        try:  # every command sees them (mbi plants lists them too)
+            registry.load_env_plugins()
+        except InputError as exc:
+            raise InputError(f"${registry.PLUGINS_ENV}: {exc}") from None
         for target in plugin:
             registry.load_plugin(target)
         # the processes this command starts (sweep workers) and reads of its files find them

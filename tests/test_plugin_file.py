@@ -58,6 +58,8 @@ def test_a_plant_from_a_file_runs_and_its_run_is_read_with_it(tmp_path):
     r = _mbi("evaluate", "runs/run.h5", cwd=tmp_path, env={"MBI_PLUGINS": str(rail)})
     assert r.returncode == 0, r.stderr
     assert "episodes successful" in " ".join(r.stdout.split())
+    r = _mbi("plants", cwd=tmp_path, env={"MBI_PLUGINS": str(rail)})
+    assert r.returncode == 0 and "rail" in r.stdout, r.stdout + r.stderr
 
 
 def test_a_missing_or_failing_plugin_is_one_line(tmp_path):
@@ -71,7 +73,17 @@ def test_a_missing_or_failing_plugin_is_one_line(tmp_path):
     env = {"MBI_PLUGINS": str(tmp_path / "boom.py")}
     (tmp_path / "rail.yaml").write_text(RAIL_YAML)
     r = _mbi("record", "-c", "rail.yaml", "-o", "d.h5", cwd=tmp_path, env=env)
-    _one_line(r, 3, "plant.type 'rail'", "$MBI_PLUGINS", "boom at import")
+    _one_line(r, 2, "$MBI_PLUGINS", "boom.py", "boom at import")
+    # in the library (a sweep worker) the plant type that needed it names it
+    from mbi_cli.errors import ConfigError
+    from mbi_cli.plants import registry
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MBI_PLUGINS", str(tmp_path / "boom.py"))
+        with pytest.raises(
+            ConfigError, match=r"plant.type 'no_such_plant'.*MBI_PLUGINS.*boom at import"
+        ):
+            registry.get("no_such_plant")
 
 
 @pytest.mark.slow
