@@ -63,7 +63,10 @@ def _pyarrow() -> Any:
 
 
 def _info(path: Path) -> dict:
+    from mbi_cli.io.untrusted import check_regular_file
+
     info_path = path / "meta" / "info.json"
+    check_regular_file(info_path)
     if info_path.stat().st_size > _MAX_INFO_BYTES:
         raise DataFormatError(f"{info_path}: larger than 4 MiB; not a LeRobot info.json")
     try:
@@ -108,14 +111,33 @@ def _state_columns(info: dict, config: Config, where: Path, notes: list[str] | N
 
 def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, float, Any]]]:
     """Every frame's (frame_index, timestamp, state row) by episode, from all parquet files."""
-    from mbi_cli.io.importers import MAX_IMPORT_ROWS
+    from mbi_cli.io.importers import MAX_IMPORT_BYTES, MAX_IMPORT_ROWS
+    from mbi_cli.io.untrusted import check_regular_file
 
-    files = sorted((path / "data").rglob("*.parquet")) if (path / "data").is_dir() else []
+    data = path / "data"
+    files = sorted(  # never through a symlinked folder (a loop would never end)
+        Path(root) / name
+        for root, _, names in os.walk(data, followlinks=False)
+        for name in names
+        if name.endswith(".parquet")
+    )
     if not files:
         raise DataFormatError(f"{path}: no parquet files under data/ (LeRobot layout)")
     episodes: dict[int, list] = {}
     total = 0
     for f in files:
+        check_regular_file(f)  # a FIFO or device would block the reader
+        try:  # sizes from the footer first: a small file may inflate to any size
+            meta = pq.ParquetFile(f).metadata
+            rows = meta.num_rows
+            inflated = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
+        except Exception as exc:  # noqa: BLE001 - pyarrow's errors name the problem
+            raise DataFormatError(f"{f}: cannot read it as a LeRobot data file ({exc})") from None
+        if total + rows > MAX_IMPORT_ROWS or inflated > MAX_IMPORT_BYTES:
+            raise DataFormatError(
+                f"{f}: {rows:_} frames, {inflated / 2**20:.3g} MiB uncompressed: more than mbi "
+                f"imports ({MAX_IMPORT_ROWS:_} frames in all, {MAX_IMPORT_BYTES >> 20} MiB a file)"
+            )
         try:
             table = pq.read_table(
                 f, columns=["episode_index", "frame_index", "timestamp", STATE_FEATURE]
@@ -123,8 +145,6 @@ def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, f
         except Exception as exc:  # noqa: BLE001 - pyarrow's errors name the problem
             raise DataFormatError(f"{f}: cannot read it as a LeRobot data file ({exc})") from None
         total += table.num_rows
-        if total > MAX_IMPORT_ROWS:
-            raise DataFormatError(f"{path}: more than {MAX_IMPORT_ROWS:_} frames; split it")
         ep = table.column("episode_index").to_numpy()
         frame = table.column("frame_index").to_numpy()
         stamp = table.column("timestamp").to_numpy().astype(float)
