@@ -1,0 +1,90 @@
+"""Where a warm `mbi run` spends its CPU: imports, kernel cache, each step, the control work.
+
+Run from anywhere (about a minute with the defaults on 2 free cores)::
+
+    python benchmarks/run_phases.py              # 3 warm runs of the pendulum config
+    python benchmarks/run_phases.py --repeats 5 --config edro
+
+Each round is a fresh process with a numba cache filled by an untimed run first (as a user's
+second run), which does what ``mbi run -c CONFIG`` does through the library, timing the CPU
+seconds (``time.process_time``) of each phase: importing the command line and the pipeline,
+loading the compiled kernels (``warm_up``), record, fit-reference, imitate (and inside it the
+control steps' own compute time, the sum of the run log's ``step_time``: the work), evaluate
+without plots, the plots, and writing evaluation.json. Prints per phase the median and range
+over the rounds and its share of the median total, with the usable CPUs and the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _alternate as alt  # noqa: E402
+
+# The phases, timed in a fresh process (printed as JSON on its last line).
+_CHILD = r"""
+import json, sys, time
+from pathlib import Path
+c = time.process_time
+t = {}
+t0 = c(); import mbi_cli.cli, mbi_cli.pipeline as p; t["imports"] = c() - t0
+from mbi_cli.config import load_config
+from mbi_cli.io.runs import read_run
+from mbi_cli.llr import warm_up
+t0 = c(); warm_up(); t["kernel cache (warm_up)"] = c() - t0
+cfg, out = load_config(sys.argv[1]), Path(sys.argv[2])
+out.mkdir(parents=True, exist_ok=True)
+f = {k: out / f"{k}.h5" for k in ("demos", "reference", "inverse", "run")}
+t0 = c(); p.record(cfg, f["demos"]); t["record"] = c() - t0
+t0 = c(); p.fit_reference(f["demos"], cfg, f["reference"]); t["fit-reference"] = c() - t0
+t0 = c(); p.imitate_files(cfg, f["reference"], f["inverse"], f["run"], demos_path=f["demos"])
+t["imitate"] = c() - t0
+t["  of it: control steps"] = float(sum(e.step_time.sum() for e in read_run(f["run"]).episodes))
+t0 = c(); ev, _ = p.evaluate(f["run"], demos_path=f["demos"]); t["evaluate (no plots)"] = c() - t0
+t0 = c()
+p.evaluate(f["run"], out / "plots", demos_path=f["demos"], reference_path=f["reference"])
+t["plots (evaluate with)"] = c() - t0 - t["evaluate (no plots)"]
+t0 = c(); p.write_evaluation(out / "evaluation.json", ev); t["write evaluation.json"] = c() - t0
+print(json.dumps(t))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="pendulum", help="config name or file (default pendulum)")
+    ap.add_argument("--repeats", type=int, default=3, help="rounds (default 3)")
+    a = ap.parse_args()
+    from mbi_cli.config import resolve_config_path
+
+    config = str(resolve_config_path(a.config))
+    print(alt.machine("start"))
+    rounds: list[dict[str, float]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = f"{tmp}/numba-cache"
+
+        def one(i: int) -> dict[str, float]:
+            cmd = [sys.executable, "-c", _CHILD, config, f"{tmp}/run{i}"]
+            return json.loads(alt.fresh_process(cmd, cache).strip().splitlines()[-1])
+
+        one(-1)  # untimed: fills the numba cache and the file caches
+        rounds = [one(i) for i in range(a.repeats)]
+    print(alt.machine("end"))
+    names = list(rounds[0])
+    totals = [sum(v for k, v in r.items() if not k.startswith(" ")) for r in rounds]
+    total = alt.spread(totals)
+    print(f"warm run of {a.config} through the library, CPU s: median [min-max] over "
+          f"{a.repeats} rounds")  # fmt: skip
+    print(f"{'phase':<28}{'CPU s':>24}{'share':>8}")
+    for name in names:
+        s = alt.spread(r[name] for r in rounds)
+        print(f"{name:<28}{s.median:>10.3f} [{s.lo:.3f}-{s.hi:.3f}]{s.median / total.median:>8.1%}")
+    print(f"{'total':<28}{total.median:>10.3f} [{total.lo:.3f}-{total.hi:.3f}]{1:>8.1%}")
+
+
+if __name__ == "__main__":
+    main()
