@@ -19,7 +19,8 @@ from mbi_cli.config import load_config
 from mbi_cli.errors import DataFormatError
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.importers import import_demos
-from mbi_cli.llr import LLR
+
+from .csv_twin import assert_fits_like_csv
 
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
@@ -93,15 +94,7 @@ def test_episodes_come_back_as_written_and_fit_the_reference_csv_gives(tmp_path)
                         str(ds), "-c", CONFIG, "-o", str(out)], capture_output=True, text=True,
                        timeout=300)  # fmt: skip
     assert r.returncode == 0, r.stderr
-    csv = tmp_path / "demos.csv"
-    pipeline.export_demos_file(DEMOS, csv)
-    pipeline.import_demos_file(csv, cfg, tmp_path / "csv.h5")
-    refs = []
-    for name in ("lerobot", "csv"):
-        pipeline.fit_reference(tmp_path / f"{name}.h5", cfg, tmp_path / f"{name}-ref.h5")
-        refs.append(LLR.load(tmp_path / f"{name}-ref.h5"))
-    np.testing.assert_array_equal(refs[0].inputs, refs[1].inputs)
-    np.testing.assert_array_equal(refs[0].outputs, refs[1].outputs)
+    assert_fits_like_csv(out, DEMOS, cfg, tmp_path)
 
 
 def test_float32_states_mapped_by_name_from_files_of_several_episodes(tmp_path):

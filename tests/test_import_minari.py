@@ -20,7 +20,8 @@ from mbi_cli.config import load_config
 from mbi_cli.errors import DataFormatError
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.importers import import_demos
-from mbi_cli.llr import LLR
+
+from .csv_twin import assert_fits_like_csv
 
 gym = pytest.importorskip("gymnasium")
 minari = pytest.importorskip("minari")
@@ -88,17 +89,9 @@ def test_episodes_are_the_environment_s_states_and_fit_as_through_csv(datasets, 
                        capture_output=True, text=True, timeout=300,
                        env={**os.environ, "MINARI_DATASETS_PATH": str(root)})  # fmt: skip
     assert r.returncode == 0, r.stderr
-    csv = tmp_path / "demos.csv"
-    pipeline.export_demos_file(out, csv)
-    pipeline.import_demos_file(csv, cfg, tmp_path / "csv.h5")
-    refs = []
-    for name in ("minari", "csv"):
-        pipeline.fit_reference(tmp_path / f"{name}.h5", cfg, tmp_path / f"{name}-ref.h5")
-        refs.append(LLR.load(tmp_path / f"{name}-ref.h5"))
-    np.testing.assert_array_equal(refs[0].inputs, refs[1].inputs)
-    np.testing.assert_array_equal(refs[0].outputs, refs[1].outputs)
+    ref = assert_fits_like_csv(out, out, cfg, tmp_path)
     # and imitated: the pendulum swings up from hanging down, learning online
-    result = pipeline.imitate_files(cfg, tmp_path / "minari-ref.h5", tmp_path / "inv.h5",
+    result = pipeline.imitate_files(cfg, ref, tmp_path / "inv.h5",
                                     tmp_path / "run.h5", episodes=5)  # fmt: skip
     evaluation, _ = pipeline.evaluate(tmp_path / "run.h5")
     rate = evaluation["summary"]["success_rate"]
