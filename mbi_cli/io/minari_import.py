@@ -10,10 +10,10 @@ dataset's own folder (holding ``data/metadata.json``).
 Decisions:
 
 - Each episode's observations (n + 1 of them for n steps) become one demonstration's states:
-  through the config's ``plant.observation`` mapping for a ``gymnasium`` config (columns and
-  ``atan2`` of two, as the plant reads them), else column i as state i when the observation
-  has exactly the config's number of entries (noted). Actions, rewards and infos are not read:
-  mbi learns from states.
+  as the config's plant reads its own (``PlantSpec.states_of_observations``: a Gymnasium
+  config's ``plant.observation`` mapping, columns and ``atan2`` of two), else column i as
+  state i when the observation has exactly the config's number of entries (noted).
+  Actions, rewards and infos are not read: mbi learns from states.
 - Minari stores no time: sample k is at ``k Ts``, ``Ts`` the config's (for a ``gymnasium``
   config the environment's ``dt``, checked when the config was loaded). A dataset recorded
   from another environment than the config's ``plant.env_id`` is noted.
@@ -87,13 +87,14 @@ def read_minari(source: str | os.PathLike, config: Config, notes: list[str] | No
     minari = _minari()
     text = os.fspath(source)
     ds = _open(text, minari)
-    gym_config = config.plant.type == "gymnasium"
-    env_id = getattr(getattr(ds, "spec", None), "env_spec", None)
-    env_id = getattr(env_id, "id", None)
-    if gym_config and env_id is not None and env_id != config.plant.env_id and notes is not None:
+    # the plant's own reading of an observation (a Gymnasium config's plant.observation)
+    reader = config.plant_spec.states_of_observations
+    env_id = getattr(getattr(getattr(ds, "spec", None), "env_spec", None), "id", None)
+    mine = getattr(config.plant, "env_id", None)
+    if env_id is not None and mine is not None and env_id != mine and notes is not None:
         notes.append(
-            f"{text}: recorded from {env_id}, the config's environment is "
-            f"{config.plant.env_id}: states read through the config's observation mapping"
+            f"{text}: recorded from {env_id}, the config's environment is {mine}: states "
+            "read as the config's plant reads its observations"
         )
     Ts, n = config.system.Ts, config.system.n_state
     raws = []
@@ -106,11 +107,9 @@ def read_minari(source: str | os.PathLike, config: Config, notes: list[str] | No
                 "mbi imports flat (Box) observations only"
             )
         obs = np.asarray(obs, dtype=float).reshape(len(obs), -1)
-        if gym_config:
-            from mbi_cli.plants.gym import states_of_observations
-
+        if reader is not None:
             try:
-                state = states_of_observations(config, obs)
+                state = np.asarray(reader(config, obs), dtype=float)
             except InputError as exc:
                 raise DataFormatError(f"{text}: episode {episode.id}: {exc}") from None
         elif obs.shape[1] == n:
@@ -122,8 +121,8 @@ def read_minari(source: str | os.PathLike, config: Config, notes: list[str] | No
         else:
             raise DataFormatError(
                 f"{text}: episode {episode.id}: observations of {obs.shape[1]} entries, the "
-                f"config's states are {n}; use a gymnasium config whose plant.observation "
-                "maps them"
+                f"config's states are {n}; use a config whose plant reads them (a Gymnasium "
+                "config's plant.observation)"
             )
         bad = ~np.isfinite(state).all(axis=1)
         if bad.any():

@@ -1260,5 +1260,6 @@ SPEC = register(
         terminates=True,
         sampling_hint=sampling_hint,
         system_from=system_from_env,
+        states_of_observations=states_of_observations,
     )
 )

@@ -129,6 +129,10 @@ class PlantSpec:
         what depends on them). Called while a config is loaded, never for a config stored
         in a file (:func:`probing_allowed`); None (or a failure, left to ``validate`` to
         name) adds nothing.
+    states_of_observations : callable ``(config, obs) -> states``, optional
+        The states (n, n_state) of recorded observations (n, k), read as the plant reads its
+        own (``mbi import`` of a Minari dataset's episodes); without it observation entry i
+        is state i.
     view_3d : callable ``(states, config) -> {part: (n, k, 3) array}``, optional
         The plant in 3-D for the live view (``--view``, :mod:`mbi_cli.view`): for states of
         shape (n, d), each part's k points per state, m (k = 1: a point, e.g. an end
@@ -154,6 +158,7 @@ class PlantSpec:
     sampling_hint: Callable[[Config], str | None] | None = None
     view_3d: Callable[[Any, Config], Mapping[str, Any]] | None = None
     system_from: Callable[[Any, Any], Mapping[str, Any] | None] | None = None
+    states_of_observations: Callable[[Config, Any], Any] | None = None
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.section):
