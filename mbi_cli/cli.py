@@ -84,19 +84,10 @@ def _root(
     _state["debug"] = debug
     import os
 
-    if plugin or os.environ.get("MBI_PLUGINS"):
+    if plugin or os.environ.get("MBI_PLUGINS"):  # every command sees them (mbi plants too)
         from mbi_cli.plants import registry
 
-        try:  # every command sees them (mbi plants lists them too)
-            registry.load_env_plugins()
-        except InputError as exc:
-            raise InputError(f"${registry.PLUGINS_ENV}: {exc}") from None
-        for target in plugin:
-            registry.load_plugin(target)
-        # the processes this command starts (sweep workers) and reads of its files find them
-        known = [p for p in os.environ.get(registry.PLUGINS_ENV, "").split(os.pathsep) if p]
-        given = [str(Path(t).resolve()) if t.endswith(".py") or os.sep in t else t for t in plugin]
-        os.environ[registry.PLUGINS_ENV] = os.pathsep.join(dict.fromkeys([*known, *given]))
+        registry.use_plugins(plugin)
 
 
 ConfigOpt = typer.Option(

@@ -204,6 +204,15 @@ def _finish(raws: list[_Raw], config: Config, path: Path, notes: list[str] | Non
         raise DataFormatError(f"{path}: {exc}") from None
 
 
+def interp_state(grid: np.ndarray, times: np.ndarray, col: np.ndarray, periodic: bool):
+    """One state's samples ``col`` (n,) at ``times`` (n,), linearly interpolated at ``grid``
+    (m,); a periodic state on its unwrapped angle (the short way across +-pi), wrapped back
+    into [-pi, pi). For every importer that resamples to ``Ts``."""
+    if not periodic:
+        return np.interp(grid, times, col)
+    return wrap_angle(np.interp(grid, times, np.unwrap(col)))
+
+
 def _ts_text(config: Config) -> str:
     return f"Ts = {config.system.Ts:.9g} s (system.Ts of {config.source})"
 
@@ -1086,23 +1095,18 @@ def _ros_resample(path, config, topics, series, gap_s, notes) -> DemoSet:
             f"{path}: resampled at Ts = {Ts:g} s it makes {sum(lengths):_} samples, more than "
             f"the {MAX_IMPORT_ROWS:_} mbi imports from one file"
         )
-    # periodic states interpolate on the unwrapped angle: the short way across +-pi
     col_of = {}
     for k, spec in enumerate(topics):
         times, vals = series[k]
         for c, state in enumerate(spec.states):
-            j = names.index(state)
-            col = np.unwrap(vals[:, c]) if periodic[j] else vals[:, c]
-            col_of[j] = (times, col)
+            col_of[names.index(state)] = (times, vals[:, c])
     raws = []
     for (a, _), n in zip(spans, lengths, strict=True):
         t = Ts * np.arange(n)
         state = np.empty((n, len(names)))
         for j in range(len(names)):
             times, col = col_of[j]
-            state[:, j] = np.interp(t, (times - a) / 1e9, col)
-            if periodic[j]:
-                state[:, j] = wrap_angle(state[:, j])
+            state[:, j] = interp_state(t, (times - a) / 1e9, col, periodic[j])
         raws.append(
             _Raw(
                 t=t,

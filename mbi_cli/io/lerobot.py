@@ -170,8 +170,7 @@ def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, f
 
 def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet:
     """The demonstrations of a LeRobot dataset folder (see the module docstring)."""
-    from mbi_cli.io.importers import _finish, _Raw
-    from mbi_cli.plants.base import wrap_angle
+    from mbi_cli.io.importers import _finish, _Raw, interp_state
 
     pq = _pyarrow()
     info = _info(path)
@@ -201,13 +200,8 @@ def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet
         else:
             n = int(math.floor(t[-1] / Ts + 1e-9)) + 1
             grid = Ts * np.arange(n)
-            out = np.empty((n, state.shape[1]))
-            for j in range(state.shape[1]):
-                col = np.unwrap(state[:, j]) if periodic[j] else state[:, j]
-                out[:, j] = np.interp(grid, t, col)
-                if periodic[j]:
-                    out[:, j] = wrap_angle(out[:, j])
-            t, state = grid, out
+            cols = [interp_state(grid, t, state[:, j], periodic[j]) for j in range(len(periodic))]
+            t, state = grid, np.column_stack(cols)
         raws.append(_Raw(t=t, state=state, direction="", source=f"lerobot:{path.name}:{e}",
                          where=lambda i, e=e: f"episode {e}, frame {i}"))  # fmt: skip
     if not raws:

@@ -27,7 +27,7 @@ import importlib
 import importlib.util
 import os
 import sys
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -54,6 +54,7 @@ __all__ = [
     "load_env_plugins",
     "load_plugin",
     "probing_allowed",
+    "use_plugins",
     "register",
     "stored_config",
 ]
@@ -213,9 +214,10 @@ PLUGINS_ENV = "MBI_PLUGINS"
 _plugins_loaded: set[str] = set()
 
 
-def load_plugin(target: str | os.PathLike) -> None:
+def load_plugin(target: str | os.PathLike) -> str:
     """Import a plugin that registers plants: a Python file (``rail.py``) or a module name
-    (``mypkg.myrobot``). Each target is imported once per process.
+    (``mypkg.myrobot``). Each target is imported once per process. Returns how
+    ``$MBI_PLUGINS`` names it (a file by its absolute path).
 
     Raises
     ------
@@ -229,7 +231,7 @@ def load_plugin(target: str | os.PathLike) -> None:
     is_file = text.endswith(".py") or os.sep in text
     key = str(path.resolve()) if is_file else text
     if key in _plugins_loaded:
-        return
+        return key
     try:
         if is_file:
             if not path.is_file():
@@ -254,6 +256,27 @@ def load_plugin(target: str | os.PathLike) -> None:
             f"--plugin {text}: importing it failed: {type(exc).__name__}: {exc}"
         ) from None
     _plugins_loaded.add(key)
+    return key
+
+
+def use_plugins(targets: Sequence[str | os.PathLike]) -> None:
+    """Import the plugins of ``$MBI_PLUGINS`` and ``targets`` (``mbi --plugin``), and add
+    ``targets`` to ``$MBI_PLUGINS``, so that the processes this one starts (a sweep's
+    workers) find the same plants.
+
+    Raises
+    ------
+    InputError
+        A plugin that cannot be imported (a broken ``$MBI_PLUGINS`` entry says so).
+    """
+    try:
+        load_env_plugins()
+    except InputError as exc:
+        raise InputError(f"${PLUGINS_ENV}: {exc}") from None
+    given = [load_plugin(t) for t in targets]
+    known = [p for p in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if p]
+    if given:
+        os.environ[PLUGINS_ENV] = os.pathsep.join(dict.fromkeys([*known, *given]))
 
 
 def load_env_plugins() -> None:
