@@ -266,6 +266,20 @@ class BootstrapConfig:
     amplitude: float = setting(1.0, number(0.0, 1.0, lo_open=True))
 
 
+#: The largest measurement delay, periods, that ``inverse.delay`` accepts.
+MAX_DELAY = 50
+
+
+def _delay_setting(value):
+    """``inverse.delay``: ``auto`` or a whole number of periods."""
+    if value == "auto":
+        return value
+    try:
+        return integer(0, MAX_DELAY)(value)
+    except Invalid as exc:
+        raise Invalid(f"{exc} (or auto: estimated from the bootstrap steps)") from None
+
+
 @dataclass(frozen=True)
 class InverseConfig:
     """The inverse model P^-1: online LLR from [s_t, wrap(s_t+1 - s_t)] to u_t.
@@ -293,6 +307,28 @@ class InverseConfig:
     replace : {"relevance", "oldest"}
         Which sample leaves a full memory: the least relevant (the paper) or the oldest.
     bootstrap : BootstrapConfig
+    delay : "auto" or int
+        Measurement delay, sampling periods: the state measured at step t is the plant's at
+        t - delay (a serial rig's reading arrives after the command is sent). Each transition
+        is learned with the input that caused it, and the controller acts on the current state
+        predicted by a forward model learned online from the same transitions (see
+        :mod:`mbi_cli.imitation.delay`). ``auto``: estimated from the bootstrap steps (random
+        inputs), among 0 .. ``delay_max``, and reported; ``0`` is the paper's Algorithm 3.
+    delay_max : int
+        The largest delay ``auto`` considers, periods.
+    stall_steps : int
+        After this many steps in which the measured state did not change at all while the
+        reference asks for a change, the model's input is doubled (about the middle of the
+        input range) for each further such step, until the state moves: a command inside a
+        driver's dead zone or under static friction moves nothing, and the same state would
+        get the same command forever. 0 = never (the default: on the pendulum with
+        ``plant.rig: typical`` 3 frees the one seed of 0-4 whose later learning episodes
+        stayed at the bottom, 9 more swing-ups, but lowers 200 random starts from 0.987 to
+        0.951, mean of the 5 seeds, as the pushes near upright overshoot).
+    forward : {"linear", "llr"}
+        The forward model that predicts the current state under a delay: ``linear``, one
+        affine map of [state (angles as sin, cos), input] fitted to every transition (older
+        ones fading over about n_max), or ``llr``, a local one.
     """
 
     k: int = setting(15, integer(1, MAX_K))
@@ -307,6 +343,10 @@ class InverseConfig:
     rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
     replace: str = setting("relevance", choice("relevance", "oldest"))
     bootstrap: BootstrapConfig = section(BootstrapConfig)
+    delay: str | int = setting("auto", _delay_setting)
+    delay_max: int = setting(2, integer(0, MAX_DELAY))
+    forward: str = setting("linear", choice("linear", "llr"))
+    stall_steps: int = setting(0, integer(0, MAX_STEPS))
 
     @property
     def bootstrap_steps(self) -> int:

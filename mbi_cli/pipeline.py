@@ -396,6 +396,11 @@ def _imitate_files(
             "demos": None if demos_path is None else str(demos_path),
             "interrupted": result.interrupted or bool(late),
             "message": result.message,
+            # the measurement delay learned with, periods, and how auto estimated it
+            "delay_samples": result.delay,
+            "delay_estimate": None
+            if result.delay_estimate is None
+            else result.delay_estimate.as_dict(),
             "plant": _plant_label(plant_spec),
             "link": to_jsonable(totals),
             # what mbi evaluate checks before using the run's own files (mbi_cli.io.siblings)

@@ -330,6 +330,9 @@ def build(cls: type, data: Any, path: tuple[str, ...], ctx: Context) -> Any:
     """
     if data is None:
         data = {}
+    shorthand = getattr(cls, "__mbi_shorthand__", None)
+    if shorthand is not None and isinstance(data, str):  # e.g. plant.rig: typical
+        data = {shorthand: data}
     if not isinstance(data, dict):
         where = ".".join(path) if path else "top level"
         raise ConfigError(f"{ctx.origin(path)}: {where}: expected a mapping of keys, {got(data)}")

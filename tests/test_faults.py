@@ -89,7 +89,8 @@ def test_lost_frames_with_no_round_trip_keep_the_run(reference, tmp_path):
     cfg = load_config(CONFIG, SHORT)
     message, u_end = _serial_run(cfg, reference, tmp_path, Faults(drop=0.5, seed=6))
     # the run went on through the losses (the seed's drops leave no 0.2 s without a frame)
-    assert message == f"completed 1 episode(s) of {episode_steps(cfg)} steps", message
+    assert message.startswith(f"completed 1 episode(s) of {episode_steps(cfg)} steps"), message
+    assert "measurement delay estimated" in message and ": 0 sample(s)" in message
     _assert_saved(tmp_path / "inv.h5", tmp_path / "run.h5")
     log = read_run(tmp_path / "run.h5")
     assert log.meta["message"] == message, log.meta

@@ -96,6 +96,16 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
     steps: null                     # number of bootstrap steps; null = inverse.k (k_P)
     seed: 0                         # seed of the random inputs
     amplitude: 1.0                  # random inputs over the whole range [u_low, u_high]
+  delay: auto                       # measurement delay, periods: each transition is learned
+                                    # with the input that caused it, and the controller acts on
+                                    # the current state predicted by a forward model. auto:
+                                    # estimated from the bootstrap (random inputs) and reported;
+                                    # 0 = the paper's step. Pendulum, sensor 1-3 samples late,
+                                    # estimated: first episode up 5/5 seeds, 200 random starts
+                                    # 1.000 (0/5 and 0.66-0.76 with 0)
+  delay_max: 2                      # the largest delay auto considers (a serial link: 1)
+  forward: linear                   # forward model under a delay: linear (one affine map of
+                                    # [state, angles as sin/cos, input]) | llr (local)
 
 episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the

@@ -38,6 +38,7 @@ from mbi_cli.imitation.loop import (
     _as_number,
     _Controller,
     _finish_extra,
+    _run_delay,
     episode_steps,
     run_episode,
 )
@@ -122,7 +123,12 @@ def _batched_model_step(
 
 class FrozenController(_Controller):
     """The loop's controller with learning switched off: every step queries the models as
-    the first step of an episode does (no previous transition), and nothing is learned."""
+    the first step of an episode does (no previous transition), and nothing is learned.
+    Under the delay the inverse memory was learned with, the current state is predicted
+    from a forward model rebuilt from that memory (and not learned further either)."""
+
+    def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
+        super().__init__(reference, inverse, config, rng, _run_delay(config, inverse, None))
 
     def act(self, s, prev_s, prev_u):
         return super().act(s, None, None)
@@ -200,6 +206,10 @@ def imitate_frozen(
     initial_states : (N, d) true initial states, N >= 1
     seed : seeds the plants' random sources (sensor noise)
 
+    An inverse memory learned under a measurement delay (``inverse.meta["delay_samples"]``
+    > 0) runs its episodes one by one instead (:func:`frozen_one_by_one`, the same result):
+    the lockstep kernel predicts no state.
+
     Returns
     -------
     list of EpisodeLog, length N
@@ -214,6 +224,8 @@ def imitate_frozen(
         inverse model too small to run without bootstrap inputs.
     """
     init = _check(reference, inverse, config, initial_states)
+    if _run_delay(config, inverse, None):  # the lockstep kernel knows no delay: one by one
+        return frozen_one_by_one(make_plant, reference, inverse, config, init, seed=seed)
     N, d = init.shape
     n_u = config.system.n_input
     n_steps = episode_steps(config)

@@ -9,7 +9,9 @@ import numpy as np
 # Bits of EpisodeLog.flags, one byte per step.
 SATURATED = 1  #: the input was clipped to the plant's limits
 GUARD = 2  #: the extrapolation guard of the reference or inverse model was active
-BOOTSTRAP = 4  #: the input came from the bootstrap rule, not from the inverse model
+BOOTSTRAP = (
+    4  #: a random input (the bootstrap rule, or a stall: inverse.stall_steps), not the model
+)
 DEADLINE_MISS = 8  #: the step's compute time exceeded the sample period
 NOT_LEARNED = 16  #: this step's transition s_t -> s_t+1 was not learned from (e.g. a lost frame)
 

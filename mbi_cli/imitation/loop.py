@@ -32,6 +32,13 @@ import numpy as np
 from mbi_cli import signals
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError, PlantError
+from mbi_cli.imitation.delay import (
+    DelayEstimate,
+    estimate_delay,
+    forward_model,
+    min_transitions,
+    roll_forward,
+)
 from mbi_cli.imitation.initial import InitialStates
 from mbi_cli.imitation.log import (
     BOOTSTRAP,
@@ -98,6 +105,13 @@ class ImitationResult:
         The plant's failure (e.g. a dead serial link), when that stopped the run.
     message : str
         A sentence for the user about how the run ended.
+    delay : int or None
+        The measurement delay the run learned with, periods (stated, estimated, or the one the
+        inverse memory was learned with); None when ``auto`` had too few bootstrap transitions
+        to estimate it (they were learned as for a prompt sensor). Also kept in ``inverse.meta``
+        (``delay_samples``), so the memory's file says it.
+    delay_estimate : DelayEstimate or None
+        The estimate, when this run made one.
     """
 
     episodes: list[EpisodeLog] = field(default_factory=list)
@@ -105,6 +119,8 @@ class ImitationResult:
     interrupted: bool = False
     message: str = ""
     plant_error: str | None = None
+    delay: int | None = None
+    delay_estimate: DelayEstimate | None = None
 
 
 def episode_steps(config: Config) -> int:
@@ -121,9 +137,22 @@ def initial_states(
 
 
 class _Controller:
-    """The per-step work of Algorithm 3 on the two models (no plant, no logging)."""
+    """The per-step work of Algorithm 3 on the two models (no plant, no logging).
 
-    def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
+    With a measurement delay d > 0 (``inverse.delay``, stated or estimated from the bootstrap
+    steps) each transition is learned with the input that caused it, and the models are asked
+    at the current state predicted by a forward model (see :mod:`mbi_cli.imitation.delay`).
+    With d = 0 the step is the paper's, unchanged.
+    """
+
+    def __init__(
+        self,
+        reference: LLR,
+        inverse: LLR,
+        config: Config,
+        rng: np.random.Generator,
+        delay: int | None = None,
+    ):
         sys_ = config.system
         self.reference, self.inverse = reference, inverse
         self.periodic = sys_.periodic_mask
@@ -135,31 +164,166 @@ class _Controller:
         self.boot_steps = config.inverse.bootstrap_steps
         self.rng = rng
         self.stepper = ControlStepper(reference, inverse)
+        #: the delay in periods; None while ``auto`` has not estimated it yet
+        self.delay: int | None = delay
+        self.delay_max = config.inverse.delay_max
+        self.estimate: DelayEstimate | None = None
+        self.forward = forward_model(config, reference)
+        if delay and len(inverse):  # the inverse memory's transitions are the forward's too
+            n = reference.n_inputs
+            X, U = inverse.inputs, inverse.outputs
+            for i in np.argsort(inverse.ids):  # oldest first, as they were learned
+                self.forward.learn(X[i, :n], U[i], X[i, n:])
+        # a stall: the measured state has not changed for stall_steps steps although the
+        # reference asks for motion (a command in a driver's dead zone, or under the static
+        # friction, moves nothing, and the same state gets the same command again): the
+        # input is pushed harder the way the model pushes until the state moves
+        self.stall_steps = config.inverse.stall_steps
+        self._still = 0
+        self.u_hist: list[np.ndarray] = []  # the inputs applied this episode
+        # transitions waiting for the delay estimate: (y_t, y_t+1, inputs before it (D+1, m))
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._full = 0  # kept transitions with all delay_max + 1 inputs before them known
+        self._needed = min_transitions(self.periodic, len(self.u_low))
 
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
         transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
-        # bootstrap while the memory, after this step's learning, is smaller than k_P
-        if len(self.inverse) + (prev_s is not None) < self.boot_steps:
-            _, desired, g_ref = reference_step(self.reference, s)
-            flags = BOOTSTRAP | (GUARD if g_ref else 0)
-            if prev_s is not None:
-                self.learn_last(prev_s, s, prev_u)
-            u = self.rng.uniform(self.boot_low, self.boot_high)
+        still = prev_s is not None and self.stall_steps and np.array_equal(s, prev_s)
+        if self.delay is None:
+            desired, u, flags = self._act_unknown(s, prev_s)
+        elif self.delay == 0:
+            desired, u, flags = self._act_paper(s, prev_s, prev_u)
         else:
-            desired, u, g_ref, g_inv = self.stepper(s, prev_s, prev_u)
-            flags = GUARD if (g_ref or g_inv) else 0
+            if prev_s is not None:
+                self._learn_delayed(prev_s, s)
+            desired, u, flags = self._act_delayed(s)
+        if self.stall_steps and not flags & BOOTSTRAP:
+            self._still = self._still + 1 if still else 0
+            if self._still >= self.stall_steps and self._asks_motion(s, desired):
+                u = self._push(u)
         u_applied = np.minimum(np.maximum(u, self.u_low), self.u_high)
         if np.any(u_applied != u):
             flags |= SATURATED
+        self.u_hist.append(u_applied)
         return desired, u_applied, flags
 
+    def _asks_motion(self, s, desired) -> bool:
+        """Whether the reference asks for any change of the state at all."""
+        return bool(np.any(_wrapped(desired - s, self.periodic) != 0))
+
+    def _push(self, u):
+        """The model's input, doubled for each step the stall has lasted beyond
+        ``stall_steps`` - 1: push harder the way the model pushes until the state moves
+        (relative to the middle of the input range)."""
+        mid = (self.u_high + self.u_low) / 2
+        return mid + (u - mid) * 2.0 ** (self._still - self.stall_steps + 1)
+
+    def _bootstrap(self, s):
+        _, desired, g_ref = reference_step(self.reference, s)
+        return (
+            desired,
+            self.rng.uniform(self.boot_low, self.boot_high),
+            BOOTSTRAP | (GUARD if g_ref else 0),
+        )
+
+    def _act_paper(self, s, prev_s, prev_u):
+        # bootstrap while the memory, after this step's learning, is smaller than k_P
+        if len(self.inverse) + (prev_s is not None) < self.boot_steps:
+            if prev_s is not None:
+                self.learn_last(prev_s, s, prev_u)
+            return self._bootstrap(s)
+        desired, u, g_ref, g_inv = self.stepper(s, prev_s, prev_u)
+        return desired, u, GUARD if (g_ref or g_inv) else 0
+
+    def _act_unknown(self, s, prev_s):
+        """``auto`` before the estimate: the paper's bootstrap (random inputs, each
+        transition learned as if the sensor were prompt), the transitions also kept for the
+        estimate. It ends when the paper's would (the memory holds k_P samples), or later when
+        the estimate needs more transitions (a small k_P). A delay found then relearns the
+        memory with the inputs that caused each transition; none leaves it as it is."""
+        if prev_s is None:  # a step without a transition: nothing to add to the estimate
+            return self._bootstrap(s)
+        # the estimate uses the kept transitions; this one is learned after it
+        if len(self._pending) + 1 < self.boot_steps or self._full < self._needed:
+            self._keep(prev_s, s)
+            self._learn_pair(prev_s, s, self.u_hist[-1])
+            return self._bootstrap(s)
+        self._estimate()
+        if self.delay == 0:  # from here on the paper's step, which learns this transition
+            return self._act_paper(s, prev_s, self.u_hist[-1])
+        self._learn_delayed(prev_s, s)
+        return self._act_delayed(s)
+
+    def _keep(self, prev_s, s) -> None:
+        t = len(self.u_hist) - 1  # the step whose input preceded y_t -> y_t+1
+        window = np.full((self.delay_max + 1, len(self.u_low)), np.nan)
+        for j in range(min(self.delay_max, t) + 1):
+            window[j] = self.u_hist[t - j]
+        self._pending.append((np.array(prev_s, dtype=float), np.array(s, dtype=float), window))
+        self._full += t >= self.delay_max
+
+    def _estimate(self) -> None:
+        """Estimate the delay from the kept transitions; relearn them if it is not 0."""
+        full = [p for p in self._pending if not np.isnan(p[2]).any()]
+        self.estimate = estimate_delay(
+            np.array([p[0] for p in full]), np.array([p[1] for p in full]),
+            np.array([p[2] for p in full]), self.periodic,
+        )  # fmt: skip
+        self.delay = d = self.estimate.delay
+        if d:  # the memory was learned with the wrong inputs: again, from empty
+            self.inverse.adopt_memory(LLR(**self.inverse.hyperparameters()))
+            for y0, y1, window in self._pending:
+                if not np.isnan(window[d]).any():
+                    self._learn_pair(y0, y1, window[d])
+        self._pending.clear()
+        self._full = 0
+
+    def _learn_pair(self, y0, y1, u) -> None:
+        ds = _wrapped(y1 - y0, self.periodic)
+        self.inverse.learn(np.concatenate([y0, ds]), u)
+        if self.delay:
+            self.forward.learn(y0, u, ds)
+
+    def _learn_delayed(self, prev_s, s) -> None:
+        """Learn ``prev_s -> s`` with the input sent ``delay`` steps before its step."""
+        t = len(self.u_hist) - 1 - self.delay
+        if t >= 0:  # else its cause came before the episode
+            self._learn_pair(prev_s, s, self.u_hist[t])
+
+    def _act_delayed(self, s):
+        if len(self.inverse) < self.boot_steps:
+            return self._bootstrap(s)
+        d = self.delay
+        s_hat = roll_forward(self.forward, s, self.u_hist[max(0, len(self.u_hist) - d):],
+                             self.periodic)  # fmt: skip
+        ds, desired, g_ref = reference_step(self.reference, s_hat)
+        u, g_inv = self.inverse.predict_with_info(np.concatenate([s_hat, ds]))
+        return desired, u, GUARD if (g_ref or g_inv) else 0
+
     def learn_last(self, prev_s, s, prev_u) -> None:
-        x = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])
-        self.inverse.learn(x, prev_u)
+        if self.delay is None:
+            self._keep(prev_s, s)
+            self._learn_pair(prev_s, s, prev_u)
+        elif self.delay:
+            self._learn_delayed(prev_s, s)
+        else:
+            self._learn_pair(prev_s, s, prev_u)
+
+    def finish(self) -> None:
+        """At the end of a run: an ``auto`` delay still unknown (the run was shorter than the
+        bootstrap) is estimated from what was kept, if that is enough (else the memory stays
+        as learned, as for a prompt sensor, and the delay unknown)."""
+        if self.delay is None and self._pending:
+            try:
+                self._estimate()
+            except InputError:
+                pass  # too few transitions: the run reports the delay as not estimated
 
     def start_episode(self) -> None:
-        """Nothing to reset: the models carry over between episodes."""
+        """The models carry over between episodes; the inputs sent do not."""
+        self.u_hist = []
+        self._still = 0
 
 
 class _TrackerAdapter:
@@ -172,6 +336,9 @@ class _TrackerAdapter:
         return self.tracker.act(s)
 
     def learn_last(self, prev_s, s, prev_u) -> None:
+        pass
+
+    def finish(self) -> None:
         pass
 
     def start_episode(self) -> None:
@@ -320,6 +487,7 @@ def imitate(
     on_episode: Callable[[EpisodeLog], None] | None = None,
     tracker: TrackingController | None = None,
     demo_starts: np.ndarray | None = None,
+    delay: int | None = None,
 ) -> ImitationResult:
     """Algorithm 3 over several episodes, the inverse memory carried over between them.
 
@@ -337,6 +505,9 @@ def imitate(
         inverse model is then neither used nor changed)
     demo_starts : (k, n_state) first states of the demonstrations, for
         ``episode.initial.kind: demo_start`` (default: the plant's teacher start)
+    delay : measurement delay, periods, instead of the config's ``inverse.delay``. By
+        default: the config's number; with ``auto``, the one a learned inverse memory says it
+        was learned with (``inverse.meta["delay_samples"]``), else estimated in the bootstrap
 
     Returns
     -------
@@ -369,7 +540,9 @@ def imitate(
     with signals.no_raise() as pending:  # numba's JIT would swallow a KeyboardInterrupt
         warm_up()  # no step should pay for JIT loading
     if tracker is None:
-        controller = _Controller(reference, inverse, config, rng)
+        controller = _Controller(
+            reference, inverse, config, rng, _run_delay(config, inverse, delay)
+        )
     else:
         controller = _TrackerAdapter(tracker, inverse, config.system.periodic_mask)
     n_steps = episode_steps(config)
@@ -390,6 +563,11 @@ def imitate(
             result.plant_error = str(exc)
     if stop:  # also a signal after the last step's check
         result.interrupted = True
+    controller.finish()
+    if tracker is None:
+        result.delay, result.delay_estimate = controller.delay, controller.estimate
+        if controller.delay is not None:
+            inverse.meta["delay_samples"] = controller.delay
     done = len(result.episodes)
     if result.plant_error:
         result.message = f"stopped by the plant: {result.plant_error}; kept {done} episode(s)"
@@ -402,7 +580,37 @@ def imitate(
         )
     else:
         result.message = f"completed {done} episode(s) of {n_steps} steps"
+    if result.delay_estimate is not None:
+        result.message += f"; {result.delay_estimate.describe()}"
+    elif tracker is None and result.delay is None:
+        result.message += (
+            "; the measurement delay (inverse.delay: auto) was not estimated: the run was "
+            "shorter than its bootstrap (its transitions were learned as for a prompt sensor)"
+        )
     return result
+
+
+def _run_delay(config: Config, inverse: LLR, delay: int | None) -> int | None:
+    """The delay a run learns with (None: ``auto``, to be estimated in its bootstrap)."""
+    stored = inverse.meta.get("delay_samples") if len(inverse) else None
+    if stored is not None and (isinstance(stored, bool) or not isinstance(stored, int)):
+        raise InputError(f"inverse memory: meta delay_samples is {stored!r}, expected an integer")
+    if delay is None and config.inverse.delay != "auto":
+        delay = int(config.inverse.delay)
+        if stored is not None and stored != delay:
+            raise InputError(
+                f"inverse.delay is {delay} but the inverse memory was learned with a delay of "
+                f"{stored} sample(s): its transitions are paired with other inputs (set "
+                f"inverse.delay: {stored} or auto, or start from an empty memory)"
+            )
+    if delay is None:
+        delay = stored
+    if delay is None and len(inverse):
+        raise InputError(
+            "inverse.delay is auto but the inverse memory holds samples and does not say "
+            "which delay they were learned with: state it (inverse.delay)"
+        )
+    return delay
 
 
 def _run_episodes(plant, controller, result, episodes, n_steps, initial, on_step, on_episode):

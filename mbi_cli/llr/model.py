@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Sequence
 
@@ -205,6 +206,9 @@ class LLR:
             self._index_arrays()
         self._n = 0
         self._next_id = 0
+        #: what a user of the model records about how it was learned (e.g. the imitation
+        #: loop's ``delay_samples``): names -> numbers, strings or booleans, kept in its file
+        self.meta: dict[str, int | float | str | bool] = {}
         self._info = np.zeros(6)
         self._nb_idx = np.empty(self.k, dtype=np.int64)
         self._nb_dist = np.empty(self.k)
@@ -536,6 +540,7 @@ class LLR:
         self._eps[:n] = other._eps[:n]
         self._ids[:n] = other._ids[:n]
         self._n, self._next_id = n, other._next_id
+        self.meta = dict(other.meta)
         self._index = None  # derived from the samples: rebuilt on its next use
         return self
 
@@ -603,6 +608,8 @@ class LLR:
         g.attrs["next_id"] = self._next_id
         g.attrs["input_names"] = str_list(self.input_names)
         g.attrs["output_names"] = str_list(self.output_names)
+        if self.meta:
+            g.attrs["meta"] = json.dumps(self.meta, sort_keys=True)
 
     @classmethod
     def read_group(cls, g, path: str | os.PathLike) -> LLR:
@@ -693,6 +700,7 @@ class LLR:
         model._ids[:n] = ids
         model._n = n
         model._next_id = next_id
+        model.meta = _read_meta(g, path)
         model._index = None  # derived state, built on first use
         return model
 
@@ -728,6 +736,31 @@ class LLR:
             f"n={self._n}, n_max={self.n_max}, gamma={self.gamma}, adjust={self.adjust}, "
             f"guard={self.guard})"
         )
+
+
+#: The most characters of a memory's ``meta`` attribute that a reader accepts.
+MAX_META_CHARS = 4096
+
+
+def _read_meta(g, path) -> dict:
+    """The optional ``meta`` attribute: a JSON object of names -> scalars (checked)."""
+    if "meta" not in g.attrs:
+        return {}
+    raw = g.attrs["meta"]
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    where = f"{path}: attribute 'meta' of '{g.name}'"
+    if not isinstance(raw, str) or len(raw) > MAX_META_CHARS:
+        raise DataFormatError(f"{where}: expected a JSON object of at most {MAX_META_CHARS} chars")
+    try:
+        meta = json.loads(raw)
+    except ValueError:
+        raise DataFormatError(f"{where}: not valid JSON") from None
+    if not isinstance(meta, dict) or not all(
+        isinstance(k, str) and isinstance(v, int | float | str | bool) for k, v in meta.items()
+    ):
+        raise DataFormatError(f"{where}: expected a JSON object of names -> scalars")
+    return meta
 
 
 def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:

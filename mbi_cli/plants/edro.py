@@ -58,6 +58,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mbi_cli.errors import InputError, PlantError
+from mbi_cli.plants.rig import InputStage, RigConfig, jitter_factor, per_item
 
 __all__ = [
     "EDRO_INPUT_NAMES",
@@ -713,6 +714,7 @@ def edro_mjcf(
     obstacles: Sequence[Obstacle] = (),
     u_low: Sequence[float] = (-12.0, -12.0, -12.0),
     u_high: Sequence[float] = (12.0, 12.0, 12.0),
+    frictionloss: Sequence[float] | None = None,
 ) -> str:
     """The MJCF (MuJoCo XML) model of the arm.
 
@@ -731,6 +733,9 @@ def edro_mjcf(
         :class:`EdroArm` switches each geom's own flag off until the box appears.
     u_low, u_high : sequence of 3 floats
         Control range of the actuators, V.
+    frictionloss : sequence of 3 floats, optional
+        Dry friction per joint, N m (MuJoCo's ``frictionloss``: it holds a joint up to that
+        torque and opposes its motion with it; ``plant.rig.coulomb_friction``).
 
     Returns
     -------
@@ -748,12 +753,15 @@ def edro_mjcf(
     h0 = p.shoulder_height
     jb = p.base_inertia
 
+    dry = dict(zip(("alpha", "delta", "phi"), frictionloss or (0.0,) * 3, strict=True))
+
     def joint(name: str, axis: str) -> str:
         rng = getattr(lim, name)
         stop = f' limited="true" range="{_v(rng)}"' if joint_stops else ' limited="false"'
+        fl = f' frictionloss="{_f(dry[name])}"' if dry[name] > 0 else ""
         return (
             f'<joint name="{name}" type="hinge" axis="{axis}" armature="{_f(p.armature)}" '
-            f'damping="{_f(p.friction)}"{stop}/>'
+            f'damping="{_f(p.friction)}"{fl}{stop}/>'
         )
 
     obs = []
@@ -921,6 +929,7 @@ class EdroArm:
         joint_stops: bool = True,
         obstacles: Sequence[Obstacle] = (),
         initial: EdroInitialSpec | Callable[[np.random.Generator], np.ndarray] | None = None,
+        rig: RigConfig | None = None,
     ) -> None:
         import mujoco  # imported here: loading the config must not pay for MuJoCo
 
@@ -962,6 +971,13 @@ class EdroArm:
             raise InputError(f"initial must be an EdroInitialSpec or a callable, got {initial!r}")
         self.initial = initial
 
+        self.rig = RigConfig() if rig is None else rig
+        if self.rig.static_friction is not None:
+            raise InputError("the arm models dry friction as one torque (coulomb_friction)")
+        self._input = InputStage(self.rig, self.u_low, self.u_high)
+        dry = per_item(self.rig.coulomb_friction, 3, "plant.rig.coulomb_friction")
+        self._jitter = self.rig.jitter_std or 0.0
+        self._jrng = np.random.default_rng()
         self.xml = edro_mjcf(
             self.params,
             timestep=self.timestep,
@@ -970,6 +986,7 @@ class EdroArm:
             obstacles=self.obstacles,
             u_low=self.u_low,
             u_high=self.u_high,
+            frictionloss=None if dry is None else tuple(dry),
         )
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
@@ -1023,6 +1040,7 @@ class EdroArm:
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+            self._jrng = np.random.default_rng([seed, 1])  # its own stream: noise unchanged
             self.sensor.seed(self._rng)
         if state is None:
             state = (
@@ -1087,7 +1105,11 @@ class EdroArm:
             raise InputError(f"u must be finite, got {arr}; the controller produced no voltage")
         ua = np.minimum(np.maximum(arr, self.u_low), self.u_high)
         saturated = bool(np.any(ua != arr))
+        if self._input.active:
+            ua = self._input(ua)
         mj, m, d = self._mj, self.model, self.data
+        if self._jitter:
+            m.opt.timestep = self.timestep * jitter_factor(self._jrng, self._jitter)
         d.ctrl[:] = ua
         peak = 0.0
         if any(self._active):

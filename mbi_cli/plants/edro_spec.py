@@ -25,6 +25,7 @@ from mbi_cli.plants.edro import (
     check_obstacle,
 )
 from mbi_cli.plants.registry import PlantSpec, register
+from mbi_cli.plants.rig import RigConfig, check_rig, resolve
 from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
     MAX_DURATION_S,
@@ -146,6 +147,10 @@ class EdroPlantConfig:
     sensor : SensorConfig
         The sensor model (:mod:`mbi_cli.plants.sensor`, the section every plant shares);
         velocities are always differenced (``velocity: difference``).
+    rig : RigConfig
+        Rig effects (:mod:`mbi_cli.plants.rig`, the section every plant shares): dry
+        friction per joint (MuJoCo's frictionloss: no separate static torque), dead zone,
+        input quantisation, period jitter.
     joint_limits : JointLimits
         Joint ranges, rad; demonstrations must stay within them.
     joint_stops : bool
@@ -159,6 +164,7 @@ class EdroPlantConfig:
     params: EdroParams = section(EdroParamsConfig)
     substeps: int = setting(10, integer(1, 10_000))
     sensor: SensorConfig = section(SensorConfig)
+    rig: RigConfig = section(RigConfig)
     joint_limits: JointLimits = section(JointLimitsConfig)
     joint_stops: bool = setting(True, boolean)
     obstacles: tuple[Obstacle, ...] = setting((), obstacles)
@@ -312,6 +318,10 @@ def validate(cfg: Config, ctx: Context) -> None:
             "the EdRo arm measures joint angles only and differences them: expected "
             f"difference, got {plant.sensor.velocity!r}",
         )
+    check_rig(plant.rig, 3, 3, ctx, {"static_friction": (
+        "the arm's MuJoCo joints model dry friction as one torque (frictionloss: it holds a "
+        "joint up to it, so static = Coulomb): give coulomb_friction only"
+    )})  # fmt: skip
     for i, obstacle in enumerate(plant.obstacles):
         try:
             check_obstacle(obstacle, plant.params, f"item {i}")
@@ -374,6 +384,7 @@ def make_plant(config: Config) -> EdroArm:
         joint_stops=p.joint_stops,
         obstacles=p.obstacles,
         initial=initial,
+        rig=resolve(p.rig, "edro"),
     )
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.plants.base import wrap_angle
+from mbi_cli.plants.rig import InputStage, RigConfig, dry_friction, jitter_factor, per_item
 
 __all__ = [
     "InitialStateSpec",
@@ -28,6 +29,9 @@ __all__ = [
 ]
 
 _PI = math.pi
+#: Below this speed (rad/s) a joint under dry friction counts as at rest (held by the static
+#: torque); above it the Coulomb torque is smoothed over it, so that RK4 stays accurate.
+_W_SLIP = 0.05
 _TWO_PI = 2.0 * math.pi
 
 
@@ -205,6 +209,9 @@ class Pendulum:
         Distribution of the true initial state used when ``reset`` gets no ``state``:
         an :class:`InitialStateSpec`, ``"hanging"`` or ``"uniform"`` (the default boxes
         alpha in [-pi, pi), alpha_dot in [-10, 10]), or a callable ``rng -> state (2,)``.
+    rig : RigConfig, optional
+        Rig effects (:mod:`mbi_cli.plants.rig`, resolved): dry friction at the axis, the
+        driver's dead zone and quantisation, period jitter. None: none.
     """
 
     state_names: tuple[str, ...] = ("alpha", "alpha_dot")
@@ -228,6 +235,7 @@ class Pendulum:
         velocity_filter_s: float = 0.0,
         delay_steps: int = 0,
         initial: InitialState = "hanging",
+        rig: RigConfig | None = None,
     ) -> None:
         self.params = params if params is not None else PendulumParams()
         if not (math.isfinite(Ts) and Ts > 0):
@@ -291,6 +299,16 @@ class Pendulum:
         self._vf = math.nan  # filtered differenced velocity
         self._line: list[np.ndarray] = []  # delay line, oldest first
 
+        self.rig = RigConfig() if rig is None else rig
+        self._input = InputStage(self.rig, self.u_low, self.u_high)
+        fc = per_item(self.rig.coulomb_friction, 1, "plant.rig.coulomb_friction")
+        fs = per_item(self.rig.static_friction, 1, "plant.rig.static_friction")
+        self._fc = 0.0 if fc is None else float(fc[0])
+        self._fs = self._fc if fs is None else max(float(fs[0]), self._fc)
+        self._dry = self._fc > 0 or self._fs > 0
+        self._jitter = self.rig.jitter_std or 0.0
+        self._jrng = np.random.default_rng()
+
         self._rng = np.random.default_rng()
         self._noise = np.empty((0, 2))
         self._noise_i = 0
@@ -322,6 +340,7 @@ class Pendulum:
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+            self._jrng = np.random.default_rng([seed, 1])  # its own stream: noise unchanged
             self._noise = np.empty((0, 2))
             self._noise_i = 0
         if state is None:
@@ -378,8 +397,15 @@ class Pendulum:
         elif uf < self._ul:
             uf, saturated = self._ul, True
 
+        if self._input.active:
+            uf = float(self._input(np.array([uf]))[0])
         a, w = self._a, self._w
         h = self._h
+        if self._jitter:
+            h *= jitter_factor(self._jrng, self._jitter)
+        if self._dry:
+            a, w = self._rk4_dry(a, w, uf, h)
+            return self._finish_step(a, w, saturated, uf)
         hh = 0.5 * h
         h6 = h / 6.0
         cg, cd = self._c_grav, self._c_damp
@@ -395,12 +421,39 @@ class Pendulum:
             k4w = cg * sin(a + h * w3) - cd * w4 + cu
             a += h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
             w += h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        return self._finish_step(a, w, saturated, uf)
+
+    def _finish_step(self, a: float, w: float, saturated: bool, uf: float):
         if not -_PI <= a < _PI:
             a = (a + _PI) % _TWO_PI - _PI
             if a >= _PI:  # rounding can land on +pi; the state space is [-pi, pi)
                 a = -_PI
         self._a, self._w = a, w
         return self._measure(), {"saturated": saturated, "u": uf}
+
+    def _rk4_dry(self, a: float, w: float, uf: float, h: float) -> tuple[float, float]:
+        """The substeps with dry friction at the axis (``plant.rig``), same RK4."""
+        J = self.params.J
+        cg, cd, cu = self._c_grav, self._c_damp, self._c_gain * uf
+        fc, fs = self._fc / J, self._fs / J  # per unit inertia, as the other terms
+        slip = _W_SLIP
+
+        def acc(a_: float, w_: float) -> float:
+            drive = cg * math.sin(a_) - cd * w_ + cu
+            return drive + dry_friction(w_, drive, fc, fs, slip)
+
+        hh, h6 = 0.5 * h, h / 6.0
+        for _ in range(self.substeps):
+            k1w = acc(a, w)
+            w2 = w + hh * k1w
+            k2w = acc(a + hh * w, w2)
+            w3 = w + hh * k2w
+            k3w = acc(a + hh * w2, w3)
+            w4 = w + h * k3w
+            k4w = acc(a + h * w3, w4)
+            a += h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
+            w += h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        return a, w
 
     # -- state access ---------------------------------------------------------------------
 

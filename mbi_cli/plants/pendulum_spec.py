@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from mbi_cli.config import TeacherConfig
 from mbi_cli.plants.pendulum import Pendulum, PendulumParams
 from mbi_cli.plants.registry import PlantSpec, register
+from mbi_cli.plants.rig import RigConfig, check_rig, resolve
 from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
     MAX_TOTAL_STEPS,
@@ -59,12 +60,16 @@ class PendulumPlantConfig:
         RK4 steps per sampling period.
     sensor : SensorConfig
         The sensor model (:mod:`mbi_cli.plants.sensor`, the section every plant shares).
+    rig : RigConfig
+        Rig effects (:mod:`mbi_cli.plants.rig`, the section every plant shares): dry
+        friction at the axis (one joint), dead zone, input quantisation, period jitter.
     """
 
     type: str = setting("pendulum", choice("pendulum"))
     params: PendulumParams = section(PendulumParamsConfig)
     substeps: int = setting(5, integer(1, 10_000))
     sensor: SensorConfig = section(SensorConfig)
+    rig: RigConfig = section(RigConfig)
 
 
 @dataclass(frozen=True)
@@ -123,6 +128,7 @@ def make_plant(config: Config) -> Pendulum:
         u_low=s.u_low[0],
         u_high=s.u_high[0],
         initial=InitialStates(config).sample,
+        rig=resolve(p.rig, "pendulum"),
         **sensor_kwargs(p.sensor),
     )
 
@@ -160,6 +166,7 @@ def validate(config: Config, ctx: Context) -> None:
             ("plant", "sensor", "noise_std"),
             f"expected {n} values (one per state), got {len(noise)}",
         )
+    check_rig(config.plant.rig, 1, 1, ctx, {})
     t, ts = config.teacher, config.system.Ts
     samples = 2 * t.n_per_direction * (t.duration_s / ts + 1)
     if samples > MAX_TOTAL_STEPS:

@@ -1,0 +1,317 @@
+"""Measurement delay: estimating it, learning with the input that caused each transition, and
+acting on a prediction of the current state.
+
+A rig whose reading arrives after the command is sent measures, at step t, the state of step
+t - d. Algorithm 3 as the paper states it then learns each measured transition
+``y_{t-1} -> y_t`` (really ``s_{t-1-d} -> s_{t-d}``) with ``u_{t-1}``, an input that has not
+acted yet, and asks the inverse model for the input that moves the state it *measured*, d steps
+old. Both are wrong by d periods; one period already costs the pendulum its swing-up. Here:
+
+- each transition is learned with ``u_{t-1-d}``, the input that caused it (none is learned in
+  the first d steps of an episode, whose cause came before it);
+- a *forward model* F from ``[s, u]`` to the wrapped state change (``inverse.forward``:
+  ``linear``, one affine map over every transition, or ``llr``) is learned online from the
+  same transitions, and the controller rolls the measurement forward through the d
+  inputs sent since (``s_hat = y_t``, then ``s_hat += F(s_hat, u_j)``): the reference and the
+  inverse model are asked at ``s_hat``, the current state;
+- the delay is estimated from the bootstrap steps, whose random inputs are independent of the
+  state: for each candidate lag j the one-step map ``dy_t ~ [1, y_t, u_{t-j}]`` is fitted by
+  least squares, and the lag that explains the state changes best is the delay
+  (:func:`estimate_delay`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import f as f_dist
+
+from mbi_cli.config import Config
+from mbi_cli.errors import InputError
+from mbi_cli.llr import LLR
+
+__all__ = [
+    "DelayEstimate",
+    "LLRForward",
+    "LinearForward",
+    "estimate_delay",
+    "forward_model",
+    "min_transitions",
+    "roll_forward",
+]
+
+_TWO_PI = 2.0 * np.pi
+
+#: A lag of inputs counts as acting on the measured states when dropping it from the fit
+#: loses this little probability under the F-test (``estimate_delay``).
+SIGNIFICANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class DelayEstimate:
+    """What :func:`estimate_delay` found.
+
+    Attributes
+    ----------
+    delay : int
+        The lag, periods, whose input best explains the measured state changes.
+    unexplained : tuple of float, one per candidate lag 0 .. max
+        Fraction of the state changes' variance the fit with that lag leaves unexplained
+        (mean over the state dimensions; 0 = exact, 1 = nothing explained).
+    transitions : int
+        Transitions the fits used.
+    """
+
+    delay: int
+    unexplained: tuple[float, ...]
+    transitions: int
+
+    @property
+    def margin(self) -> float:
+        """Unexplained fraction of the runner-up over the chosen lag's (inf when exact)."""
+        u = sorted(self.unexplained)
+        if len(u) < 2:
+            return float("inf")
+        return float("inf") if u[0] <= 0 else u[1] / u[0]
+
+    def describe(self) -> str:
+        """One sentence for the user."""
+        lags = ", ".join(f"{j}: {f:.3f}" for j, f in enumerate(self.unexplained))
+        return (
+            f"measurement delay estimated from {self.transitions} bootstrap transitions: "
+            f"{self.delay} sample(s) (unexplained variance by lag {lags})"
+        )
+
+    def as_dict(self) -> dict:
+        return {
+            "delay": self.delay,
+            "unexplained": list(self.unexplained),
+            "transitions": self.transitions,
+        }
+
+
+def _features(y: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    """States as regressors: an angle as (sin, cos), so the fit does not jump at the seam."""
+    cols = [np.ones((len(y), 1))]
+    for i in range(y.shape[1]):
+        if periodic[i]:
+            cols += [np.sin(y[:, i : i + 1]), np.cos(y[:, i : i + 1])]
+        else:
+            cols.append(y[:, i : i + 1])
+    return np.hstack(cols)
+
+
+def min_transitions(periodic: Sequence[bool] | np.ndarray, n_input: int) -> int:
+    """The fewest transitions :func:`estimate_delay` accepts for a plant: its regressors
+    ``[1, state (angles as sin, cos), input]`` plus 2."""
+    per = np.asarray(periodic, dtype=bool)
+    return 1 + len(per) + int(per.sum()) + int(n_input) + 2
+
+
+def estimate_delay(
+    prev_states: np.ndarray,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    periodic: Sequence[bool] | np.ndarray,
+) -> DelayEstimate:
+    """The measurement delay that best explains transitions under random inputs.
+
+    Parameters
+    ----------
+    prev_states : (N, n) measured states ``y_t``
+    states : (N, n) measured next states ``y_{t+1}``
+    inputs : (N, D + 1, m) inputs sent before each transition: ``inputs[i, j]`` is
+        ``u_{t-j}``, the input sent j steps before the step of ``y_t -> y_{t+1}``
+    periodic : (n,) bool, angles (differences wrapped)
+
+    Returns
+    -------
+    DelayEstimate
+        The delay d: the fit ``wrap(y_{t+1} - y_t) ~ [1, y_t, u_t, ..., u_{t-D}]`` (least
+        squares, each state's changes scaled to unit variance) loses nothing significant
+        (F-test, p >= ``SIGNIFICANCE``) without ``u_t .. u_{t-d+1}``, and does without
+        ``u_{t-d}`` too. ``unexplained`` reports each lag's fit alone.
+
+    Raises
+    ------
+    InputError
+        When there are too few transitions for the fits (at least the number of regressors
+        plus 2), or the shapes disagree.
+    """
+    y0 = np.asarray(prev_states, dtype=float)
+    y1 = np.asarray(states, dtype=float)
+    U = np.asarray(inputs, dtype=float)
+    per = np.asarray(periodic, dtype=bool)
+    if y0.ndim != 2 or y1.shape != y0.shape or U.ndim != 3 or U.shape[0] != y0.shape[0]:
+        raise InputError(
+            f"estimate_delay: expected (N, n) states twice and (N, D+1, m) inputs, got "
+            f"{y0.shape}, {y1.shape}, {U.shape}"
+        )
+    if per.shape != (y0.shape[1],):
+        raise InputError(f"periodic: expected {y0.shape[1]} flags, got {per.shape}")
+    dy = y1 - y0
+    dy = np.where(per, (dy + np.pi) % _TWO_PI - np.pi, dy)
+    F = _features(y0, per)
+    need = min_transitions(per, U.shape[2])
+    if len(y0) < need:
+        raise InputError(
+            f"estimate_delay: {len(y0)} transitions, need at least {need} for {need - 2} regressors"
+        )
+    sst = ((dy - dy.mean(axis=0)) ** 2).sum(axis=0)
+    moving = sst > 1e-12 * max(1.0, float(sst.max()))  # a state that never changes tells nothing
+    if not moving.any():
+        raise InputError("estimate_delay: the measured states never change")
+    Z = dy[:, moving] / np.sqrt(sst[moving])  # each state's changes count alike
+
+    def ssr(A: np.ndarray) -> float:
+        coef, *_ = np.linalg.lstsq(A, Z, rcond=None)
+        return float(((Z - A @ coef) ** 2).sum())
+
+    n_lags, m = U.shape[1], U.shape[2]
+    unexplained = [ssr(np.hstack([F, U[:, j, :]])) / Z.shape[1] for j in range(n_lags)]
+    # the delay: the most leading lags that can be dropped from the fit with every lag
+    # without a significant loss (F-test): a late sensor's newest inputs explain nothing,
+    # whereas a differenced velocity answers the newest input a little and the one before
+    # a lot (one lag alone would pick the one before)
+    full = np.hstack([F, U.reshape(len(U), -1)])
+    n_out = Z.shape[1]
+    dof = (len(Z) - full.shape[1]) * n_out
+    delay = 0
+    if dof > 0:
+        s_full = max(ssr(full), 1e-12 * n_out)
+        for j in range(1, n_lags):
+            s_r = ssr(np.hstack([F, U[:, j:, :].reshape(len(U), -1)]))
+            q = j * m * n_out
+            stat = ((s_r - s_full) / q) / (s_full / dof)
+            if f_dist.sf(stat, q, dof) < SIGNIFICANCE:
+                break
+            delay = j
+    else:
+        delay = int(np.argmin(unexplained))
+    return DelayEstimate(delay, tuple(unexplained), len(y0))
+
+
+class LinearForward:
+    """The forward model ``wrap(s' - s) ~ [1, s, u]``, one affine map fitted by least squares
+    over every transition learned, angles entering as (sin, cos) (the pendulum's dynamics are
+    exactly affine in these). Recursive: each transition updates the normal equations, older
+    ones fading by ``forget`` per transition (``1 - 1/n_max``: about the inverse memory's
+    span), so a plant that changes is followed.
+
+    Chosen over a local (LLR) forward model on the pendulum's first episode at a delay of 2
+    samples (held-out seeds 5-14): 10/10 swing-ups vs 7/10; both pass the arm's loop.
+    """
+
+    def __init__(self, n_state: int, n_input: int, periodic: np.ndarray, forget: float = 1.0):
+        self.periodic = np.asarray(periodic, dtype=bool)
+        self.n = int(n_state)
+        p = 1 + self.n + int(self.periodic.sum()) + int(n_input)
+        self._AtA = 1e-9 * np.eye(p)  # a whisker of ridge: solvable from the first sample
+        self._AtY = np.zeros((p, self.n))
+        self._count = 0
+        self._coef: np.ndarray | None = None
+        self.forget = float(forget)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def _row(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.concatenate([_features(np.asarray(s, dtype=float)[None, :], self.periodic)[0],
+                               np.asarray(u, dtype=float)])  # fmt: skip
+
+    def learn(self, s: np.ndarray, u: np.ndarray, ds: np.ndarray) -> None:
+        """One transition: state ``s`` (n,), input ``u`` (m,), wrapped change ``ds`` (n,)."""
+        a = self._row(s, u)
+        self._AtA *= self.forget
+        self._AtY *= self.forget
+        self._AtA += np.outer(a, a)
+        self._AtY += np.outer(a, ds)
+        self._count += 1
+        self._coef = None
+
+    def predict(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The wrapped state change (n,) from ``s`` under ``u``."""
+        if self._coef is None:
+            self._coef = np.linalg.solve(self._AtA, self._AtY)
+        return self._row(s, u) @ self._coef
+
+
+class LLRForward:
+    """The forward model as an LLR from ``[s, u]`` to the wrapped state change.
+
+    Its metric weights the states as ``inverse.weights`` does and each input so that its
+    range spans a tenth of the mean weighted state span over the demonstrations: the
+    neighbours are chosen by the state, the input enters the local fit (linear in it).
+    The pendulum's first episode at a delay of 2 (seeds 0-4) chose the tenth: 3/5 swing-ups
+    at 1, 4/5 at 0.3, 5/5 at 0.1, 0.03 and 0.001.
+    """
+
+    def __init__(self, config: Config, reference: LLR):
+        sys_, inv = config.system, config.inverse
+        n = sys_.n_state
+        w_s = np.ones(n) if inv.weights is None else np.asarray(inv.weights[:n], dtype=float)
+        X = reference.inputs
+        span = np.where(sys_.periodic_mask, _TWO_PI, np.ptp(X, axis=0) if len(X) else 1.0)
+        span = np.where(span > 0, span, 1.0)
+        u_range = np.asarray(sys_.u_high, dtype=float) - np.asarray(sys_.u_low, dtype=float)
+        w_u = 0.1 * float(np.mean(w_s * span)) / np.where(u_range > 0, u_range, 1.0)
+        self.model = LLR(
+            n_inputs=n + sys_.n_input,
+            n_outputs=n,
+            k=inv.k,
+            weights=np.concatenate([w_s, w_u]),
+            periodic=np.concatenate([sys_.periodic_mask, np.zeros(sys_.n_input, dtype=bool)]),
+            n_max=inv.n_max,
+            gamma=inv.gamma,
+            adjust=inv.adjust,
+            guard=inv.guard,
+            ridge=inv.ridge,
+            rcond=inv.rcond,
+            replace=inv.replace,
+            input_names=list(sys_.state_names) + list(sys_.input_names),
+            output_names=[f"d_{s}" for s in sys_.state_names],
+        )
+        self._q = np.empty(n + sys_.n_input)
+        self._n = n
+
+    def __len__(self) -> int:
+        return len(self.model)
+
+    def learn(self, s: np.ndarray, u: np.ndarray, ds: np.ndarray) -> None:
+        """One transition: state ``s`` (n,), input ``u`` (m,), wrapped change ``ds`` (n,)."""
+        self.model.learn(np.concatenate([s, u]), ds)
+
+    def predict(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The wrapped state change (n,) from ``s`` under ``u``."""
+        self._q[: self._n], self._q[self._n :] = s, u
+        return self.model.predict(self._q)
+
+
+Forward = LinearForward | LLRForward
+
+
+def forward_model(config: Config, reference: LLR) -> Forward:
+    """An empty forward model of the kind ``inverse.forward`` names."""
+    if config.inverse.forward == "llr":
+        return LLRForward(config, reference)
+    sys_ = config.system
+    return LinearForward(
+        sys_.n_state, sys_.n_input, sys_.periodic_mask, 1.0 - 1.0 / config.inverse.n_max
+    )
+
+
+def roll_forward(
+    forward: Forward, y: np.ndarray, inputs: Sequence[np.ndarray], periodic: np.ndarray
+) -> np.ndarray:
+    """The current state predicted from the measurement ``y`` (n,) and the inputs sent since
+    (oldest first): ``s += F(s, u)`` per input, angles wrapped. With an empty forward
+    model, or no inputs, ``y`` itself."""
+    s = np.array(y, dtype=float)
+    if len(forward) == 0:
+        return s
+    for u in inputs:
+        s = s + forward.predict(s, u)
+        s = np.where(periodic, (s + np.pi) % _TWO_PI - np.pi, s)
+    return s
