@@ -153,3 +153,20 @@ def test_inverse_delay_is_checked_in_the_config():
         load_config(CONFIG, ["inverse.delay=-1"])
     assert load_config(CONFIG, ["inverse.delay=2"]).inverse.delay == 2
     assert load_config(CONFIG).inverse.delay == "auto"
+
+
+@pytest.mark.slow
+def test_the_arm_loop_passes_with_a_late_sensor_estimated():
+    """The tilted loop at one sample of delay (measured: seeds 5-12, 8 of 8 last episodes)."""
+    import tempfile
+    from pathlib import Path
+
+    from mbi_cli import pipeline
+
+    cfg = load_config("configs/edro.yaml", ["teacher.seed=8", "run.seed=8",
+                                            "plant.sensor.delay_samples=1"])  # fmt: skip
+    with tempfile.TemporaryDirectory() as d:
+        out = pipeline.run_all(cfg, Path(d) / "run")
+    assert out.imitation.result.delay == 1, out.imitation.result.message
+    last = out.evaluation["arm"]["episodes"][-1]
+    assert last["success"], last

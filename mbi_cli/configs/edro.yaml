@@ -133,9 +133,9 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # with the input that caused it, and the controller acts on
                                     # the current state predicted by a forward model. auto:
                                     # estimated from the bootstrap (random inputs) and reported;
-                                    # 0 = the paper's step. Pendulum, sensor 1-3 samples late,
-                                    # estimated: first episode up 5/5 seeds, 200 random starts
-                                    # 1.000 (0/5 and 0.66-0.76 with 0)
+                                    # 0 = the paper's step. Tilted loop, sensor 1 / 2 samples
+                                    # late, seeds 8-12: last episode passes 5/5 / 4/5 (with 0,
+                                    # delay 1, seeds 0-2: 1/3). README "Real rigs"
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of
                                     # [state, angles as sin/cos, input]) | llr (local)

@@ -100,9 +100,9 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # with the input that caused it, and the controller acts on
                                     # the current state predicted by a forward model. auto:
                                     # estimated from the bootstrap (random inputs) and reported;
-                                    # 0 = the paper's step. Pendulum, sensor 1-3 samples late,
-                                    # estimated: first episode up 5/5 seeds, 200 random starts
-                                    # 1.000 (0/5 and 0.66-0.76 with 0)
+                                    # 0 = the paper's step. Sensor 1 / 2 samples late, seeds
+                                    # 40-44: first episode up 5/5, 200 random starts 1.000 (with
+                                    # 0: 0/5, 0.663 / 0/5, 0.003). README "Real rigs"
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of
                                     # [state, angles as sin/cos, input]) | llr (local)

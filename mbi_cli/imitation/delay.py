@@ -131,8 +131,10 @@ def estimate_delay(
     DelayEstimate
         The delay d: the fit ``wrap(y_{t+1} - y_t) ~ [1, y_t, u_t, ..., u_{t-D}]`` (least
         squares, each state's changes scaled to unit variance) loses nothing significant
-        (F-test, p >= ``SIGNIFICANCE``) without ``u_t .. u_{t-d+1}``, and does without
-        ``u_{t-d}`` too. ``unexplained`` reports each lag's fit alone.
+        (F-test on the summed residuals with one state's degrees of freedom, p >=
+        ``SIGNIFICANCE``) without ``u_t .. u_{t-d+1}``, but would without ``u_{t-d}``
+        too, or ``u_{t-d}`` is the lag that explains most alone (``unexplained``: each lag's
+        fit alone).
 
     Raises
     ------
@@ -165,31 +167,35 @@ def estimate_delay(
         raise InputError("estimate_delay: the measured states never change")
     Z = dy[:, moving] / np.sqrt(sst[moving])  # each state's changes count alike
 
-    def ssr(A: np.ndarray) -> float:
+    def ssr(A: np.ndarray) -> np.ndarray:
+        """Residual sum of squares of each state's changes, (n_moving,)."""
         coef, *_ = np.linalg.lstsq(A, Z, rcond=None)
-        return float(((Z - A @ coef) ** 2).sum())
+        return ((Z - A @ coef) ** 2).sum(axis=0)
 
     n_lags, m = U.shape[1], U.shape[2]
-    unexplained = [ssr(np.hstack([F, U[:, j, :]])) / Z.shape[1] for j in range(n_lags)]
+    unexplained = [float(ssr(np.hstack([F, U[:, j, :]])).mean()) for j in range(n_lags)]
     # the delay: the most leading lags that can be dropped from the fit with every lag
-    # without a significant loss (F-test): a late sensor's newest inputs explain nothing,
-    # whereas a differenced velocity answers the newest input a little and the one before
-    # a lot (one lag alone would pick the one before)
+    # without a significant loss (an F-test on the states' residuals summed, its degrees of
+    # freedom those of one state: the states' residuals are correlated, and counting each
+    # state's as evidence of its own overstates it). A late sensor's newest inputs explain
+    # nothing, whereas a differenced velocity answers the newest input a little and the one
+    # before a lot (one lag alone picks the latter)
     full = np.hstack([F, U.reshape(len(U), -1)])
-    n_out = Z.shape[1]
-    dof = (len(Z) - full.shape[1]) * n_out
-    delay = 0
+    dof = len(Z) - full.shape[1]
+    delay, best = 0, int(np.argmin(unexplained))
     if dof > 0:
-        s_full = max(ssr(full), 1e-12 * n_out)
+        s_full = max(float(ssr(full).sum()), 1e-12)
         for j in range(1, n_lags):
-            s_r = ssr(np.hstack([F, U[:, j:, :].reshape(len(U), -1)]))
-            q = j * m * n_out
+            s_r = float(ssr(np.hstack([F, U[:, j:, :].reshape(len(U), -1)])).sum())
+            q = j * m
             stat = ((s_r - s_full) / q) / (s_full / dof)
-            if f_dist.sf(stat, q, dof) < SIGNIFICANCE:
+            # lag j - 1 acts: its loss is significant, or it explains most alone (with few
+            # transitions the test is weak: 12 under noise gave p = 0.003 for a clear lag)
+            if f_dist.sf(stat, q, dof) < SIGNIFICANCE or best == j - 1:
                 break
             delay = j
     else:
-        delay = int(np.argmin(unexplained))
+        delay = best
     return DelayEstimate(delay, tuple(unexplained), len(y0))
 
 

@@ -1,0 +1,92 @@
+"""Every rig effect on and off on the pendulum: first-episode swing-ups, 200 random starts,
+tracking RMSE, the delay the run used. Prints a Markdown table.
+
+    python scripts/rig_effects.py [SEED ...]      # seeds 40-44 by default, ~10 min
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from mbi_cli.config import load_config
+from mbi_cli.evaluate.metrics import SuccessBands, band_analysis, success_rate
+from mbi_cli.imitation.loop import imitate
+from mbi_cli.imitation.models import fit_reference, new_inverse
+from mbi_cli.plants import make_plant
+from mbi_cli.teachers import record_demos
+
+DELAY = "plant.sensor.delay_samples"
+EFFECTS = [
+    ("clean", []),
+    ("delay 1 (auto)", [f"{DELAY}=1"]),
+    ("delay 1, paper step (inverse.delay=0)", [f"{DELAY}=1", "inverse.delay=0"]),
+    ("delay 2 (auto)", [f"{DELAY}=2"]),
+    ("delay 2, paper step", [f"{DELAY}=2", "inverse.delay=0"]),
+    ("noise (0.02 rad, 0.5 rad/s), demos and plant", ["plant.sensor.noise_std=[0.02,0.5]"]),
+    (
+        "encoder 1024 + differenced velocity",
+        ["plant.sensor.encoder_counts=1024", "plant.sensor.velocity=difference"],
+    ),
+    (
+        "dry friction 2e-4 / 3e-4 N m",
+        ["plant.rig.coulomb_friction=[2e-4]", "plant.rig.static_friction=[3e-4]"],
+    ),
+    ("dead zone 0.1 V", ["plant.rig.dead_zone=[0.1]"]),
+    ("8-bit PWM", ["plant.rig.input_bits=8"]),
+    ("period jitter 5 %", ["plant.rig.jitter_std=0.05"]),
+    ("rig: typical (all four above)", ["plant.rig=typical"]),
+    (
+        "rig: typical + delay 1 + encoder 4096",
+        ["plant.rig=typical", f"{DELAY}=1", "plant.sensor.encoder_counts=4096"],
+    ),
+]
+
+
+def one(sets: list[str], seed: int) -> tuple:
+    """(first episode up, learning episodes up, random-start rate, RMSE alpha, delay)."""
+    seeds = [f"teacher.seed={seed}", f"inverse.bootstrap.seed={seed}"]
+    c = load_config("pendulum", [*seeds, *sets])
+    box = load_config("pendulum", [*seeds, "episode.initial.kind=box", *sets])
+    crit = SuccessBands.from_config(c.success, c.system.state_names)
+    Ts, periodic = c.system.Ts, c.system.periodic_mask
+    ref = fit_reference(record_demos(c), c)
+    inv = new_inverse(c)
+    learn = imitate(make_plant(c), ref, inv, c, episodes=10, seed=seed)
+    up = [band_analysis(e, Ts, crit, periodic)[0] for e in learn.episodes]
+    rand = imitate(make_plant(box), ref, inv, box, episodes=200, seed=1000 + seed)
+    rate, _ = success_rate(rand.episodes, Ts, crit, periodic)
+    err = np.concatenate(
+        [(e.state[1:, 0] - e.desired[:, 0] + np.pi) % (2 * np.pi) - np.pi for e in rand.episodes]
+    )
+    return up[0], sum(up), rate, float(np.sqrt(np.mean(err**2))), learn.delay
+
+
+def main(seeds: list[int]) -> None:
+    print(
+        f"Pendulum, seeds {seeds[0]}-{seeds[-1]}: 10 learning episodes from hanging rest, "
+        "then 200 random starts (learning on)\n"
+    )
+    print(
+        "| effect | first episode up | learning episodes up | 200 random starts, mean "
+        "[min-max] | tracking RMSE alpha, rad | delay used |"
+    )
+    print("|---|---|---|---|---|---|")
+    for name, sets in EFFECTS:
+        rows = [one(sets, s) for s in seeds]
+        rates = [r[2] for r in rows]
+        n = len(rows)
+        cells = [
+            name,
+            f"{sum(r[0] for r in rows)}/{n}",
+            f"{sum(r[1] for r in rows)}/{10 * n}",
+            f"{np.mean(rates):.3f} [{min(rates):.3f}-{max(rates):.3f}]",
+            f"{np.mean([r[3] for r in rows]):.3f}",
+            str(sorted({r[4] for r in rows}, key=str)),
+        ]
+        print("| " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main([int(a) for a in sys.argv[1:]] or [40, 41, 42, 43, 44])
