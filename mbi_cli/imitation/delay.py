@@ -30,6 +30,7 @@ from scipy.stats import f as f_dist
 
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError
+from mbi_cli.imitation.models import online_settings
 from mbi_cli.llr import LLR
 
 __all__ = [
@@ -266,18 +267,11 @@ class LLRForward:
         self.model = LLR(
             n_inputs=n + sys_.n_input,
             n_outputs=n,
-            k=inv.k,
             weights=np.concatenate([w_s, w_u]),
             periodic=np.concatenate([sys_.periodic_mask, np.zeros(sys_.n_input, dtype=bool)]),
-            n_max=inv.n_max,
-            gamma=inv.gamma,
-            adjust=inv.adjust,
-            guard=inv.guard,
-            ridge=inv.ridge,
-            rcond=inv.rcond,
-            replace=inv.replace,
             input_names=list(sys_.state_names) + list(sys_.input_names),
             output_names=[f"d_{s}" for s in sys_.state_names],
+            **online_settings(config),
         )
         self._q = np.empty(n + sys_.n_input)
         self._n = n

@@ -120,25 +120,28 @@ def leave_one_demo_out(
     return {"per_demo": per_demo, "rmse": dict(zip(names, rmse.tolist(), strict=True))}
 
 
+def online_settings(config: Config) -> dict:
+    """The ``inverse`` section's settings of an online-learned LLR (k, memory, learning,
+    numerics), shared by the inverse model and the forward model of a delayed sensor."""
+    inv = config.inverse
+    return {
+        "k": inv.k, "n_max": inv.n_max, "gamma": inv.gamma, "adjust": inv.adjust,
+        "guard": inv.guard, "ridge": inv.ridge, "rcond": inv.rcond, "replace": inv.replace,
+    }  # fmt: skip
+
+
 def new_inverse(config: Config) -> LLR:
     """An empty inverse model P^-1 with the config's settings."""
-    sys_, inv = config.system, config.inverse
+    sys_ = config.system
     names = list(sys_.state_names) + [f"d_{n}" for n in sys_.state_names]
     return LLR(
         n_inputs=2 * sys_.n_state,
         n_outputs=sys_.n_input,
-        k=inv.k,
-        weights=inv.weights,
+        weights=config.inverse.weights,
         periodic=np.concatenate([sys_.periodic_mask, np.zeros(sys_.n_state, dtype=bool)]),
-        n_max=inv.n_max,
-        gamma=inv.gamma,
-        adjust=inv.adjust,
-        guard=inv.guard,
-        ridge=inv.ridge,
-        rcond=inv.rcond,
-        replace=inv.replace,
         input_names=names,
         output_names=sys_.input_names,
+        **online_settings(config),
     )
 
 
