@@ -323,8 +323,8 @@ class InverseConfig:
         driver's dead zone or under static friction moves nothing, and the same state would
         get the same command forever. 0 = never (the default: on the pendulum with
         ``plant.rig: typical`` 3 frees the one seed of 0-4 whose later learning episodes
-        stayed at the bottom, 9 more swing-ups, but lowers 200 random starts from 0.987 to
-        0.951, mean of the 5 seeds, as the pushes near upright overshoot).
+        stayed at the bottom, 7 more swing-ups, but lowers 200 random starts from 0.990 to
+        0.923, mean of the 5 seeds, as the pushes near upright overshoot).
     forward : {"linear", "llr"}
         The forward model that predicts the current state under a delay: ``linear``, one
         affine map of [state (angles as sin, cos), input] fitted to every transition (older
