@@ -281,6 +281,22 @@ def run_warnings(config: Config) -> list[str]:
     return out
 
 
+def link_warnings(totals: dict, config: Config, delay: int | None) -> list[str]:
+    """What a serial link's round trips say about the measurement delay: a p99 beyond one
+    period means readings arrive at least a period late, which the run should have learned
+    with (``inverse.delay``)."""
+    p99 = totals.get("rtt_p99_s")
+    if p99 is None or p99 <= config.system.Ts:
+        return []
+    periods = p99 / config.system.Ts
+    used = "not estimated" if delay is None else f"{delay} sample(s)"
+    return [
+        f"the link's round trip (p99 {1000 * p99:.1f} ms) is {periods:.1f} periods of "
+        f"{1000 * config.system.Ts:g} ms: readings arrive late; the run learned with a delay "
+        f"of {used} (inverse.delay: {config.inverse.delay})"
+    ]
+
+
 def imitate_files(
     config: Config,
     reference_path: PathLike,
@@ -385,7 +401,7 @@ def _imitate_files(
                 f", but nothing was learned: {skipped} of {n_steps} transitions were not learned "
                 "from (lost, corrupt or late frames)"
             )
-        warnings = changed + run_warnings(config)
+        warnings = changed + run_warnings(config) + link_warnings(totals, config, result.delay)
         meta = {
             **({"warnings": warnings} if warnings else {}),
             "reference": str(reference_path),

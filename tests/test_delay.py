@@ -170,3 +170,14 @@ def test_the_arm_loop_passes_with_a_late_sensor_estimated():
     assert out.imitation.result.delay == 1, out.imitation.result.message
     last = out.evaluation["arm"]["episodes"][-1]
     assert last["success"], last
+
+
+def test_a_link_slower_than_a_period_is_reported_with_the_delay_learned():
+    from mbi_cli.pipeline import link_warnings
+
+    cfg = load_config(CONFIG)  # Ts 0.03 s
+    assert link_warnings({"rtt_p99_s": 0.02}, cfg, 0) == []
+    assert link_warnings({}, cfg, 0) == []  # no round trips measured (a simulator)
+    (msg,) = link_warnings({"rtt_p99_s": 0.045}, cfg, 1)
+    assert "p99 45.0 ms" in msg and "1.5 periods of 30 ms" in msg
+    assert "a delay of 1 sample(s)" in msg and "inverse.delay: auto" in msg

@@ -96,6 +96,7 @@ def test_lost_frames_with_no_round_trip_keep_the_run(reference, tmp_path):
     assert log.meta["message"] == message, log.meta
     assert log.meta["link"]["lost"] > 0, log.meta["link"]
     assert log.meta["link"]["not_learned"] > 0, log.meta["link"]
+    assert log.meta["link"]["rtt_fits_period"] is True, log.meta["link"]  # a pty: far below Ts
     ep = log.episodes[0]
     assert np.count_nonzero(ep.flags & NOT_LEARNED) > 0
     rtt = ep.extras["rtt_s"]

@@ -97,3 +97,33 @@ def test_the_arm_gets_dry_friction_dead_zone_and_jitter_from_the_same_section():
     s0, _ = arm.reset(seed=0)
     s1, info = arm.step(np.array([0.2, 0.0, 0.0]))  # within the 0.3 V dead zone
     np.testing.assert_array_equal(info["u"], np.zeros(3))
+
+
+def test_backlash_is_a_play_the_reading_follows_only_beyond():
+    from mbi_cli.plants.rig import Backlash
+
+    play = Backlash(np.array([0.2]), np.array([False]))
+    play.reset(np.array([0.0]))
+    got = [float(play(np.array([q]))[0]) for q in (0.05, 0.15, 0.1, -0.1, -0.2)]
+    np.testing.assert_allclose(got, [0.0, 0.05, 0.05, 0.0, -0.1], atol=1e-12)
+    seam = Backlash(np.array([0.2]), np.array([True]))  # an angle: across +-pi
+    seam.reset(np.array([np.pi - 0.01]))  # 0.06 rad on across the seam: within the play
+    np.testing.assert_allclose(seam(np.array([-np.pi + 0.05])), [np.pi - 0.01])
+    np.testing.assert_allclose(seam(np.array([-np.pi + 0.2])), [-np.pi + 0.1])
+
+
+def test_the_pendulum_and_the_arm_read_through_their_play():
+    sets = ["plant.rig.backlash_rad=[0.1]"]
+    plant = make_plant(load_config(PENDULUM, sets))
+    s0, _ = plant.reset(seed=0, state=np.array([-np.pi + 0.5, 0.0]))
+    assert s0[0] == pytest.approx(-np.pi + 0.5)  # the play starts centred
+    for _ in range(5):  # it falls back towards hanging: the reading lags by half the play
+        s1, _ = plant.step(np.array([0.0]))
+    true = plant.true_state[0]
+    assert abs(((s1[0] - true) + np.pi) % (2 * np.pi) - np.pi) == pytest.approx(0.05)
+    arm = make_plant(load_config("configs/edro.yaml", ["plant.rig.backlash_rad=[0.02]"]))
+    arm.reset(seed=0)
+    for _ in range(5):
+        s, _ = arm.step(np.array([6.0, 0.0, 0.0]))
+    lag = arm.true_state[0] - s[0]
+    assert lag == pytest.approx(0.01, abs=1e-9)

@@ -322,7 +322,8 @@ class SerialPlant:
         mbi-line: the device's INFO frame.
     totals : dict
         Cumulative link counters (steps, lost, corrupt, skipped, deadline_misses,
-        not_learned, watchdog, device_errors, saturated, rtt median and p99).
+        not_learned, watchdog, device_errors, saturated, rtt median and p99; the p99 in
+        periods and whether it fits in one, ``rtt_fits_period``).
     """
 
     def __init__(
@@ -496,6 +497,9 @@ class SerialPlant:
         """Cumulative link counters since the plant was opened."""
         d = self._totals.as_dict()
         d["device_errors"] = getattr(self._link, "device_errors", 0)
+        if "rtt_p99_s" in d:  # does a reading come back within the period it was asked in?
+            d["rtt_p99_periods"] = d["rtt_p99_s"] / self.Ts
+            d["rtt_fits_period"] = bool(d["rtt_p99_s"] <= self.Ts)
         return d
 
     @property

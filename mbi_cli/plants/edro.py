@@ -58,7 +58,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants.rig import InputStage, RigConfig, jitter_factor, per_item
+from mbi_cli.plants.rig import Backlash, InputStage, RigConfig, jitter_factor, per_item
 
 __all__ = [
     "EDRO_INPUT_NAMES",
@@ -325,6 +325,8 @@ class EdroSensor:
         Measurement delay, sampling periods (>= 0).
     velocity_filter_s : float or None
         Time constant tau of the velocity low-pass, s (> 0); None = raw differences.
+    backlash : (3,) array or None
+        Gear play per joint between joint and encoder, rad (``plant.rig.backlash_rad``).
     """
 
     def __init__(
@@ -335,10 +337,12 @@ class EdroSensor:
         noise_std: Sequence[float] | None = None,
         delay_samples: int = 0,
         velocity_filter_s: float | None = None,
+        backlash: np.ndarray | None = None,
     ) -> None:
         if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
             raise InputError(f"Ts must be a positive number of seconds, got {Ts!r}")
         self.Ts = float(Ts)
+        self._play = None if backlash is None else Backlash(backlash, np.zeros(3, dtype=bool))
         if encoder_counts is not None and (
             isinstance(encoder_counts, bool)
             or int(encoder_counts) != encoder_counts
@@ -429,6 +433,8 @@ class EdroSensor:
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
         D = self.delay_samples
+        if self._play is not None:
+            self._play.reset(q - (D + 1) * self.Ts * qdot)
         self._prev = self.read_angles(q - (D + 1) * self.Ts * qdot)
         self._vel = qdot.copy()  # the filter has settled on the past's constant velocity
         self._queue = []
@@ -443,7 +449,7 @@ class EdroSensor:
         return self._push(q)
 
     def _push(self, q: np.ndarray) -> np.ndarray:
-        a = self.read_angles(q)
+        a = self.read_angles(q if self._play is None else self._play(q))
         raw = (a - self._prev) / self.Ts
         self._prev = a
         # raw differences exactly when unfiltered (v + (raw - v) can differ from raw)
@@ -949,12 +955,14 @@ class EdroArm:
                 f"input limits must satisfy u_low < u_high, got {self.u_low}, {self.u_high}"
             )
         self.periodic = np.zeros(6, dtype=bool)
+        self.rig = RigConfig() if rig is None else rig
         self.sensor = EdroSensor(
             self.Ts,
             encoder_counts=encoder_counts,
             noise_std=noise_std,
             delay_samples=delay_samples,
             velocity_filter_s=velocity_filter_s,
+            backlash=per_item(self.rig.backlash_rad, 3, "plant.rig.backlash_rad"),
         )
         self.encoder_counts = self.sensor.encoder_counts
         self.noise_std: np.ndarray | None = self.sensor.noise_std
@@ -971,7 +979,6 @@ class EdroArm:
             raise InputError(f"initial must be an EdroInitialSpec or a callable, got {initial!r}")
         self.initial = initial
 
-        self.rig = RigConfig() if rig is None else rig
         if self.rig.static_friction is not None:
             raise InputError("the arm models dry friction as one torque (coulomb_friction)")
         self._input = InputStage(self.rig, self.u_low, self.u_high)

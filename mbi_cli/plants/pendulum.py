@@ -19,7 +19,14 @@ import numpy as np
 
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.plants.base import wrap_angle
-from mbi_cli.plants.rig import InputStage, RigConfig, dry_friction, jitter_factor, per_item
+from mbi_cli.plants.rig import (
+    Backlash,
+    InputStage,
+    RigConfig,
+    dry_friction,
+    jitter_factor,
+    per_item,
+)
 
 __all__ = [
     "InitialStateSpec",
@@ -211,7 +218,8 @@ class Pendulum:
         alpha in [-pi, pi), alpha_dot in [-10, 10]), or a callable ``rng -> state (2,)``.
     rig : RigConfig, optional
         Rig effects (:mod:`mbi_cli.plants.rig`, resolved): dry friction at the axis, the
-        driver's dead zone and quantisation, period jitter. None: none.
+        driver's dead zone and quantisation, period jitter, play before the encoder. None:
+        none.
     """
 
     state_names: tuple[str, ...] = ("alpha", "alpha_dot")
@@ -308,6 +316,8 @@ class Pendulum:
         self._dry = self._fc > 0 or self._fs > 0
         self._jitter = self.rig.jitter_std or 0.0
         self._jrng = np.random.default_rng()
+        play = per_item(self.rig.backlash_rad, 1, "plant.rig.backlash_rad")
+        self._play = None if play is None else Backlash(play, np.array([True]))
 
         self._rng = np.random.default_rng()
         self._noise = np.empty((0, 2))
@@ -357,6 +367,8 @@ class Pendulum:
         self._a = float(wrap_angle(float(s[0])))
         self._w = float(s[1])
         self._ready = True
+        if self._play is not None:
+            self._play.reset(np.array([self._a]))
         if self._diff:
             self._prev_am = self._angle_reading(self._a - self._w * self.Ts)
             self._vf = math.nan
@@ -477,7 +489,8 @@ class Pendulum:
         return round(a / self._q) * self._q
 
     def _measure_now(self) -> np.ndarray:
-        a = self._angle_reading(self._a)
+        true = self._a if self._play is None else float(self._play(np.array([self._a]))[0])
+        a = self._angle_reading(true)
         w = self._w
         if self.noise_std is not None:
             if self._noise_i >= len(self._noise):

@@ -9,6 +9,9 @@ simulated plant (and so for the device emulator, which serves a simulated plant)
   255, 0 V and both limits among them).
 - **Sample-time jitter**: each period lasts ``Ts (1 + e)``, ``e`` Gaussian of std
   ``jitter_std`` (clipped at 3 std), while the controller believes it lasts ``Ts``.
+- **Gear backlash**, at the sensor: the encoder sits on the motor side of a gear with play
+  ``backlash_rad``, so its reading follows the joint only once the play is taken up
+  (hysteresis). The load's dynamics are not decoupled within the play.
 
 ``profile: typical`` turns on a plausible set of all of them (each plant states its own
 values, :data:`TYPICAL` by plant type); a key given as well overrides the profile's value.
@@ -27,7 +30,7 @@ import numpy as np
 
 from mbi_cli.schema import choice, integer, list_of, number, optional, setting
 
-__all__ = ["RigConfig", "InputStage", "TYPICAL", "jitter_factor", "resolve"]
+__all__ = ["Backlash", "RigConfig", "InputStage", "TYPICAL", "jitter_factor", "resolve"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class RigConfig:
         symmetric about its middle.
     jitter_std : float or None
         Std of the relative error of each period's length (0.05: 5 % of Ts).
+    backlash_rad : tuple of float or None
+        Play of each joint's gear between the joint and its encoder, rad (one number: every
+        joint).
     """
 
     profile: str | None = setting(None, optional(choice("typical"), "none"))
@@ -65,6 +71,9 @@ class RigConfig:
     )
     input_bits: int | None = setting(None, optional(integer(1, 32), "no quantisation"))
     jitter_std: float | None = setting(None, optional(number(0.0, 0.3), "no jitter"))
+    backlash_rad: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0, 0.5), "numbers in [0, 0.5] (rad)"), "none")
+    )
 
     __mbi_shorthand__ = "profile"
 
@@ -78,10 +87,11 @@ class RigConfig:
         )
 
 
-#: The ``typical`` profile of each plant type: a small DC-motor rig. Pendulum: dry friction
-#: about 1 % of the motor's stall torque at 3 V (0.017 N m), a 0.1 V driver dead zone, an
-#: 8-bit PWM, 5 % period jitter. EdRo arm: 0.01 N m of dry friction per joint (about 2 % of
-#: its 12 V holding torque), 0.3 V dead zone, 8-bit PWM, 5 % jitter.
+#: The ``typical`` profile of each plant type: a small DC-motor rig. Pendulum (direct drive,
+#: no gear): dry friction about 1 % of the motor's stall torque at 3 V (0.017 N m), a 0.1 V
+#: driver dead zone, an 8-bit PWM, 5 % period jitter. EdRo arm: 0.01 N m of dry friction per
+#: joint (about 2 % of its 12 V holding torque), 0.3 V dead zone, 8-bit PWM, 5 % jitter,
+#: 0.01 rad (0.6 degrees) of gear play.
 TYPICAL: dict[str, RigConfig] = {
     "pendulum": RigConfig(
         coulomb_friction=(2e-4,),
@@ -90,7 +100,13 @@ TYPICAL: dict[str, RigConfig] = {
         input_bits=8,
         jitter_std=0.05,
     ),  # fmt: skip
-    "edro": RigConfig(coulomb_friction=(0.01,), dead_zone=(0.3,), input_bits=8, jitter_std=0.05),
+    "edro": RigConfig(
+        coulomb_friction=(0.01,),
+        dead_zone=(0.3,),
+        input_bits=8,
+        jitter_std=0.05,
+        backlash_rad=(0.01,),
+    ),  # fmt: skip
 }
 
 
@@ -154,6 +170,37 @@ class InputStage:
         return out
 
 
+class Backlash:
+    """The reading of an encoder behind a gear with play: it moves only once the joint has
+    taken up the play, by as much as the joint moves beyond it (hysteresis).
+
+    Parameters
+    ----------
+    width : (n,) play per joint, rad
+    periodic : (n,) bool, joints whose angle wraps at +-pi
+    """
+
+    def __init__(self, width: np.ndarray, periodic: np.ndarray) -> None:
+        self.half = np.asarray(width, dtype=float) / 2
+        self.periodic = np.asarray(periodic, dtype=bool)
+        self._m: np.ndarray | None = None
+
+    def reset(self, q: np.ndarray) -> None:
+        """The motor side starts at the joint's angle ``q`` (n,), the play centred."""
+        self._m = np.array(q, dtype=float)
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """The motor-side angle (n,) for the joint at ``q`` (n,)."""
+        q = np.asarray(q, dtype=float)
+        if self._m is None:
+            self._m = q.copy()
+        d = self._m - q
+        d = np.where(self.periodic, (d + math.pi) % (2 * math.pi) - math.pi, d)
+        m = q + np.clip(d, -self.half, self.half)
+        self._m = np.where(self.periodic, (m + math.pi) % (2 * math.pi) - math.pi, m)
+        return self._m.copy()
+
+
 def jitter_factor(rng: np.random.Generator, std: float | None) -> float:
     """``1 + e`` for one period: ``e`` ~ N(0, std) clipped at 3 std (1.0 when off)."""
     if not std:
@@ -180,7 +227,7 @@ def check_rig(rig: RigConfig, n_joints: int, n_inputs: int, ctx, unsupported: di
             raise ctx.error((*key, name), why)
     r = resolve(rig, _plant_type(ctx))
     for name, n in (("coulomb_friction", n_joints), ("static_friction", n_joints),
-                    ("dead_zone", n_inputs)):  # fmt: skip
+                    ("dead_zone", n_inputs), ("backlash_rad", n_joints)):  # fmt: skip
         try:
             per_item(getattr(r, name), n, name)
         except ValueError as exc:
