@@ -325,6 +325,11 @@ class InverseConfig:
         ``plant.rig: typical`` 3 frees the one seed of 0-4 whose later learning episodes
         stayed at the bottom, 7 more swing-ups, but lowers 200 random starts from 0.990 to
         0.923, mean of the 5 seeds, as the pushes near upright overshoot).
+    state_filter : tuple of float or None
+        Per state, the gain in [0, 1] with which a new measurement corrects the state
+        predicted from the last filtered state and input (one-step linear forward model): the
+        models are asked at, and learn from, the filtered states. 1 = the measurement as it
+        is, smaller = smoother; null = off (the paper). For heavy noise on a velocity.
     forward : {"linear", "llr"}
         The forward model that predicts the current state under a delay: ``linear``, one
         affine map of [state (angles as sin, cos), input] fitted to every transition (older
@@ -346,6 +351,9 @@ class InverseConfig:
     delay: str | int = setting("auto", _delay_setting)
     delay_max: int = setting(2, integer(0, MAX_DELAY))
     forward: str = setting("linear", choice("linear", "llr"))
+    state_filter: tuple[float, ...] | None = setting(
+        None, optional(list_of(number(0.0, 1.0, lo_open=True), "gains in (0, 1]"), "off")
+    )
     stall_steps: int = setting(0, integer(0, MAX_STEPS))
 
     @property
@@ -966,6 +974,8 @@ def _validate(cfg: Config, ctx: Context) -> None:
     _validate_preprocess(cfg, ctx, need)
     need("reference.weights", cfg.reference.weights, n, "one per state")
     need("inverse.weights", cfg.inverse.weights, 2 * n, "one per state, then one per state change")
+    if cfg.inverse.state_filter is not None:
+        need("inverse.state_filter", cfg.inverse.state_filter, n, "one gain per state")
     if cfg.inverse.n_max < cfg.inverse.k:
         raise ctx.error(
             ("inverse", "n_max"), f"expected n_max >= k = {cfg.inverse.k}, got {cfg.inverse.n_max}"

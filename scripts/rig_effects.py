@@ -1,7 +1,7 @@
 """Every rig effect on and off on the pendulum: first-episode swing-ups, 200 random starts,
 tracking RMSE, the delay the run used. Prints a Markdown table.
 
-    python scripts/rig_effects.py [SEED ...]      # seeds 40-44 by default, ~10 min
+    python scripts/rig_effects.py [SEED ...] [--only TEXT]   # seeds 40-44, ~10 min
 """
 
 from __future__ import annotations
@@ -25,6 +25,10 @@ EFFECTS = [
     ("delay 2 (auto)", [f"{DELAY}=2"]),
     ("delay 2, paper step", [f"{DELAY}=2", "inverse.delay=0"]),
     ("noise (0.02 rad, 0.5 rad/s), demos and plant", ["plant.sensor.noise_std=[0.02,0.5]"]),
+    (
+        "the same noise, inverse.state_filter [1.0, 0.3]",
+        ["plant.sensor.noise_std=[0.02,0.5]", "inverse.state_filter=[1.0,0.3]"],
+    ),
     (
         "encoder 1024 + differenced velocity",
         ["plant.sensor.encoder_counts=1024", "plant.sensor.velocity=difference"],
@@ -63,7 +67,7 @@ def one(sets: list[str], seed: int) -> tuple:
     return up[0], sum(up), rate, float(np.sqrt(np.mean(err**2))), learn.delay
 
 
-def main(seeds: list[int]) -> None:
+def main(seeds: list[int], only: str | None = None) -> None:
     print(
         f"Pendulum, seeds {seeds[0]}-{seeds[-1]}: 10 learning episodes from hanging rest, "
         "then 200 random starts (learning on)\n"
@@ -74,6 +78,8 @@ def main(seeds: list[int]) -> None:
     )
     print("|---|---|---|---|---|---|")
     for name, sets in EFFECTS:
+        if only is not None and only not in name:
+            continue
         rows = [one(sets, s) for s in seeds]
         rates = [r[2] for r in rows]
         n = len(rows)
@@ -89,4 +95,6 @@ def main(seeds: list[int]) -> None:
 
 
 if __name__ == "__main__":
-    main([int(a) for a in sys.argv[1:]] or [40, 41, 42, 43, 44])
+    args = sys.argv[1:]
+    only = args[args.index("--only") + 1] if "--only" in args else None
+    main([int(a) for a in args if a.isdigit()] or [40, 41, 42, 43, 44], only)

@@ -106,6 +106,12 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of
                                     # [state, angles as sin/cos, input]) | llr (local)
+  state_filter: null                # per state, the gain with which a measurement corrects the
+                                    # state predicted from the last filtered one (1 = as
+                                    # measured); null = off. Noise (0.02, 0.5): [1.0, 0.3] gives
+                                    # 0.977 over 200 random starts (0.821 off), README "Real rigs"
+  stall_steps: 0                    # push a command that moves nothing (dead zone) harder after
+                                    # this many unchanged steps; 0 = off (it costs random starts)
 
 episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the

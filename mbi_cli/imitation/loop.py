@@ -34,6 +34,7 @@ from mbi_cli.config import Config
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.delay import (
     DelayEstimate,
+    LinearForward,
     estimate_delay,
     forward_model,
     min_transitions,
@@ -180,6 +181,13 @@ class _Controller:
         # input is pushed harder the way the model pushes until the state moves
         self.stall_steps = config.inverse.stall_steps
         self._still = 0
+        # inverse.state_filter: its own one-step linear forward model, on raw measurements
+        gain = config.inverse.state_filter
+        self._gain = None if gain is None else np.asarray(gain, dtype=float)
+        n, m = reference.n_inputs, len(self.u_low)
+        self._smooth = LinearForward(n, m, self.periodic, 1.0 - 1.0 / config.inverse.n_max)
+        self._smooth_min = min_transitions(self.periodic, m)  # before: the raw measurement
+        self._hat: np.ndarray | None = None
         self.u_hist: list[np.ndarray] = []  # the inputs applied this episode
         # transitions waiting for the delay estimate: (y_t, y_t+1, inputs before it (D+1, m))
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -189,6 +197,8 @@ class _Controller:
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
         transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
+        if self._gain is not None:
+            s, prev_s = self._filter(s, prev_s)
         still = prev_s is not None and self.stall_steps and np.array_equal(s, prev_s)
         if self.delay is None:
             desired, u, flags = self._act_unknown(s, prev_s)
@@ -301,7 +311,29 @@ class _Controller:
         u, g_inv = self.inverse.predict_with_info(np.concatenate([s_hat, ds]))
         return desired, u, GUARD if (g_ref or g_inv) else 0
 
+    def _filter(self, y, prev_y):
+        """``(s_hat, previous s_hat)``: the measurement ``y`` blended, per state, with the
+        state predicted from the last filtered one through the input that moved it; the
+        one-step forward model learns from the raw measurements."""
+        d = self.delay or 0
+        t = len(self.u_hist) - 1 - d  # the input that caused prev_y -> y
+        cause = self.u_hist[t] if prev_y is not None and t >= 0 else None
+        if cause is not None:
+            self._smooth.learn(prev_y, cause, _wrapped(y - prev_y, self.periodic))
+        prev_hat = self._hat if prev_y is not None else None
+        if prev_hat is None or cause is None or len(self._smooth) < self._smooth_min:
+            hat = np.array(y, dtype=float)
+        else:
+            pred = _wrapped(prev_hat + self._smooth.predict(prev_hat, cause), self.periodic)
+            hat = _wrapped(pred + self._gain * _wrapped(y - pred, self.periodic), self.periodic)
+        self._hat = hat
+        return hat, prev_hat
+
     def learn_last(self, prev_s, s, prev_u) -> None:
+        if self._gain is not None:
+            s, prev_s = self._filter(s, prev_s)
+            if prev_s is None:
+                return
         if self.delay is None:
             self._keep(prev_s, s)
             self._learn_pair(prev_s, s, prev_u)
@@ -324,6 +356,7 @@ class _Controller:
         """The models carry over between episodes; the inputs sent do not."""
         self.u_hist = []
         self._still = 0
+        self._hat = None
 
 
 class _TrackerAdapter:
