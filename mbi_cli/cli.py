@@ -359,7 +359,11 @@ def emulate(
 
 @app.command("fit-reference")
 def fit_reference(
-    demos: Path = typer.Argument(..., help="Demonstrations file from 'mbi record'."),
+    demos: Path = typer.Argument(
+        ...,
+        help="Demonstrations file from 'mbi record', or the name of an example that ships "
+        "with mbi (pendulum: 10 swing-ups by the simulated teacher).",
+    ),
     config: Path = ConfigOpt,
     out: Path = typer.Option(..., "--out", "-o", help="Reference model file to write (HDF5)."),
     force: bool = ForceOpt,
@@ -372,8 +376,10 @@ def fit_reference(
     """
     from mbi_cli import pipeline
 
+    from mbi_cli.io.demos import resolve_demos_path
+
     cfg = _config(config, overrides)
-    rep = pipeline.fit_reference(demos, cfg, out, overwrite=force)
+    rep = pipeline.fit_reference(resolve_demos_path(demos), cfg, out, overwrite=force)
     console.print(
         f"[green]wrote[/] {out}: {rep.n_samples} samples from "
         f"{_plural(rep.n_demos, 'demonstration')}"

@@ -229,3 +229,13 @@ def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
     assert log.episodes[-1].interrupted
     model = LLR.load(inv)
     assert len(model) == 1000
+
+
+def test_fit_reference_reads_the_shipped_example_by_name(tmp_path, monkeypatch, capsys):
+    from tests.inproc import run_mbi
+
+    monkeypatch.chdir(tmp_path)  # no file called "pendulum" here
+    code, out, err = run_mbi(capsys, "fit-reference", "pendulum", "-c", "pendulum", "--out",
+                             "ref.h5")  # fmt: skip
+    assert code == 0, err
+    assert "660 samples from 10 demonstrations" in out

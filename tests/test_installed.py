@@ -36,3 +36,12 @@ def test_subprocesses_import_the_installed_package_and_its_data():
     path, name = r.stdout.split()
     assert ROOT not in Path(path).resolve().parents, path
     assert name == "edro"
+
+
+def test_the_example_demonstrations_ship_with_the_package():
+    from mbi_cli.io.demos import packaged_demos, read_demos, resolve_demos_path
+
+    path = packaged_demos()["pendulum"]
+    assert ROOT not in path.resolve().parents, path
+    assert resolve_demos_path("pendulum") == path
+    assert len(read_demos(path).demos) == 10

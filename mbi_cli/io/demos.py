@@ -62,7 +62,37 @@ from mbi_cli.teachers.demo import Demo
 if TYPE_CHECKING:
     from mbi_cli.config import Config
 
-__all__ = ["TS_RTOL", "DemoSet", "append_demo", "demo_group_name", "read_demos", "write_demos"]
+__all__ = [
+    "TS_RTOL",
+    "DemoSet",
+    "append_demo",
+    "demo_group_name",
+    "packaged_demos",
+    "read_demos",
+    "resolve_demos_path",
+    "write_demos",
+]
+
+#: Example demonstrations that ship with mbi (``data/<name>/demos.h5`` in the source tree).
+PACKAGED_DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def packaged_demos() -> dict[str, Path]:
+    """The example demonstration files that ship with mbi: name -> path (``pendulum`` ->
+    .../data/pendulum/demos.h5, made by ``mbi record -c pendulum``)."""
+    if not PACKAGED_DATA.is_dir():
+        return {}
+    return {p.parent.name: p for p in sorted(PACKAGED_DATA.glob("*/demos.h5"))}
+
+
+def resolve_demos_path(name: str | os.PathLike) -> Path:
+    """A demonstrations file by path, or by the name of a packaged example (``pendulum``)
+    when no file of that name exists; otherwise the path as given (its reader says what is
+    wrong with it)."""
+    p = Path(name)
+    if p.exists() or p.is_symlink():
+        return p
+    return packaged_demos().get(str(name), p)
 
 #: Relative tolerance of each demo's time step against ``Ts``.
 TS_RTOL = 1e-6
