@@ -375,7 +375,6 @@ def fit_reference(
     state dimension), i.e. how well the other demonstrations predict each one.
     """
     from mbi_cli import pipeline
-
     from mbi_cli.io.demos import resolve_demos_path
 
     cfg = _config(config, overrides)

@@ -125,7 +125,8 @@ class FrozenController(_Controller):
     """The loop's controller with learning switched off: every step queries the models as
     the first step of an episode does (no previous transition), and nothing is learned.
     Under the delay the inverse memory was learned with, the current state is predicted
-    from a forward model rebuilt from that memory (and not learned further either)."""
+    from a forward model rebuilt from that memory (and not learned further either).
+    ``inverse.state_filter`` does not act here: it filters along a run's previous step."""
 
     def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
         super().__init__(reference, inverse, config, rng, _run_delay(config, inverse, None))

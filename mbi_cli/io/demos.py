@@ -94,6 +94,7 @@ def resolve_demos_path(name: str | os.PathLike) -> Path:
         return p
     return packaged_demos().get(str(name), p)
 
+
 #: Relative tolerance of each demo's time step against ``Ts``.
 TS_RTOL = 1e-6
 #: Demos with at least this many samples are written chunked and gzip-compressed.
