@@ -40,7 +40,9 @@ from mbi_cli.llr.model import LLR
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "pendulum.yaml"
-EXAMPLE_DEMOS = ROOT / "data" / "pendulum" / "demos.h5"  # written before checksums existed
+# the example data/pendulum/demos.h5 as it shipped until 2026-12, written before checksums
+# existed: an old file that must still be read
+EXAMPLE_DEMOS = ROOT / "tests" / "data" / "old-format-demos.h5"
 
 READERS = {
     "demos": read_demos,
