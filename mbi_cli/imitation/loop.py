@@ -24,6 +24,7 @@ next; the last transition of an episode is learned once its final state has been
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -188,7 +189,9 @@ class _Controller:
         self._smooth = LinearForward(n, m, self.periodic, 1.0 - 1.0 / config.inverse.n_max)
         self._smooth_min = min_transitions(self.periodic, m)  # before: the raw measurement
         self._hat: np.ndarray | None = None
-        self.u_hist: list[np.ndarray] = []  # the inputs applied this episode
+        # the last inputs applied this episode (as many as a delay needs), and their count
+        self.u_hist: deque[np.ndarray] = deque(maxlen=max(self.delay_max, delay or 0) + 2)
+        self._t = 0
         # transitions waiting for the delay estimate: (y_t, y_t+1, inputs before it (D+1, m))
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._full = 0  # kept transitions with all delay_max + 1 inputs before them known
@@ -216,6 +219,7 @@ class _Controller:
         if np.any(u_applied != u):
             flags |= SATURATED
         self.u_hist.append(u_applied)
+        self._t += 1
         return desired, u_applied, flags
 
     def _asks_motion(self, s, desired) -> bool:
@@ -266,10 +270,10 @@ class _Controller:
         return self._act_delayed(s)
 
     def _keep(self, prev_s, s) -> None:
-        t = len(self.u_hist) - 1  # the step whose input preceded y_t -> y_t+1
+        t = self._t - 1  # the step whose input preceded y_t -> y_t+1
         window = np.full((self.delay_max + 1, len(self.u_low)), np.nan)
         for j in range(min(self.delay_max, t) + 1):
-            window[j] = self.u_hist[t - j]
+            window[j] = self.u_hist[-1 - j]
         self._pending.append((np.array(prev_s, dtype=float), np.array(s, dtype=float), window))
         self._full += t >= self.delay_max
 
@@ -297,16 +301,15 @@ class _Controller:
 
     def _learn_delayed(self, prev_s, s) -> None:
         """Learn ``prev_s -> s`` with the input sent ``delay`` steps before its step."""
-        t = len(self.u_hist) - 1 - self.delay
-        if t >= 0:  # else its cause came before the episode
-            self._learn_pair(prev_s, s, self.u_hist[t])
+        if self._t - 1 - self.delay >= 0:  # else its cause came before the episode
+            self._learn_pair(prev_s, s, self.u_hist[-1 - self.delay])
 
     def _act_delayed(self, s):
         if len(self.inverse) < self.boot_steps:
             return self._bootstrap(s)
         d = self.delay
-        s_hat = roll_forward(self.forward, s, self.u_hist[max(0, len(self.u_hist) - d):],
-                             self.periodic)  # fmt: skip
+        since = list(self.u_hist)[len(self.u_hist) - min(d, self._t) :]  # the last d sent
+        s_hat = roll_forward(self.forward, s, since, self.periodic)
         ds, desired, g_ref = reference_step(self.reference, s_hat)
         u, g_inv = self.inverse.predict_with_info(np.concatenate([s_hat, ds]))
         return desired, u, GUARD if (g_ref or g_inv) else 0
@@ -316,8 +319,8 @@ class _Controller:
         state predicted from the last filtered one through the input that moved it; the
         one-step forward model learns from the raw measurements."""
         d = self.delay or 0
-        t = len(self.u_hist) - 1 - d  # the input that caused prev_y -> y
-        cause = self.u_hist[t] if prev_y is not None and t >= 0 else None
+        # the input that caused prev_y -> y
+        cause = self.u_hist[-1 - d] if prev_y is not None and self._t - 1 - d >= 0 else None
         if cause is not None:
             self._smooth.learn(prev_y, cause, _wrapped(y - prev_y, self.periodic))
         prev_hat = self._hat if prev_y is not None else None
@@ -354,7 +357,8 @@ class _Controller:
 
     def start_episode(self) -> None:
         """The models carry over between episodes; the inputs sent do not."""
-        self.u_hist = []
+        self.u_hist.clear()
+        self._t = 0
         self._still = 0
         self._hat = None
 
