@@ -127,3 +127,16 @@ def test_the_pendulum_and_the_arm_read_through_their_play():
         s, _ = arm.step(np.array([6.0, 0.0, 0.0]))
     lag = arm.true_state[0] - s[0]
     assert lag == pytest.approx(0.01, abs=1e-9)
+
+
+def test_a_plant_without_typical_values_refuses_the_profile_by_name():
+    from types import SimpleNamespace
+
+    from mbi_cli.plants.rig import check_rig
+    from mbi_cli.schema import Context
+
+    ctx = Context("rail.yaml", {})
+    ctx.plant_spec = SimpleNamespace(name="rail")
+    with pytest.raises(ConfigError, match="plant.rig.profile: no typical rig profile"):
+        check_rig(RigConfig(profile="typical"), 1, 1, ctx, {})
+    check_rig(RigConfig(dead_zone=(0.1,)), 1, 1, ctx, {})  # explicit keys are fine

@@ -225,7 +225,10 @@ def check_rig(rig: RigConfig, n_joints: int, n_inputs: int, ctx, unsupported: di
     for name, why in unsupported.items():
         if getattr(rig, name) is not None:
             raise ctx.error((*key, name), why)
-    r = resolve(rig, _plant_type(ctx))
+    try:
+        r = resolve(rig, _plant_type(ctx))
+    except ValueError as exc:  # a plant (a plugin's) that has no typical values
+        raise ctx.error((*key, "profile"), f"{exc}: give the effects' keys instead") from None
     for name, n in (("coulomb_friction", n_joints), ("static_friction", n_joints),
                     ("dead_zone", n_inputs), ("backlash_rad", n_joints)):  # fmt: skip
         try:
