@@ -65,3 +65,14 @@ class RunNotSavedError(OutputError):
 
 #: Exit code of an unexpected exception (a bug in mbi, not in its input).
 INTERNAL_EXIT_CODE = 7
+
+
+def optional_module(name: str, needs: str, extra: str, error: type[MbiError] = InputError):
+    """The module ``name`` of an optional extra, or ``error`` saying who ``needs`` it and
+    which extra installs it (``pip install 'mbi-cli[EXTRA]'``)."""
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        raise error(f"{needs}, which is not installed: pip install 'mbi-cli[{extra}]'") from None

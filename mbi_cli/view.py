@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mbi_cli.errors import InputError, MbiError, OutputError
+from mbi_cli.errors import InputError, MbiError, OutputError, optional_module
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
@@ -75,13 +75,7 @@ class ViewError(MbiError):
 
 def require_rerun() -> Any:
     """The ``rerun`` module, or ViewError naming the extra that installs it."""
-    try:
-        import rerun
-    except ImportError:
-        raise ViewError(
-            "the view needs the Rerun SDK, which is not installed: pip install 'mbi-cli[view]'"
-        ) from None
-    return rerun
+    return optional_module("rerun", "the view needs the Rerun SDK", "view", ViewError)
 
 
 def _has_display() -> bool:

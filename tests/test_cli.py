@@ -24,20 +24,14 @@ from mbi_cli.cli import app, main
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
 
+from .inproc import run_mbi
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
 SHORT = ["--set", "run.episodes=2", "--set", "episode.duration_s=3.0"]
 
 
-def _mbi(capsys, *argv: str) -> tuple[int, str, str]:
-    """Run ``mbi`` as the console script does; return (exit code, stdout, stderr)."""
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, " ".join(out.split()), " ".join(err.split())  # rich wraps long lines
+_mbi = run_mbi  # (exit code, stdout, stderr), whitespace squashed: rich wraps long lines
 
 
 @pytest.mark.slow
@@ -232,8 +226,6 @@ def test_interrupt_saves_the_model_and_the_log_intact(tmp_path, files, sig):
 
 
 def test_fit_reference_reads_the_shipped_example_by_name(tmp_path, monkeypatch, capsys):
-    from tests.inproc import run_mbi
-
     monkeypatch.chdir(tmp_path)  # no file called "pendulum" here
     code, out, err = run_mbi(capsys, "fit-reference", "pendulum", "-c", "pendulum", "--out",
                              "ref.h5")  # fmt: skip

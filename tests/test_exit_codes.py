@@ -13,6 +13,8 @@ import pytest
 from mbi_cli import cli, errors, pipeline
 from mbi_cli.cli import main
 
+from .inproc import run_mbi
+
 CODES = {
     "usage": 2,
     "config": 3,
@@ -25,13 +27,8 @@ ONE_DEMO = ["--set", "teacher.n_per_direction=1"]
 
 
 def _mbi(capsys, *argv: object) -> tuple[int, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    _, err = capsys.readouterr()
-    return code, " ".join(err.split())
+    code, _, err = run_mbi(capsys, *argv)
+    return code, err
 
 
 def test_each_kind_of_error_has_its_own_code():

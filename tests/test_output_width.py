@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from mbi_cli import cli
-from mbi_cli.cli import main
+
+from .inproc import run_mbi
 
 ROOT = Path(__file__).resolve().parents[1]
 WIDTH = 80
@@ -32,12 +33,7 @@ def columns80(monkeypatch):
 
 def _check(capsys, *argv, code: int = 0) -> str:
     """Run ``mbi argv``; assert its exit code and that every line fits; return stdout."""
-    rc = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = int(exc.code or 0)
-    out, err = capsys.readouterr()
+    rc, out, err = run_mbi(capsys, *argv, squash=False)
     assert rc == code, (argv, out, err)
     _fits(out, argv)
     _fits("\n".join(ln for ln in err.splitlines() if not ln.startswith(ONE_LINE)), argv)

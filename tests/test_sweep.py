@@ -17,9 +17,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mbi_cli.cli import main
 from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.sweep import parse_grid, parse_seeds, read_table, sweep
+
+from .inproc import run_mbi
 
 ROOT = Path(__file__).resolve().parents[1]
 # each run ~1 s: 2 episodes of 2 s after 4 demonstrations
@@ -114,12 +115,7 @@ def test_seed_mistakes(text, error):
 
 
 def _mbi(capsys, *argv: str) -> tuple[int, str]:
-    code = 0
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
+    code, out, err = run_mbi(capsys, *argv, squash=False)
     return code, " ".join((out + err).split())
 
 

@@ -69,14 +69,6 @@ class DelayEstimate:
     unexplained: tuple[float, ...]
     transitions: int
 
-    @property
-    def margin(self) -> float:
-        """Unexplained fraction of the runner-up over the chosen lag's (inf when exact)."""
-        u = sorted(self.unexplained)
-        if len(u) < 2:
-            return float("inf")
-        return float("inf") if u[0] <= 0 else u[1] / u[0]
-
     def describe(self) -> str:
         """One sentence for the user."""
         lags = ", ".join(f"{j}: {f:.3f}" for j, f in enumerate(self.unexplained))

@@ -187,7 +187,6 @@ class _Controller:
         self._gain = None if gain is None else np.asarray(gain, dtype=float)
         n, m = reference.n_inputs, len(self.u_low)
         self._smooth = LinearForward(n, m, self.periodic, 1.0 - 1.0 / config.inverse.n_max)
-        self._smooth_min = min_transitions(self.periodic, m)  # before: the raw measurement
         self._hat: np.ndarray | None = None
         # the last inputs applied this episode (as many as a delay needs), and their count
         self.u_hist: deque[np.ndarray] = deque(maxlen=max(self.delay_max, delay or 0) + 2)
@@ -195,7 +194,8 @@ class _Controller:
         # transitions waiting for the delay estimate: (y_t, y_t+1, inputs before it (D+1, m))
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._full = 0  # kept transitions with all delay_max + 1 inputs before them known
-        self._needed = min_transitions(self.periodic, len(self.u_low))
+        # transitions a linear fit of the dynamics needs: the estimate's and the filter's
+        self._needed = min_transitions(self.periodic, m)
 
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
@@ -324,7 +324,7 @@ class _Controller:
         if cause is not None:
             self._smooth.learn(prev_y, cause, _wrapped(y - prev_y, self.periodic))
         prev_hat = self._hat if prev_y is not None else None
-        if prev_hat is None or cause is None or len(self._smooth) < self._smooth_min:
+        if prev_hat is None or cause is None or len(self._smooth) < self._needed:
             hat = np.array(y, dtype=float)
         else:
             pred = _wrapped(prev_hat + self._smooth.predict(prev_hat, cause), self.periodic)

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mbi_cli.errors import DataFormatError, InputError
+from mbi_cli.errors import DataFormatError, InputError, optional_module
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
@@ -52,14 +52,7 @@ def is_lerobot_dataset(path: str | os.PathLike) -> bool:
 
 
 def _pyarrow() -> Any:
-    try:
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise InputError(
-            "reading a LeRobot dataset needs pyarrow, which is not installed: "
-            "pip install 'mbi-cli[lerobot]'"
-        ) from None
-    return pq
+    return optional_module("pyarrow.parquet", "reading a LeRobot dataset needs pyarrow", "lerobot")
 
 
 def _info(path: Path) -> dict:

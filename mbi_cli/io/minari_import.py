@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mbi_cli.errors import DataFormatError, InputError
+from mbi_cli.errors import DataFormatError, InputError, optional_module
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
@@ -50,14 +50,7 @@ def is_minari_source(path: str | os.PathLike) -> bool:
 
 
 def _minari() -> Any:
-    try:
-        import minari
-    except ImportError:
-        raise InputError(
-            "reading a Minari dataset needs Minari, which is not installed: "
-            "pip install 'mbi-cli[minari]'"
-        ) from None
-    return minari
+    return optional_module("minari", "reading a Minari dataset needs Minari", "minari")
 
 
 def _open(source: str, minari: Any) -> Any:

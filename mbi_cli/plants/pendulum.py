@@ -312,7 +312,11 @@ class Pendulum:
         fc = per_item(self.rig.coulomb_friction, 1, "plant.rig.coulomb_friction")
         fs = per_item(self.rig.static_friction, 1, "plant.rig.static_friction")
         self._fc = 0.0 if fc is None else float(fc[0])
-        self._fs = self._fc if fs is None else max(float(fs[0]), self._fc)
+        self._fs = self._fc if fs is None else float(fs[0])  # none given: static = Coulomb
+        if self._fs < self._fc:
+            raise InputError(
+                f"rig: static friction {self._fs} N m is below the Coulomb friction {self._fc}"
+            )
         self._dry = self._fc > 0 or self._fs > 0
         self._jitter = self.rig.jitter_std or 0.0
         self._jrng = np.random.default_rng()

@@ -77,15 +77,6 @@ class RigConfig:
 
     __mbi_shorthand__ = "profile"
 
-    @property
-    def active(self) -> bool:
-        """Whether any effect is on (after :func:`resolve`)."""
-        return any(
-            getattr(self, f.name) is not None
-            for f in dataclasses.fields(self)
-            if f.name != "profile"
-        )
-
 
 #: The ``typical`` profile of each plant type: a small DC-motor rig. Pendulum (direct drive,
 #: no gear): dry friction about 1 % of the motor's stall torque at 3 V (0.017 N m), a 0.1 V
@@ -229,14 +220,14 @@ def check_rig(rig: RigConfig, n_joints: int, n_inputs: int, ctx, unsupported: di
         r = resolve(rig, _plant_type(ctx))
     except ValueError as exc:  # a plant (a plugin's) that has no typical values
         raise ctx.error((*key, "profile"), f"{exc}: give the effects' keys instead") from None
+    values = {}
     for name, n in (("coulomb_friction", n_joints), ("static_friction", n_joints),
                     ("dead_zone", n_inputs), ("backlash_rad", n_joints)):  # fmt: skip
         try:
-            per_item(getattr(r, name), n, name)
+            values[name] = per_item(getattr(r, name), n, name)
         except ValueError as exc:
             raise ctx.error((*key, name), str(exc).split(": ", 1)[1]) from None
-    fc = per_item(r.coulomb_friction, n_joints, "")
-    fs = per_item(r.static_friction, n_joints, "")
+    fc, fs = values["coulomb_friction"], values["static_friction"]
     if fc is not None and fs is not None and np.any(fs < fc):
         raise ctx.error(
             (*key, "static_friction"),
