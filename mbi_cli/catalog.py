@@ -44,8 +44,8 @@ class PlantInfo:
 def plants() -> list[PlantInfo]:
     """Every plant type that can be looked up, loaded to read its spec (one that fails to
     load is listed with the reason)."""
+    from mbi_cli.core import registry
     from mbi_cli.errors import MbiError
-    from mbi_cli.plants import registry
 
     eps = registry._entry_points()
     out = []
@@ -262,7 +262,7 @@ def config_keys(plant: str | None = None) -> list[ConfigKey]:
         No such plant type, or its module cannot be loaded.
     """
     from mbi_cli.config import Config, TeacherConfig
-    from mbi_cli.plants import registry
+    from mbi_cli.core import registry
 
     spec = registry.get(plant or registry.DEFAULT_PLANT)
     sections = {"plant": spec.section, "teacher": spec.teacher_section or TeacherConfig}

@@ -85,7 +85,7 @@ def _root(
     import os
 
     if plugin or os.environ.get("MBI_PLUGINS"):  # every command sees them (mbi plants too)
-        from mbi_cli.plants import registry
+        from mbi_cli.core import registry
 
         registry.use_plugins(plugin)
 
@@ -485,7 +485,7 @@ def export_demos(
     """Write demonstrations as CSV, NPZ or a LeRobot dataset, as 'mbi import' reads them; or
     the table of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet."""
     from mbi_cli import pipeline
-    from mbi_cli.io.tables import export_table, is_sweep_file
+    from mbi_cli.sweep.tables import export_table, is_sweep_file
 
     if is_sweep_file(demos):
         path = export_table(demos, out, table=table, fmt=fmt, overwrite=force)
@@ -713,7 +713,7 @@ def _print_plant_table(result: dict, wide: bool = False) -> None:
     """The plant's own metrics (e.g. the arm's path errors), as its spec prints them."""
     if "plant" not in result:
         return
-    from mbi_cli.plants import registry
+    from mbi_cli.core import registry
 
     spec = registry.get(result["plant"])
     if spec.table is not None and spec.metrics_key in result:
@@ -889,7 +889,7 @@ def config_keys_cmd(
     import json
 
     from mbi_cli.catalog import config_keys, format_keys
-    from mbi_cli.plants.registry import DEFAULT_PLANT, available
+    from mbi_cli.core.registry import DEFAULT_PLANT, available
 
     keys = config_keys(plant)
     if json_out:
@@ -910,7 +910,7 @@ def _width() -> int:
 
 
 def _plant_types() -> list[str]:
-    from mbi_cli.plants import registry
+    from mbi_cli.core import registry
 
     return registry.available()
 
@@ -922,7 +922,7 @@ def init(
 ) -> None:
     """Copy the packaged configs into FOLDER, to edit them."""
     from mbi_cli.config import packaged_configs
-    from mbi_cli.io.outputs import check_folder, write_atomic
+    from mbi_cli.storage.outputs import check_folder, write_atomic
 
     out = check_folder(folder, "config folder")
     shipped = packaged_configs()
@@ -982,7 +982,7 @@ def sweep(
 
     Resumable: run the same command again after Ctrl-C (exit 130) and the finished runs are
     skipped. The table as CSV: mbi export OUT/sweep.h5 --out runs.csv; in pandas:
-    pd.DataFrame(mbi_cli.sweep.read_table("OUT/sweep.h5")[0]); layout: mbi_cli/sweep.py.
+    pd.DataFrame(mbi_cli.sweep.read_table("OUT/sweep.h5")[0]); layout: mbi_cli/sweep/__init__.py.
     """
     from rich.progress import (
         BarColumn,

@@ -56,7 +56,7 @@ class OutputError(MbiError):
 
 class RunNotSavedError(OutputError):
     """A run's outputs could not all be written where asked; ``saved`` says where each went
-    (a list of :class:`mbi_cli.io.outputs.Saved`: the asked path, a rescue path, or none)."""
+    (a list of :class:`mbi_cli.storage.outputs.Saved`: the asked path, a rescue path, or none)."""
 
     def __init__(self, message: str, saved: list | None = None):
         super().__init__(message)

@@ -20,6 +20,8 @@ import numpy as np
 
 from mbi_cli import signals
 from mbi_cli.config import Config
+from mbi_cli.core.episode import NOT_LEARNED
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import (
     ConfigError,
     DataFormatError,
@@ -27,7 +29,6 @@ from mbi_cli.errors import (
     PlantError,
     RunNotSavedError,
 )
-from mbi_cli.imitation.log import NOT_LEARNED
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
     check_demos_fit_config,
@@ -41,17 +42,17 @@ from mbi_cli.imitation.models import (
 )
 from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
-from mbi_cli.io.outputs import (
+from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
+from mbi_cli.llr import LLR, warm_up
+from mbi_cli.plants import make_plant
+from mbi_cli.storage.outputs import (
     check_folder,
     check_space,
     claim_outputs,
     describe_saved,
     save_rescued,
 )
-from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
-from mbi_cli.io.siblings import file_checksums, own_file
-from mbi_cli.llr import LLR, warm_up
-from mbi_cli.plants import Plant, make_plant
+from mbi_cli.storage.siblings import file_checksums, own_file
 from mbi_cli.teachers import record_demos
 
 if TYPE_CHECKING:
@@ -327,7 +328,7 @@ def imitate_files(
     against the planned run's outputs before it starts (OutputError, nothing run); at the end
     each output gets its own attempt, and one that cannot be written where asked (a full
     disk, the path turned into a folder, a second hard link, a symlink planted there) is
-    written to a rescue path (see :func:`mbi_cli.io.outputs.rescue_paths`); then
+    written to a rescue path (see :func:`mbi_cli.storage.outputs.rescue_paths`); then
     :class:`~mbi_cli.errors.RunNotSavedError` says where each output went.
     """
     if controller not in ("mbi", "tracking"):
@@ -419,7 +420,7 @@ def _imitate_files(
             else result.delay_estimate.as_dict(),
             "plant": _plant_label(plant_spec),
             "link": to_jsonable(totals),
-            # what mbi evaluate checks before using the run's own files (mbi_cli.io.siblings)
+            # what mbi evaluate checks before using the run's own files (mbi_cli.storage.siblings)
             "sha256": file_checksums(reference=reference_path, demos=demos_path),
         }
         run = RunLog.from_config(config, result.episodes, meta)
@@ -528,7 +529,7 @@ def evaluate(
     make mbi open (or reveal the existence of) files the user did not ask for. Without
     ``demos_path`` / ``reference_path``, the run's own files are used where they lie beside
     the run log under the names it gives and have the checksums it recorded (the files an
-    ``mbi run`` folder holds; see :mod:`mbi_cli.io.siblings`).
+    ``mbi run`` folder holds; see :mod:`mbi_cli.storage.siblings`).
 
     ``overrides`` (``dotted.key=value``) apply to the config stored in the run log, e.g.
     ``success.hold_s=2``. ``episodes``: the episodes that get a detail plot (indices, or
@@ -627,7 +628,7 @@ def _read_named(run: RunLog, key: str, read: Callable):
 
 def _demos_from_reference(run: RunLog) -> DemoSet:
     """The demonstrated states, as the reference model the run names holds them (its inputs)."""
-    from mbi_cli.teachers.demo import Demo
+    from mbi_cli.core.demo import Demo
 
     model = _read_named(run, "reference", lambda p: LLR.load(p, kinds=("reference",)))
     X = model.inputs
@@ -646,7 +647,7 @@ def write_evaluation(path: PathLike, evaluation: dict) -> Path:
     """Write an evaluation as JSON (the layout of ``mbi evaluate --json``), atomically."""
     import json
 
-    from mbi_cli.io.outputs import write_atomic
+    from mbi_cli.storage.outputs import write_atomic
 
     text = json.dumps(to_jsonable(evaluation), indent=2, allow_nan=False)
     return write_atomic(path, (text + "\n").encode(), "evaluation")
@@ -759,7 +760,7 @@ def export_demos_file(
     from mbi_cli.io.importers import export_demos
 
     if fmt == "lerobot" or (fmt is None and not Path(out).suffix):  # a dataset folder
-        from mbi_cli.io.lerobot import export_lerobot
+        from mbi_cli.io.importers.lerobot_dataset import export_lerobot
 
         return export_lerobot(read_demos(demos_path), out, overwrite=overwrite)
     with claim_outputs({"exported demonstrations": out}, overwrite=overwrite):

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from mbi_cli.errors import InputError
-from mbi_cli.io.outputs import check_folder, write_atomic
+from mbi_cli.storage.outputs import check_folder, write_atomic
 
 __all__ = ["EXPERIMENTS", "reproduce"]
 

@@ -62,7 +62,7 @@ APP_ID = "mbi"
 FLUSH_S = 0.1
 #: Most steps buffered between two hand-overs (a fast simulation fills it before FLUSH_S).
 BATCH_STEPS = 2048
-_DEADLINE_MISS = 8  # mbi_cli.imitation.log.DEADLINE_MISS, without importing the loop here
+_DEADLINE_MISS = 8  # mbi_cli.core.episode.DEADLINE_MISS, without importing the loop here
 
 
 class ViewError(MbiError):
@@ -101,7 +101,7 @@ class _Sink:
             except Exception as exc:  # noqa: BLE001 - the viewer binary is Rerun's, not ours
                 raise ViewError(f"--view: cannot start the Rerun viewer: {exc}") from None
             return
-        from mbi_cli.io.outputs import check_output
+        from mbi_cli.storage.outputs import check_output
 
         target = check_output(self.path, "view recording")
         self.tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
@@ -163,7 +163,7 @@ class _Layout:
     def of_demos(cls, ds: DemoSet) -> _Layout:
         def config():
             from mbi_cli.config import config_from_yaml_text
-            from mbi_cli.plants.registry import stored_config
+            from mbi_cli.core.registry import stored_config
 
             if not ds.config_yaml.strip():
                 return None
@@ -592,7 +592,7 @@ def view_file(
     DataFormatError
         Not a run log nor a demonstrations file, or damaged (read as every input is).
     """
-    from mbi_cli.io.hdf5 import file_kind, open_mbi
+    from mbi_cli.storage.hdf5 import file_kind, open_mbi
 
     require_rerun()  # before reading anything: the one missing piece is said first
     with open_mbi(path, ("run", "demos", "reference", "inverse", "llr", "sweep")) as f:

@@ -139,7 +139,7 @@ MUTANTS = (
     Mutant(
         "sweep-no-teacher-seed",
         "mbi sweep sets only run.seed from --seeds, not teacher.seed (same demos in every run)",
-        "mbi_cli/sweep.py",
+        "mbi_cli/sweep/__init__.py",
         'seed_keys = ["run.seed"] + (["teacher.seed"] if hasattr(base.teacher, "seed") else [])',
         'seed_keys = ["run.seed"]',
         ("tests/test_sweep_seeds.py",),
@@ -203,7 +203,7 @@ MUTANTS = (
     Mutant(
         "no-free-space-check",
         "write_atomic without its free-space pre-check (writes until the disk is full)",
-        "mbi_cli/io/outputs.py",
+        "mbi_cli/storage/outputs.py",
         "if free is not None and free < len(data) + _SPARE_BYTES:",
         "if False:",
         ("tests/test_outputs_space.py",),

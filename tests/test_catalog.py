@@ -10,8 +10,8 @@ import yaml
 
 from mbi_cli.catalog import config_keys, plants
 from mbi_cli.config import config_from_yaml_text
+from mbi_cli.core import registry
 from mbi_cli.errors import ConfigError
-from mbi_cli.plants import registry
 from mbi_cli.schema import choice, number, setting
 
 from .inproc import run_mbi

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import Config, config_from_yaml_text, load_config, parse_override
+from mbi_cli.core import registry
 from mbi_cli.errors import ConfigError
 from mbi_cli.plants import (
     EdroArm,
@@ -18,7 +19,6 @@ from mbi_cli.plants import (
     Pendulum,
     PendulumParams,
     make_plant,
-    registry,
 )
 
 from . import unregistered

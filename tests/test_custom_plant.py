@@ -16,10 +16,10 @@ import pytest
 
 from mbi_cli import pipeline
 from mbi_cli.config import TeacherConfig, config_from_yaml_text
+from mbi_cli.core import registry
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError
-from mbi_cli.plants import registry
 from mbi_cli.schema import choice, number, setting
-from mbi_cli.teachers.demo import Demo
 
 from . import unregistered
 
@@ -166,16 +166,17 @@ def test_unknown_and_misregistered_plants_are_clear_errors():
 # -- the core names no plant ---------------------------------------------------------------
 
 CORE = [
-    "mbi_cli/cli.py", "mbi_cli/config.py", "mbi_cli/schema.py", "mbi_cli/pipeline.py",
+    "mbi_cli/cli.py", "mbi_cli/schema.py", "mbi_cli/pipeline.py",
     "mbi_cli/signals.py", "mbi_cli/launch.py", "mbi_cli/errors.py",
-    *sorted(str(p.relative_to(ROOT)) for d in ("llr", "imitation", "io", "evaluate")
-            for p in (ROOT / "mbi_cli" / d).glob("*.py")),
+    *sorted(str(p.relative_to(ROOT))
+            for d in ("core", "storage", "config", "llr", "imitation", "io", "evaluate", "sweep")
+            for p in (ROOT / "mbi_cli" / d).rglob("*.py")),
 ]  # fmt: skip
 PLANT_WORDS = ("pendulum", "edro", "alpha", "mujoco", "gymnasium")
 
 
 def test_importing_the_core_imports_no_plant():
-    modules = [m[:-3].replace("/", ".") for m in CORE]
+    modules = [m[:-3].replace("/", ".").removesuffix(".__init__") for m in CORE]
     code = (
         "import importlib, sys\n"
         f"for m in {modules!r}: importlib.import_module(m)\n"
@@ -185,8 +186,7 @@ def test_importing_the_core_imports_no_plant():
     assert r.returncode == 0, r.stderr
     loaded = r.stdout.split()
     bad = [m for m in loaded if m.startswith(("mbi_cli.plants.", "mbi_cli.teachers.", "mujoco",
-                                              "gymnasium")) and m not in
-           ("mbi_cli.plants.base", "mbi_cli.plants.registry", "mbi_cli.teachers.demo")]  # fmt: skip
+                                              "gymnasium"))]  # fmt: skip
     assert bad == [], bad
 
 

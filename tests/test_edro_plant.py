@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants import Plant
 from mbi_cli.plants.edro import (
     EdroArm,
     EdroInitialSpec,

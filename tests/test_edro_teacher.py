@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.plants.edro import EdroParams, JointLimits, check_joint_limits, end_effector
 from mbi_cli.teachers import (
-    Demo,
     EdroPath,
     demo_end_effector_path,
     edro_path_from_config,

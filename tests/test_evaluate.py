@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from rich.console import Console
 
+from mbi_cli.core.demo import Demo
+from mbi_cli.core.episode import BOOTSTRAP, DEADLINE_MISS, GUARD, SATURATED, EpisodeLog
 from mbi_cli.errors import InputError
 from mbi_cli.evaluate import evaluate_run, summary_table, upright_analysis
 from mbi_cli.evaluate.plots import _break_wraps, plot_run
-from mbi_cli.imitation.log import BOOTSTRAP, DEADLINE_MISS, GUARD, SATURATED, EpisodeLog
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.runs import RunLog
-from mbi_cli.teachers.demo import Demo
 
 TS = 0.1
 NAMES = ("alpha", "alpha_dot")

@@ -20,15 +20,15 @@ import pytest
 
 from mbi_cli import pipeline
 from mbi_cli.config import load_config
+from mbi_cli.core.episode import NOT_LEARNED
 from mbi_cli.errors import InputError, OutputError, PlantError
 from mbi_cli.hardware.emulator import Faults
 from mbi_cli.hardware.from_config import emulator
-from mbi_cli.imitation.log import NOT_LEARNED
 from mbi_cli.imitation.loop import episode_steps
 from mbi_cli.io.demos import read_demos
-from mbi_cli.io.outputs import lock_output, write_atomic
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
+from mbi_cli.storage.outputs import lock_output, write_atomic
 
 from .disks import fill, tmpfs
 
@@ -181,7 +181,7 @@ def test_disk_full_is_one_message_and_keeps_the_old_file(reference, tmp_path):
 _WRITE_WITH_FSIZE_LIMIT = """
 import resource, signal, sys
 from mbi_cli.errors import OutputError
-from mbi_cli.io.outputs import write_atomic
+from mbi_cli.storage.outputs import write_atomic
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
 resource.setrlimit(resource.RLIMIT_FSIZE, (50_000, 50_000))
 try:
@@ -269,7 +269,7 @@ def test_rewrite_keeps_mode_and_writes_through_a_symlink(reference, tmp_path):
 
 _HOLD_LOCK = """
 import sys, time
-from mbi_cli.io.outputs import lock_output
+from mbi_cli.storage.outputs import lock_output
 with lock_output(sys.argv[1], "run log"):
     print("locked", flush=True)
     time.sleep(30)

@@ -36,16 +36,16 @@ import h5py
 import numpy as np
 import pytest
 
+from mbi_cli.core.demo import Demo
+from mbi_cli.core.episode import EpisodeLog
 from mbi_cli.errors import DataFormatError
-from mbi_cli.imitation.log import EpisodeLog
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
-from mbi_cli.io.hdf5 import atomic_h5
 from mbi_cli.io.inspect import describe
 from mbi_cli.io.runs import RunLog, read_run, write_run
-from mbi_cli.io.untrusted import INFLATION_SLACK, MAX_INFLATION
 from mbi_cli.llr.model import LLR
+from mbi_cli.storage.hdf5 import atomic_h5
+from mbi_cli.storage.untrusted import INFLATION_SLACK, MAX_INFLATION
 from mbi_cli.sweep import _write_group, read_table
-from mbi_cli.teachers.demo import Demo
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "pendulum.yaml"

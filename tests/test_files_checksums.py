@@ -29,13 +29,13 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
+from mbi_cli.core.demo import Demo
+from mbi_cli.core.episode import EpisodeLog
 from mbi_cli.errors import ConfigError, DataFormatError
-from mbi_cli.imitation.log import EpisodeLog
-from mbi_cli.io import hdf5
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
-from mbi_cli.io.hdf5 import atomic_h5, config_digest, str_list
 from mbi_cli.io.runs import RunLog, read_run, write_run
-from mbi_cli.teachers.demo import Demo
+from mbi_cli.storage import hdf5
+from mbi_cli.storage.hdf5 import atomic_h5, config_digest, str_list
 
 ROOT = Path(__file__).resolve().parents[1]
 MBI = [sys.executable, "-c", "from mbi_cli.launch import main; main()"]

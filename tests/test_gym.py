@@ -323,7 +323,7 @@ def test_reacher_v5_learns_then_reaches_from_random_poses(mujoco_envs, tmp_path)
 def test_a_config_stored_in_a_file_never_makes_its_environment():
     """Evaluating a run log re-reads the config inside it: that text is not the user's, so
     its plant must not be made (an env id or make_kwargs path named in a hostile file)."""
-    from mbi_cli.plants.registry import stored_config
+    from mbi_cli.core.registry import stored_config
 
     text = PENDULUM.read_text()
     assert "env_id: Pendulum-v1" in text

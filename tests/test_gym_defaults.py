@@ -71,7 +71,7 @@ def test_an_environment_without_dt_needs_ts_and_says_so():
 
 
 def test_a_stored_config_is_read_as_written_without_making_the_environment(tmp_path):
-    from mbi_cli.plants.registry import stored_config
+    from mbi_cli.core.registry import stored_config
 
     cfg = config_from_yaml_text(PENDULUM)
     with stored_config():  # as inside a file: nothing named there is made

@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware import Emulator, Faults, Layout, SerialPlant, parse_plant_spec
 from mbi_cli.hardware import mbi_line as ml
-from mbi_cli.plants import Pendulum, Plant
+from mbi_cli.plants import Pendulum
 
 from .realtime import Disturbed, on_time
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
-from mbi_cli.imitation.log import BOOTSTRAP, NOT_LEARNED
+from mbi_cli.core.episode import BOOTSTRAP, NOT_LEARNED
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import LLR

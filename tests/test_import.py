@@ -20,9 +20,8 @@ import pytest
 from mbi_cli import pipeline
 from mbi_cli.config import config_from_yaml_text
 from mbi_cli.errors import ConfigError, DataFormatError, InputError
-from mbi_cli.io import importers
 from mbi_cli.io.demos import read_demos
-from mbi_cli.io.importers import export_demos, import_demos
+from mbi_cli.io.importers import common, export_demos, import_demos
 from mbi_cli.llr import LLR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -232,7 +231,7 @@ def test_cli_malformed_csv_exits_4_with_one_line(tmp_path, edit, message):
 def test_size_limits_and_special_files(tmp_path, config, monkeypatch):
     big = tmp_path / "big.csv"
     with open(big, "wb") as f:
-        f.truncate(importers.MAX_IMPORT_BYTES + 1)  # sparse: refused from its size alone
+        f.truncate(common.MAX_IMPORT_BYTES + 1)  # sparse: refused from its size alone
     with pytest.raises(DataFormatError, match="larger than the 512 MiB mbi imports"):
         import_demos(big, config)
     fifo = tmp_path / "pipe.csv"
@@ -241,7 +240,7 @@ def test_size_limits_and_special_files(tmp_path, config, monkeypatch):
         import_demos(fifo, config)
     with pytest.raises(DataFormatError, match="no such file"):
         import_demos(tmp_path / "none.csv", config)
-    monkeypatch.setattr(importers, "MAX_IMPORT_ROWS", 4)
+    monkeypatch.setattr(common, "MAX_IMPORT_ROWS", 4)
     with pytest.raises(DataFormatError, match="row 6: more than 4 samples"):
         import_demos(_csv(tmp_path, GOOD), config)
 

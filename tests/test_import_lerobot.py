@@ -187,13 +187,13 @@ def test_export_writes_a_dataset_import_reads_back_bit_for_bit(tmp_path):
 
 
 def test_sizes_are_checked_from_the_footer_and_links_are_not_followed(tmp_path, monkeypatch):
-    from mbi_cli.io import importers
+    from mbi_cli.io.importers import common
 
     cfg = load_config(CONFIG)
     states = [d.state for d in read_demos(DEMOS).demos[:2]]
     ds = _dataset(tmp_path / "ds", states, 1 / cfg.system.Ts)
     (ds / "data" / "loop").symlink_to(ds / "data")  # a folder link back: never walked
     assert len(import_demos(ds, cfg).demos) == 2
-    monkeypatch.setattr(importers, "MAX_IMPORT_BYTES", 1000)  # as if the file inflated past it
+    monkeypatch.setattr(common, "MAX_IMPORT_BYTES", 1000)  # as if the file inflated past it
     with pytest.raises(DataFormatError, match=r"episode_000000.parquet: .* MiB uncompressed"):
         import_demos(ds, cfg)

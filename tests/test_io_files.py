@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import Config
+from mbi_cli.core.demo import Demo
+from mbi_cli.core.episode import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.errors import DataFormatError, InputError
-from mbi_cli.imitation.log import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.io.demos import DemoSet, append_demo, read_demos, write_demos
-from mbi_cli.io.hdf5 import atomic_h5, str_list
 from mbi_cli.io.inspect import describe, format_description
 from mbi_cli.io.runs import RunLog, read_run, write_run
 from mbi_cli.llr.model import LLR
-from mbi_cli.teachers.demo import Demo
+from mbi_cli.storage.hdf5 import atomic_h5, str_list
 
 TS = 0.03
 NAMES = ("alpha", "alpha_dot")

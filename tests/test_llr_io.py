@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mbi_cli.errors import DataFormatError
-from mbi_cli.io.hdf5 import atomic_h5
 from mbi_cli.llr import LLR
+from mbi_cli.storage.hdf5 import atomic_h5
 
 
 def _learned(seed=0) -> LLR:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
+from mbi_cli.core.episode import DEADLINE_MISS, GUARD, SATURATED
 from mbi_cli.errors import InputError
 from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen, plant_seed
-from mbi_cli.imitation.log import DEADLINE_MISS, GUARD, SATURATED
 from mbi_cli.imitation.loop import episode_steps, imitate, initial_states
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import reference_step

@@ -13,7 +13,7 @@ from pathlib import Path
 _WRITE_MORE_THAN_IS_FREE = """
 import mmap, os, resource, signal, sys
 from mbi_cli.errors import OutputError
-from mbi_cli.io.outputs import write_atomic
+from mbi_cli.storage.outputs import write_atomic
 target, sparse = sys.argv[1], sys.argv[2]
 vfs = os.statvfs(os.path.dirname(target))
 size = 2 * vfs.f_bavail * vfs.f_frsize + 2**30  # room for other writers freeing space meanwhile

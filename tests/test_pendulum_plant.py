@@ -10,16 +10,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants import (
-    InitialStateSpec,
-    Pendulum,
-    PendulumParams,
-    Plant,
-    pendulum_rhs,
-    wrap_angle,
-    wrapped_diff,
-)
+from mbi_cli.plants import InitialStateSpec, Pendulum, PendulumParams, pendulum_rhs
 
 # The paper's constants (Section V-A), written here again rather than read from the code.
 J, M, G, L, B, K, R = 1.91e-4, 0.055, 9.81, 0.042, 3e-6, 0.0536, 9.5

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
+from mbi_cli.core.angles import wrap_angle
 from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.plants import make_plant
-from mbi_cli.plants.base import wrap_angle
 from mbi_cli.plants.pendulum import Pendulum
 from mbi_cli.teachers import record_demos
 from mbi_cli.teachers.pendulum import record_pendulum_demos

@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from mbi_cli.core.angles import wrap_angle
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import PlantError
-from mbi_cli.plants import Pendulum, PendulumParams, wrap_angle
+from mbi_cli.plants import Pendulum, PendulumParams
 from mbi_cli.teachers import (
-    Demo,
     PendulumTeacher,
     bang_bang_min_time,
     final_direction,

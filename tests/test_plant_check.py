@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from mbi_cli.config import load_config
+from mbi_cli.core import registry
+from mbi_cli.core.angles import wrap_angle
 from mbi_cli.errors import PlantError
-from mbi_cli.plants import make_plant, registry, wrap_angle
+from mbi_cli.plants import make_plant
 from mbi_cli.plants.check import check_plant
 
 # a packaged config per built-in plant (gymnasium: a small classic-control environment)

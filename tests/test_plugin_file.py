@@ -75,8 +75,8 @@ def test_a_missing_or_failing_plugin_is_one_line(tmp_path):
     r = _mbi("record", "-c", "rail.yaml", "-o", "d.h5", cwd=tmp_path, env=env)
     _one_line(r, 2, "$MBI_PLUGINS", "boom.py", "boom at import")
     # in the library (a sweep worker) the plant type that needed it names it
+    from mbi_cli.core import registry
     from mbi_cli.errors import ConfigError
-    from mbi_cli.plants import registry
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MBI_PLUGINS", str(tmp_path / "boom.py"))

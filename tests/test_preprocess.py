@@ -13,6 +13,8 @@ import pytest
 from mbi_cli import pipeline
 from mbi_cli.cli import main
 from mbi_cli.config import config_from_yaml_text, load_config
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError, InputError
 from mbi_cli.imitation.models import fit_reference, leave_one_demo_out
 from mbi_cli.imitation.preprocess import (
@@ -23,9 +25,7 @@ from mbi_cli.imitation.preprocess import (
 )
 from mbi_cli.io.demos import DemoSet, write_demos
 from mbi_cli.llr import LLR
-from mbi_cli.plants.base import wrap_angle, wrapped_diff
 from mbi_cli.teachers import record_demos
-from mbi_cli.teachers.demo import Demo
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")

@@ -127,7 +127,7 @@ def test_an_arm_run_folder_keeps_its_evaluation_and_is_evaluated_without_demos(
 
 def test_a_run_log_uses_only_its_own_folder_and_files_of_the_recorded_checksum(tmp_path):
     from mbi_cli.io.runs import RunLog
-    from mbi_cli.io.siblings import file_checksums, own_file
+    from mbi_cli.storage.siblings import file_checksums, own_file
 
     made = tmp_path / "made"
     made.mkdir()

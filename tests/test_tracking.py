@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mbi_cli.core.episode import SATURATED
 from mbi_cli.errors import InputError
-from mbi_cli.imitation.log import SATURATED
 from mbi_cli.imitation.tracking import TrackingController, position_velocity_pairs
 
 

@@ -30,8 +30,8 @@ import pytest
 
 from mbi_cli import pipeline
 from mbi_cli.config import load_config
+from mbi_cli.core.episode import EpisodeLog
 from mbi_cli.errors import DataFormatError
-from mbi_cli.imitation.log import EpisodeLog
 from mbi_cli.imitation.models import new_inverse
 from mbi_cli.io.demos import read_demos, write_demos
 from mbi_cli.io.inspect import describe

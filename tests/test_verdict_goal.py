@@ -151,7 +151,7 @@ def test_a_goal_on_a_plant_that_never_terminates_is_refused():
 
 
 def test_how_an_episode_ended_from_its_last_step():
-    from mbi_cli.imitation.log import episode_end
+    from mbi_cli.core.episode import episode_end
 
     assert episode_end(False, None) == "duration"  # no step at all: nothing ended it early
     assert episode_end(False, {"done": False, "terminated": False}) == "duration"

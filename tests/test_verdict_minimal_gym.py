@@ -16,10 +16,10 @@ import pytest
 
 from mbi_cli import pipeline
 from mbi_cli.config import config_from_yaml_text
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError, DataFormatError
 from mbi_cli.io.demos import DemoSet, write_demos
 from mbi_cli.io.runs import read_run
-from mbi_cli.teachers.demo import Demo
 
 from .inproc import run_mbi
 

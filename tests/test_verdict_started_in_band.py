@@ -14,6 +14,7 @@ import pytest
 
 from mbi_cli import pipeline
 from mbi_cli.config import load_config
+from mbi_cli.core.episode import EpisodeLog
 from mbi_cli.evaluate.metrics import (
     SuccessBands,
     band_analysis,
@@ -21,7 +22,6 @@ from mbi_cli.evaluate.metrics import (
     evaluate_run,
     summary_table,
 )
-from mbi_cli.imitation.log import EpisodeLog
 from mbi_cli.io.runs import RunLog, write_run
 
 TS = 0.03  # configs/pendulum.yaml's

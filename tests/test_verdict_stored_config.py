@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from mbi_cli.cli import main
+from mbi_cli.core.episode import EpisodeLog
 from mbi_cli.errors import ConfigError
 from mbi_cli.evaluate import evaluate_run
-from mbi_cli.imitation.log import EpisodeLog
 from mbi_cli.io.runs import RunLog, read_run, write_run
 from mbi_cli.pipeline import evaluate
 
@@ -40,7 +40,7 @@ def _run(config_yaml: str, alpha: float = 0.08) -> RunLog:
 
 def _missing_plant() -> str:
     """A plant type name no installed plugin can have."""
-    from mbi_cli.plants import registry
+    from mbi_cli.core import registry
 
     name = f"cartpole_{uuid.uuid4().hex[:8]}"
     assert name not in registry.available()

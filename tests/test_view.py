@@ -11,7 +11,7 @@ import pytest
 
 from mbi_cli.cli import _bare_view
 from mbi_cli.config import load_config
-from mbi_cli.imitation.log import DEADLINE_MISS, EpisodeLog
+from mbi_cli.core.episode import DEADLINE_MISS, EpisodeLog
 from mbi_cli.imitation.loop import StepDetail
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import RunLog, read_run, write_run

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import uuid
 
-from mbi_cli.plants import registry
+from mbi_cli.core import registry
 
 
 def plant_type() -> str:

@@ -52,17 +52,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.episode import BOOTSTRAP, DEADLINE_MISS, GUARD, NOT_LEARNED, SATURATED, EpisodeLog
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.imitation.log import (
-    BOOTSTRAP,
-    DEADLINE_MISS,
-    GUARD,
-    NOT_LEARNED,
-    SATURATED,
-    EpisodeLog,
-)
 from mbi_cli.io.runs import RunLog, to_jsonable
-from mbi_cli.plants.base import wrap_angle, wrapped_diff
 
 if TYPE_CHECKING:
     from rich.table import Table

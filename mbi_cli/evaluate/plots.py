@@ -29,6 +29,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from mbi_cli.core.angles import wrap_angle
+from mbi_cli.core.episode import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.errors import ConfigError, DataFormatError, InputError
 from mbi_cli.evaluate.metrics import (
     SuccessBands,
@@ -37,11 +39,9 @@ from mbi_cli.evaluate.metrics import (
     episode_metrics,
     evaluate_run,
 )
-from mbi_cli.imitation.log import BOOTSTRAP, SATURATED, EpisodeLog
 from mbi_cli.io.demos import DemoSet
-from mbi_cli.io.outputs import write_atomic
 from mbi_cli.io.runs import RunLog
-from mbi_cli.plants.base import wrap_angle
+from mbi_cli.storage.outputs import write_atomic
 
 __all__ = ["plot_episode", "plot_learning_curve", "plot_phase_plane", "plot_run"]
 

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError
-from mbi_cli.teachers.demo import Demo
 
 __all__ = ["HandRecording", "record_hand_demo"]
 

@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mbi_cli.core.angles import wrap_angle
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants.base import wrap_angle
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

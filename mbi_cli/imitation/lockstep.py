@@ -24,8 +24,7 @@ from numba import njit
 
 from mbi_cli import signals
 from mbi_cli.config import Config
-from mbi_cli.errors import InputError, PlantError
-from mbi_cli.imitation.log import (
+from mbi_cli.core.episode import (
     DEADLINE_MISS,
     GUARD,
     NOT_LEARNED,
@@ -33,6 +32,8 @@ from mbi_cli.imitation.log import (
     EpisodeLog,
     episode_end,
 )
+from mbi_cli.core.plant import Plant
+from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.loop import (
     EXTRA_KEYS,
     _as_number,
@@ -44,7 +45,6 @@ from mbi_cli.imitation.loop import (
 )
 from mbi_cli.llr import LLR, kernels, warm_up
 from mbi_cli.llr import index as kdindex
-from mbi_cli.plants.base import Plant
 
 __all__ = ["FrozenController", "frozen_one_by_one", "imitate_frozen", "plant_seed"]
 

@@ -32,6 +32,16 @@ import numpy as np
 
 from mbi_cli import signals
 from mbi_cli.config import Config
+from mbi_cli.core.episode import (
+    BOOTSTRAP,
+    DEADLINE_MISS,
+    GUARD,
+    NOT_LEARNED,
+    SATURATED,
+    EpisodeLog,
+    episode_end,
+)
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.delay import (
     DelayEstimate,
@@ -42,18 +52,8 @@ from mbi_cli.imitation.delay import (
     roll_forward,
 )
 from mbi_cli.imitation.initial import InitialStates
-from mbi_cli.imitation.log import (
-    BOOTSTRAP,
-    DEADLINE_MISS,
-    GUARD,
-    NOT_LEARNED,
-    SATURATED,
-    EpisodeLog,
-    episode_end,
-)
 from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
-from mbi_cli.plants.base import Plant
 
 #: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
 EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s", "lost", "corrupt")
@@ -76,7 +76,7 @@ class StepDetail:
     desired : (d,) the desired next state ``R(s_t)``
     u : (n_u,) the input applied at step t (after clipping)
     error : (d,) the wrapped tracking error ``s_{t+1} - R(s_t)``
-    flags : the step's bit set (see :mod:`mbi_cli.imitation.log`)
+    flags : the step's bit set (see :mod:`mbi_cli.core.episode`)
     info : the plant's ``info`` of the step (e.g. ``lost``, ``corrupt``, ``rtt_s``)
     """
 
@@ -416,7 +416,7 @@ def run_episode(
     A plant may end the episode early: ``info["done"] = True`` from ``step`` ends it after
     that step (whose transition is still learned), and the log's ``info["plant_done"]`` says
     so. The episode is then shorter than ``n_steps`` but not ``interrupted``. The log's
-    ``end`` says how the episode ended (see :func:`mbi_cli.imitation.log.episode_end`; the
+    ``end`` says how the episode ended (see :func:`mbi_cli.core.episode.episode_end`; the
     plant's ``info["terminated"]`` / ``["truncated"]`` tell a terminal state from a time
     limit).
     """

@@ -15,10 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from mbi_cli.config import Config
+from mbi_cli.core.angles import wrapped_diff
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import DataFormatError
 from mbi_cli.llr import LLR
-from mbi_cli.plants.base import wrapped_diff
-from mbi_cli.teachers.demo import Demo
 
 
 def demo_transitions(

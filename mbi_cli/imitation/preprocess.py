@@ -51,9 +51,9 @@ import numpy as np
 import scipy.optimize
 from numba import njit
 
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants.base import wrap_angle, wrapped_diff
-from mbi_cli.teachers.demo import Demo
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

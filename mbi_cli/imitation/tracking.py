@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mbi_cli.core.episode import SATURATED
 from mbi_cli.errors import InputError
-from mbi_cli.imitation.log import SATURATED
 
 
 def position_velocity_pairs(state_names: Sequence[str]) -> list[tuple[int, int]]:

@@ -2,7 +2,7 @@
 
 Layout (HDF5)::
 
-    /                      root attributes of every mbi file (see mbi_cli.io.hdf5):
+    /                      root attributes of every mbi file (see mbi_cli.storage.hdf5):
                              mbi_format = "demos/1", mbi_version, created, config (YAML text)
                            and of a demos file:
                              state_names (str, d), units (str, d), periodic (bool, d),
@@ -22,7 +22,7 @@ Reading validates what ``fit-reference`` relies on: the kind, matching shapes of
 time step equal to ``Ts`` (within 1e-6 relative) in every demo, at least 2 samples per demo
 and at least one demo, and ``n_demos``. Each failure is a :class:`DataFormatError` naming the
 file, the demo and the field. Datasets are written with Fletcher-32 checksums; the file is
-opened through :mod:`mbi_cli.io.untrusted` like every input.
+opened through :mod:`mbi_cli.storage.untrusted` like every input.
 
 Reading one demo without mbi::
 
@@ -46,8 +46,9 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import DataFormatError, InputError, MbiError
-from mbi_cli.io.hdf5 import (
+from mbi_cli.storage.hdf5 import (
     annotate,
     atomic_h5,
     dataset_options,
@@ -56,8 +57,7 @@ from mbi_cli.io.hdf5 import (
     read_str_list,
     str_list,
 )
-from mbi_cli.io.untrusted import attr_bool_list, attr_float, attr_int, attr_str, dataset_shape
-from mbi_cli.teachers.demo import Demo
+from mbi_cli.storage.untrusted import attr_bool_list, attr_float, attr_int, attr_str, dataset_shape
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

@@ -2,8 +2,8 @@
 
 :func:`describe` reads only attributes and dataset shapes (no sample data but the last
 memory size of a run), so it is fast on large files and works on any kind in
-:data:`mbi_cli.io.hdf5.FORMAT_VERSIONS`. The file is opened like every input
-(:func:`mbi_cli.io.hdf5.open_mbi`): a FIFO or device is refused unopened, and a file with
+:data:`mbi_cli.storage.hdf5.FORMAT_VERSIONS`. The file is opened like every input
+(:func:`mbi_cli.storage.hdf5.open_mbi`): a FIFO or device is refused unopened, and a file with
 external links or storage, virtual datasets or looping links is refused from its metadata.
 :func:`format_description` turns its result into plain text lines.
 """
@@ -19,8 +19,8 @@ import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError
-from mbi_cli.io.hdf5 import FORMAT_VERSIONS, open_mbi
-from mbi_cli.io.untrusted import h5_message, read_array
+from mbi_cli.storage.hdf5 import FORMAT_VERSIONS, open_mbi
+from mbi_cli.storage.untrusted import h5_message, read_array
 
 __all__ = ["describe", "format_description"]
 

@@ -2,7 +2,7 @@
 
 Layout (HDF5)::
 
-    /                          root attributes of every mbi file (see mbi_cli.io.hdf5):
+    /                          root attributes of every mbi file (see mbi_cli.storage.hdf5):
                                  mbi_format = "run/1", mbi_version, created, config (YAML)
                                and of a run file:
                                  state_names, units (str, d), periodic (bool, d), Ts (s),
@@ -14,7 +14,7 @@ Layout (HDF5)::
     /episodes/ep_000/desired     (T, d) float64  desired next state R(s_t)
     /episodes/ep_000/u           (T, n_u) float64  applied input (after clipping)
     /episodes/ep_000/step_time   (T,) float64   compute time of each step, s
-    /episodes/ep_000/flags       (T,) uint8     bit set, see mbi_cli.imitation.log
+    /episodes/ep_000/flags       (T,) uint8     bit set, see mbi_cli.core.episode
                                                 (1 saturated, 2 guard, 4 bootstrap,
                                                 8 deadline miss, 16 not learned)
     /episodes/ep_000/memory_size (T,) int64     inverse memory size after each step
@@ -56,7 +56,7 @@ Reading one episode into pandas (no mbi needed)::
         cols["memory_size"] = ep["memory_size"][()]
     df = pd.DataFrame(cols)
 
-In mbi: ``read_run(path).episodes[0]`` is an :class:`~mbi_cli.imitation.log.EpisodeLog`.
+In mbi: ``read_run(path).episodes[0]`` is an :class:`~mbi_cli.core.episode.EpisodeLog`.
 """
 
 from __future__ import annotations
@@ -73,9 +73,9 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
+from mbi_cli.core.episode import ENDS, FLAG_NAMES, EpisodeLog
 from mbi_cli.errors import DataFormatError, InputError, MbiError
-from mbi_cli.imitation.log import ENDS, FLAG_NAMES, EpisodeLog
-from mbi_cli.io.hdf5 import (
+from mbi_cli.storage.hdf5 import (
     annotate,
     atomic_h5,
     dataset_options,
@@ -84,7 +84,7 @@ from mbi_cli.io.hdf5 import (
     read_str_list,
     str_list,
 )
-from mbi_cli.io.untrusted import (
+from mbi_cli.storage.untrusted import (
     attr_bool,
     attr_bool_list,
     attr_float,
@@ -329,7 +329,7 @@ class RunLog:
 
     def stored_config(self, overrides: Sequence[str] = ()) -> Config | None:
         """The config the run was made with, validated without making its plant (the text
-        comes from inside a file, see ``mbi_cli.plants.registry.stored_config``).
+        comes from inside a file, see ``mbi_cli.core.registry.stored_config``).
 
         None only when the log stores no config (a run log built in Python without one).
         With ``overrides`` (``dotted.key=value``) the user asked for something: a missing
@@ -343,8 +343,8 @@ class RunLog:
             was written by another version): what the run is judged by would be a guess.
         """
         from mbi_cli.config import config_from_yaml_text
+        from mbi_cli.core.registry import stored_config
         from mbi_cli.errors import ConfigError
-        from mbi_cli.plants.registry import stored_config
 
         source = f"{self.source} (its config)"
         if overrides:

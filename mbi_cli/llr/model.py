@@ -10,7 +10,9 @@ import h5py
 import numpy as np
 
 from mbi_cli.errors import DataFormatError, InputError, NotFittedError
-from mbi_cli.io.hdf5 import (
+from mbi_cli.llr import index as kdindex
+from mbi_cli.llr import kernels
+from mbi_cli.storage.hdf5 import (
     annotate,
     atomic_h5,
     dataset_options,
@@ -19,7 +21,7 @@ from mbi_cli.io.hdf5 import (
     read_str_list,
     str_list,
 )
-from mbi_cli.io.untrusted import (
+from mbi_cli.storage.untrusted import (
     attr_bool,
     attr_bool_list,
     attr_float,
@@ -28,8 +30,6 @@ from mbi_cli.io.untrusted import (
     attr_str,
     dataset_shape,
 )
-from mbi_cli.llr import index as kdindex
-from mbi_cli.llr import kernels
 
 #: File kinds that hold an LLR memory.
 MEMORY_KINDS = ("llr", "reference", "inverse")

@@ -1,6 +1,6 @@
 """Plants: the systems mbi controls (simulators here; hardware drivers beside them).
 
-Which plants exist is the registry's business (:mod:`mbi_cli.plants.registry`); importing
+Which plants exist is the registry's business (:mod:`mbi_cli.core.registry`); importing
 this package imports no plant. The names below (``Pendulum``, ``EdroArm``, ...) still work
 and import their module on first use; :func:`~mbi_cli.plants.check.check_plant` checks a
 plant against the protocol (as Gymnasium's ``check_env``).
@@ -11,7 +11,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from mbi_cli.plants.base import Plant, wrap_angle, wrapped_diff
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.plant import Plant
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

@@ -5,7 +5,7 @@ every registered plant) before a run, not inside one. It checks what the imitati
 the files take for granted, and raises one :class:`~mbi_cli.errors.PlantError` that lists
 every problem found:
 
-- the attributes :class:`~mbi_cli.plants.base.Plant` declares, their types and shapes, and
+- the attributes :class:`~mbi_cli.core.plant.Plant` declares, their types and shapes, and
   (given a config) that they agree with its ``system`` section (sizes, state names, periodic
   flags, ``Ts``, input limits);
 - ``reset`` and ``step`` return ``(state, info)`` with a finite float state of shape
@@ -32,8 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mbi_cli.core.plant import Plant
 from mbi_cli.errors import PlantError
-from mbi_cli.plants.base import Plant
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
@@ -65,7 +65,7 @@ def check_plant(plant: Any, config: Config | None = None, *, seed: int = 0, step
     Raises
     ------
     PlantError
-        ``"<class>: does not follow the Plant protocol (mbi_cli.plants.base.Plant):
+        ``"<class>: does not follow the Plant protocol (mbi_cli.core.plant.Plant):
         <problem>; <problem>; ..."``, each kind of problem named once.
     """
     problems = _attributes(plant)
@@ -76,7 +76,7 @@ def check_plant(plant: Any, config: Config | None = None, *, seed: int = 0, step
     if problems:
         raise PlantError(
             f"{type(plant).__name__}: does not follow the Plant protocol "
-            f"(mbi_cli.plants.base.Plant): {'; '.join(_once(problems))}"
+            f"(mbi_cli.core.plant.Plant): {'; '.join(_once(problems))}"
         )
 
 

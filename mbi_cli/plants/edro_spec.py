@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mbi_cli.config import TeacherConfig
+from mbi_cli.core.registry import PlantSpec, register
 from mbi_cli.errors import ConfigError, DataFormatError, InputError
 from mbi_cli.plants.edro import (
     EdroArm,
@@ -24,7 +25,6 @@ from mbi_cli.plants.edro import (
     check_joint_limits,
     check_obstacle,
 )
-from mbi_cli.plants.registry import PlantSpec, register
 from mbi_cli.plants.rig import RigConfig, check_rig, resolve
 from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
@@ -46,10 +46,10 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from mbi_cli.config import Config
+    from mbi_cli.core.demo import Demo
     from mbi_cli.io.demos import DemoSet
     from mbi_cli.io.runs import RunLog
     from mbi_cli.schema import Context
-    from mbi_cli.teachers.demo import Demo
 
 __all__ = ["SPEC", "EdroPlantConfig", "EdroTeacherConfig"]
 

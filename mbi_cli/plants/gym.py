@@ -94,9 +94,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mbi_cli.config import TeacherConfig
+from mbi_cli.core.angles import wrap_angle, wrapped_diff
+from mbi_cli.core.registry import PlantSpec, register
 from mbi_cli.errors import ConfigError, InputError, PlantError
-from mbi_cli.plants.base import wrap_angle, wrapped_diff
-from mbi_cli.plants.registry import PlantSpec, register
 from mbi_cli.schema import (
     MAX_LIST_ITEMS,
     MAX_TOTAL_STEPS,
@@ -115,8 +115,8 @@ from mbi_cli.schema import (
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
+    from mbi_cli.core.demo import Demo
     from mbi_cli.schema import Context
-    from mbi_cli.teachers.demo import Demo
 
 __all__ = [
     "SPEC",
@@ -848,7 +848,7 @@ def validate(config: Config, ctx: Context) -> None:
         raise ctx.error(
             ("plant", "env_id"), "required: a Gymnasium environment id, e.g. Pendulum-v1"
         )
-    from mbi_cli.plants.registry import probing_allowed
+    from mbi_cli.core.registry import probing_allowed
 
     if not probing_allowed():  # a config stored in a file: never make what it names
         return
@@ -1101,7 +1101,7 @@ def record_demos(config: Config) -> list[Demo]:
     """The scripted teacher's demos (states only): ``teacher.n_demos`` from
     ``teacher.start``, each ``floor(teacher.duration_s / Ts)`` steps (ending early when the
     environment terminates)."""
-    from mbi_cli.teachers.demo import Demo
+    from mbi_cli.core.demo import Demo
 
     t, sys_ = config.teacher, config.system
     plant = make_plant(config)
@@ -1187,7 +1187,7 @@ def demo_start(config: Config) -> np.ndarray:
 def sampling_hint(config: Config) -> str | None:
     """What the environment says of ``system.Ts`` (for the error when a config gives none):
     its ``dt``, or that it has none and the config must choose."""
-    from mbi_cli.plants.registry import probing_allowed
+    from mbi_cli.core.registry import probing_allowed
 
     env_id = config.plant.env_id
     if env_id is None or not probing_allowed():

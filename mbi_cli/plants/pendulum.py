@@ -17,8 +17,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mbi_cli.core.angles import wrap_angle
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants.base import wrap_angle
 from mbi_cli.plants.rig import (
     Backlash,
     InputStage,

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from mbi_cli.config import TeacherConfig
+from mbi_cli.core.registry import PlantSpec, register
 from mbi_cli.plants.pendulum import Pendulum, PendulumParams
-from mbi_cli.plants.registry import PlantSpec, register
 from mbi_cli.plants.rig import RigConfig, check_rig, resolve
 from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
@@ -26,8 +26,8 @@ from mbi_cli.schema import (
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
+    from mbi_cli.core.demo import Demo
     from mbi_cli.schema import Context
-    from mbi_cli.teachers.demo import Demo
 
 __all__ = ["SPEC", "PendulumPlantConfig", "PendulumTeacherConfig"]
 

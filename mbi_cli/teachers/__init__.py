@@ -10,8 +10,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError
-from mbi_cli.teachers.demo import Demo
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

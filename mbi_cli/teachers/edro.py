@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError
 from mbi_cli.plants.edro import (
     JOINT_NAMES,
@@ -46,7 +47,6 @@ from mbi_cli.plants.edro import (
     end_effector,
     inverse_kinematics,
 )
-from mbi_cli.teachers.demo import Demo
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from mbi_cli.core.angles import wrap_angle
+from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants.base import wrap_angle
 from mbi_cli.plants.pendulum import Pendulum, PendulumParams
-from mbi_cli.teachers.demo import Demo
 
 __all__ = [
     "BangBangResult",

@@ -741,7 +741,7 @@ def _vector(obj, name: str, path, n: int | None) -> np.ndarray:
 
 
 def attr_str_list(obj, name: str, path, n: int | None = None) -> list[str]:
-    """A list-of-text attribute (written by :func:`mbi_cli.io.hdf5.str_list`), ``n`` long."""
+    """A list-of-text attribute (written by :func:`mbi_cli.storage.hdf5.str_list`), ``n`` long."""
     arr = _vector(obj, name, path, n)
     out = []
     for s in arr.tolist():

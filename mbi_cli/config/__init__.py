@@ -1,7 +1,7 @@
 """The configuration: YAML -> validated, typed, frozen dataclasses, one schema for every command.
 
 Every key is optional: an omitted key takes the plant's default (its
-:class:`~mbi_cli.plants.registry.PlantSpec` ``defaults``) or the schema's. An unknown key, a
+:class:`~mbi_cli.core.registry.PlantSpec` ``defaults``) or the schema's. An unknown key, a
 value of the wrong type or out of range raises :class:`ConfigError` naming the file (or the
 ``--set`` override) and the key path, e.g.::
 
@@ -10,7 +10,7 @@ value of the wrong type or out of range raises :class:`ConfigError` naming the f
 
 Sections: ``system`` (what is controlled: names, units, periodic flags and limits of the
 states and inputs, the sampling period), ``plant`` (chosen by ``plant.type``; its keys are the
-plant's own schema, found through :mod:`mbi_cli.plants.registry`), ``teacher`` (the plant's
+plant's own schema, found through :mod:`mbi_cli.core.registry`), ``teacher`` (the plant's
 simulated demonstrator, also the plant's schema), ``reference`` (the reference model R),
 ``inverse`` (the online inverse model P^-1 and its bootstrap), ``episode`` (length and initial
 states of imitation episodes), ``success`` (when an episode counts as a success), ``run``
@@ -597,7 +597,7 @@ class SerialConfig:
         """The protocol to use for a plant type (``auto``: the plant's own)."""
         if self.protocol != "auto":
             return self.protocol
-        from mbi_cli.plants import registry
+        from mbi_cli.core import registry
 
         return registry.get(plant_type).serial_protocol
 
@@ -695,13 +695,13 @@ class TrackingConfig:
 
 
 def _ros_mapping(value: Any) -> dict | None:
-    """``importer.ros``: checked by :func:`mbi_cli.io.importers.check_ros_mapping`."""
+    """``importer.ros``: checked by :func:`mbi_cli.config.ros_mapping.check_ros_mapping`."""
     from mbi_cli.errors import InputError
     from mbi_cli.schema import Invalid
 
     if value is None:
         return None
-    from mbi_cli.io.importers import check_ros_mapping  # the mapping's schema lives there
+    from mbi_cli.config.ros_mapping import check_ros_mapping
 
     try:
         return check_ros_mapping(value)
@@ -734,7 +734,7 @@ def _teacher_schema(data: Any, path: tuple[str, ...], ctx: Context) -> type:
 
 
 def _spec_for(data: Any, path: tuple[str, ...], ctx: Context):
-    from mbi_cli.plants import registry
+    from mbi_cli.core import registry
 
     kind = data.get("type", registry.DEFAULT_PLANT) if isinstance(data, dict) else None
     if not isinstance(kind, str):
@@ -784,8 +784,8 @@ class Config:
 
     @property
     def plant_spec(self):
-        """The :class:`~mbi_cli.plants.registry.PlantSpec` of ``plant.type``."""
-        from mbi_cli.plants import registry
+        """The :class:`~mbi_cli.core.registry.PlantSpec` of ``plant.type``."""
+        from mbi_cli.core import registry
 
         return registry.get(self.plant.type)
 
@@ -1162,7 +1162,7 @@ def _merged(defaults: Any, data: Any, schema: Any) -> Any:
 def _plant_defaults(spec: Any, data: Mapping) -> Mapping:
     """The plant's defaults, their ``system`` completed from what the plant section names
     where the plant can read it (``PlantSpec.system_from``; never for a stored config)."""
-    from mbi_cli.plants.registry import probing_allowed
+    from mbi_cli.core.registry import probing_allowed
 
     if spec.system_from is None or not probing_allowed():
         return spec.defaults
@@ -1257,7 +1257,7 @@ def success_from_yaml_text(
 
 
 #: Where the configs that ship with mbi live (``mbi configs`` lists them).
-PACKAGED_CONFIGS = Path(__file__).resolve().parent / "configs"
+PACKAGED_CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
 def packaged_configs() -> dict[str, Path]:

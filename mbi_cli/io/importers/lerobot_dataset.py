@@ -56,7 +56,7 @@ def _pyarrow() -> Any:
 
 
 def _info(path: Path) -> dict:
-    from mbi_cli.io.untrusted import check_regular_file
+    from mbi_cli.storage.untrusted import check_regular_file
 
     info_path = path / "meta" / "info.json"
     check_regular_file(info_path)
@@ -104,8 +104,8 @@ def _state_columns(info: dict, config: Config, where: Path, notes: list[str] | N
 
 def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, float, Any]]]:
     """Every frame's (frame_index, timestamp, state row) by episode, from all parquet files."""
-    from mbi_cli.io.importers import MAX_IMPORT_BYTES, MAX_IMPORT_ROWS
-    from mbi_cli.io.untrusted import check_regular_file
+    from mbi_cli.io.importers import common
+    from mbi_cli.storage.untrusted import check_regular_file
 
     data = path / "data"
     files = sorted(  # never through a symlinked folder (a loop would never end)
@@ -126,10 +126,11 @@ def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, f
             inflated = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
         except Exception as exc:  # noqa: BLE001 - pyarrow's errors name the problem
             raise DataFormatError(f"{f}: cannot read it as a LeRobot data file ({exc})") from None
-        if total + rows > MAX_IMPORT_ROWS or inflated > MAX_IMPORT_BYTES:
+        if total + rows > common.MAX_IMPORT_ROWS or inflated > common.MAX_IMPORT_BYTES:
             raise DataFormatError(
                 f"{f}: {rows:_} frames, {inflated / 2**20:.3g} MiB uncompressed: more than mbi "
-                f"imports ({MAX_IMPORT_ROWS:_} frames in all, {MAX_IMPORT_BYTES >> 20} MiB a file)"
+                f"imports ({common.MAX_IMPORT_ROWS:_} frames in all, "
+                f"{common.MAX_IMPORT_BYTES >> 20} MiB a file)"
             )
         try:
             table = pq.read_table(
@@ -161,9 +162,13 @@ def _frames(path: Path, pq: Any, cols: list[int]) -> dict[int, list[tuple[int, f
     return episodes
 
 
-def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet:
+def read_lerobot(path: str | os.PathLike, config: Config, notes: list[str] | None) -> DemoSet:
     """The demonstrations of a LeRobot dataset folder (see the module docstring)."""
-    from mbi_cli.io.importers import _finish, _Raw, interp_state
+    from mbi_cli.io.importers.common import RawDemo, finish, interp_state
+
+    path = Path(path)
+    if not path.is_dir():
+        raise DataFormatError(f"{path}: a LeRobot dataset is a folder (meta/info.json, data/)")
 
     pq = _pyarrow()
     info = _info(path)
@@ -195,14 +200,14 @@ def read_lerobot(path: Path, config: Config, notes: list[str] | None) -> DemoSet
             grid = Ts * np.arange(n)
             cols = [interp_state(grid, t, state[:, j], periodic[j]) for j in range(len(periodic))]
             t, state = grid, np.column_stack(cols)
-        raws.append(_Raw(t=t, state=state, direction="", source=f"lerobot:{path.name}:{e}",
+        raws.append(RawDemo(t=t, state=state, direction="", source=f"lerobot:{path.name}:{e}",
                          where=lambda i, e=e: f"episode {e}, frame {i}"))  # fmt: skip
     if not raws:
         raise DataFormatError(f"{path}: no episodes in its data files")
     if notes is not None:
         how = "at the config's rate" if same_rate else f"at {fps:g} fps, resampled to Ts = {Ts:g} s"
         notes.append(f"{path}: {len(raws)} episode(s) of {STATE_FEATURE}, {how}")
-    return _finish(raws, config, path, notes)
+    return finish(raws, config, path, notes)
 
 
 def export_lerobot(demo_set: DemoSet, folder: str | os.PathLike, *, overwrite: bool = True) -> Path:
@@ -226,7 +231,7 @@ def export_lerobot(demo_set: DemoSet, folder: str | os.PathLike, *, overwrite: b
     import shutil
 
     from mbi_cli.errors import OutputError
-    from mbi_cli.io.outputs import lock_output
+    from mbi_cli.storage.outputs import lock_output
 
     pq = _pyarrow()
     import pyarrow as pa

@@ -75,7 +75,7 @@ def _open(source: str, minari: Any) -> Any:
 
 def read_minari(source: str | os.PathLike, config: Config, notes: list[str] | None) -> DemoSet:
     """The demonstrations of a Minari dataset (see the module docstring)."""
-    from mbi_cli.io.importers import _finish, _Raw
+    from mbi_cli.io.importers.common import RawDemo, finish
 
     minari = _minari()
     text = os.fspath(source)
@@ -125,11 +125,11 @@ def read_minari(source: str | os.PathLike, config: Config, notes: list[str] | No
             )
         if len(state) < 2:
             raise DataFormatError(f"{text}: episode {episode.id}: fewer than 2 observations")
-        raws.append(_Raw(t=Ts * np.arange(len(state)), state=state, direction="",
+        raws.append(RawDemo(t=Ts * np.arange(len(state)), state=state, direction="",
                          source=f"minari:{episode.id}",
                          where=lambda i, e=episode.id: f"episode {e}, step {i}"))  # fmt: skip
     if not raws:
         raise DataFormatError(f"{text}: no episodes")
     if notes is not None:
         notes.append(f"{text}: {len(raws)} episode(s), sample k at k Ts = {Ts:g} s (the config's)")
-    return _finish(raws, config, Path(text), notes)
+    return finish(raws, config, Path(text), notes)

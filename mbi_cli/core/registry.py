@@ -37,11 +37,11 @@ from mbi_cli.errors import ConfigError, InputError
 
 if TYPE_CHECKING:
     from mbi_cli.config import Config
+    from mbi_cli.core.demo import Demo
+    from mbi_cli.core.plant import Plant
     from mbi_cli.io.demos import DemoSet
     from mbi_cli.io.runs import RunLog
-    from mbi_cli.plants.base import Plant
     from mbi_cli.schema import Context
-    from mbi_cli.teachers.demo import Demo
 
 __all__ = [
     "BUILTIN",

@@ -18,7 +18,7 @@ Files are written to a temporary file in the target's folder and moved over the 
 ``os.replace`` only once complete, so a crash or an error never leaves half a file and never
 damages the file that was there before.
 
-Reading goes through :mod:`mbi_cli.io.untrusted` (:func:`open_mbi`): only regular files,
+Reading goes through :mod:`mbi_cli.storage.untrusted` (:func:`open_mbi`): only regular files,
 audited from their metadata before any data is read, every h5py error a DataFormatError.
 Writers pass :func:`dataset_options` to every ``create_dataset`` (Fletcher-32 checksums).
 """
@@ -38,7 +38,7 @@ import numpy as np
 
 from mbi_cli import __version__
 from mbi_cli.errors import DataFormatError
-from mbi_cli.io.untrusted import (
+from mbi_cli.storage.untrusted import (
     attr_str,
     attr_str_list,
     converted_errors,
@@ -46,9 +46,7 @@ from mbi_cli.io.untrusted import (
     read_array,
     read_attr,
 )
-from mbi_cli.io.untrusted import (
-    dataset_options as dataset_options,  # re-exported: the writers' options
-)
+from mbi_cli.storage.untrusted import dataset_options as dataset_options
 
 #: Newest version of each file kind this mbi reads and writes.
 FORMAT_VERSIONS: dict[str, int] = {
@@ -80,7 +78,7 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
     """Open a new HDF5 file for writing that replaces ``path`` only when the block succeeds.
 
     The file is built in memory (HDF5's core driver) and its bytes are then written with
-    :func:`mbi_cli.io.outputs.write_atomic`: HDF5 itself never writes to disk, so a full disk
+    :func:`mbi_cli.storage.outputs.write_atomic`: HDF5 itself never writes to disk, so a full disk
     is a clean error (never a crash inside HDF5), and the previous file is replaced only by a
     complete, flushed new one (mode, owner and symlinks kept; the output locked meanwhile).
 
@@ -100,7 +98,7 @@ def atomic_h5(path: str | os.PathLike, kind: str, config_yaml: str = "") -> Iter
     OutputError
         The file cannot be written (see ``write_atomic``); nothing on disk changed.
     """
-    from mbi_cli.io.outputs import check_output, write_atomic
+    from mbi_cli.storage.outputs import check_output, write_atomic
 
     target = check_output(path, f"'{kind}' file")  # before the caller builds anything
     name = f"mbi-memory-{next(_MEMORY_FILES)}-{target.name}"  # unique among open files
@@ -139,7 +137,7 @@ def file_kind(f: h5py.File, path: str | os.PathLike) -> tuple[str, int]:
 def open_mbi(path: str | os.PathLike, kinds: Iterable[str]) -> Iterator[h5py.File]:
     """Open an existing mbi file for reading, safely, checking its kind and version.
 
-    The file goes through :func:`mbi_cli.io.untrusted.open_h5` (only a regular file; external
+    The file goes through :func:`mbi_cli.storage.untrusted.open_h5` (only a regular file; external
     links and storage, virtual datasets, dangling or looping soft links, unwritten or
     oversized datasets refused from metadata), and any h5py error raised while the block
     reads it becomes a DataFormatError naming the file.
@@ -217,7 +215,7 @@ def read_dataset(
     max_rows: int | None = None,
 ) -> np.ndarray:
     """Read dataset ``name`` as ``dtype`` after checking its shape (None = any size) and type
-    from metadata (see :func:`mbi_cli.io.untrusted.read_array`).
+    from metadata (see :func:`mbi_cli.storage.untrusted.read_array`).
 
     Raises DataFormatError naming the file, the dataset and the expected shape or type, or
     saying the file is damaged (checksum mismatch).

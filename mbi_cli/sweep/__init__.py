@@ -60,7 +60,7 @@ With pandas, in one line (:func:`read_table`: numpy columns, text as str, bools 
     runs = pd.DataFrame(read_table("OUT/sweep.h5")[0])  # [1]: the summary
 
 For any other tool, ``mbi export OUT/sweep.h5 --out runs.csv`` (or ``.parquet``; ``--table
-summary``) writes it as CSV (see :mod:`mbi_cli.io.tables`). Without mbi, with h5py::
+summary``) writes it as CSV (see :mod:`mbi_cli.sweep.tables`). Without mbi, with h5py::
 
     import json, h5py, pandas as pd
     with h5py.File("OUT/sweep.h5") as f:
@@ -486,7 +486,7 @@ def _watch_parent(parent: int) -> None:
 
 
 def _write_record(path: Path, record: dict) -> None:
-    from mbi_cli.io.outputs import write_atomic
+    from mbi_cli.storage.outputs import write_atomic
 
     data = json.dumps(record, indent=1, default=str).encode()
     write_atomic(path, data, "sweep run record")
@@ -511,7 +511,7 @@ def _execute_run(task: dict) -> dict:
     _limit_threads()
     from mbi_cli import pipeline
     from mbi_cli.config import config_from_yaml_text
-    from mbi_cli.io.outputs import check_folder, claim_outputs
+    from mbi_cli.storage.outputs import check_folder, claim_outputs
 
     t0 = time.perf_counter()
     folder = Path(task["folder"])
@@ -799,7 +799,7 @@ def sweep(
     OutputError
         ``out`` cannot be written, or another sweep is writing it.
     """
-    from mbi_cli.io.outputs import check_folder, claim_outputs
+    from mbi_cli.storage.outputs import check_folder, claim_outputs
 
     check_engine(engine, workers, scheduler)
     if grid and all(isinstance(a, GridAxis) for a in grid):
@@ -1036,7 +1036,7 @@ def _item(x: Any) -> Any:
 
 
 def _register_kind() -> None:
-    from mbi_cli.io import hdf5
+    from mbi_cli.storage import hdf5
 
     hdf5.FORMAT_VERSIONS.setdefault("sweep", 1)  # a kind of its own, for mbi inspect too
 
@@ -1046,7 +1046,7 @@ def _write_group(f: Any, name: str, columns: Mapping[str, Any]) -> None:
     as safe: HDF5 string datasets take no checksum filter, string attributes do not need one."""
     import numpy as np
 
-    from mbi_cli.io.hdf5 import dataset_options, str_list
+    from mbi_cli.storage.hdf5 import dataset_options, str_list
 
     g = f.create_group(name)
     kinds = {}
@@ -1064,7 +1064,7 @@ def _write_group(f: Any, name: str, columns: Mapping[str, Any]) -> None:
 
 
 def _write_table(path: Path, result: SweepResult, axes, base_yaml: str, engine: str) -> None:
-    from mbi_cli.io.hdf5 import atomic_h5
+    from mbi_cli.storage.hdf5 import atomic_h5
 
     _register_kind()
     with atomic_h5(path, "sweep", config_yaml=base_yaml) as f:
@@ -1088,7 +1088,7 @@ def read_table(path: str | os.PathLike) -> tuple[dict, dict]:
     """
     import numpy as np
 
-    from mbi_cli.io.hdf5 import open_mbi, read_dataset, read_str_list
+    from mbi_cli.storage.hdf5 import open_mbi, read_dataset, read_str_list
 
     _register_kind()
     groups = []

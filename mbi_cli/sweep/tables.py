@@ -37,7 +37,7 @@ _SUFFIXES = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 
 def is_sweep_file(path: str | os.PathLike) -> bool:
     """Whether ``path`` is an mbi sweep table (False for anything else, or no file)."""
-    from mbi_cli.io.hdf5 import FORMAT_VERSIONS, file_kind, open_mbi
+    from mbi_cli.storage.hdf5 import FORMAT_VERSIONS, file_kind, open_mbi
     from mbi_cli.sweep import _register_kind
 
     _register_kind()
@@ -110,7 +110,7 @@ def export_table(
     OutputError
         ``out`` cannot be written (the previous file is unchanged).
     """
-    from mbi_cli.io.outputs import claim_outputs, write_atomic
+    from mbi_cli.storage.outputs import claim_outputs, write_atomic
     from mbi_cli.sweep import read_table
 
     if table not in TABLES:

@@ -1,4 +1,4 @@
-"""The plant protocol shared by simulators and hardware drivers, and angle helpers.
+"""The plant protocol shared by simulators and hardware drivers.
 
 A plant is a sampled system: ``step(u)`` applies the input ``u`` for one sampling period
 ``Ts`` and returns the state measured at the end of it. The interface follows Gymnasium's
@@ -8,16 +8,11 @@ docstring and in ``units``, and episode length is handled by the caller, never t
 
 from __future__ import annotations
 
-import math
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from mbi_cli.errors import InputError
-
-__all__ = ["Plant", "wrap_angle", "wrapped_diff"]
-
-_TWO_PI = 2.0 * math.pi
+__all__ = ["Plant"]
 
 
 @runtime_checkable
@@ -70,55 +65,3 @@ class Plant(Protocol):
         ``info["saturated"]`` is True when ``u`` was clipped to [u_low, u_high].
         """
         ...
-
-
-def wrap_angle(x: np.ndarray | float) -> np.ndarray | float:
-    """Map angles to [-pi, pi).
-
-    Parameters
-    ----------
-    x : float or ndarray, any shape
-        Angles in rad.
-
-    Returns
-    -------
-    float or ndarray, same shape as ``x``
-        ``x`` shifted by a multiple of 2 pi into [-pi, pi).
-    """
-    if isinstance(x, float | int):
-        if -math.pi <= x < math.pi:  # in range: return it untouched, free of rounding
-            return x
-        y = (x + math.pi) % _TWO_PI - math.pi
-        # Float rounding can land exactly on +pi for inputs just below it; fold it back.
-        return -math.pi if y >= math.pi else y
-    x = np.asarray(x, dtype=float)
-    y = np.mod(x + np.pi, _TWO_PI) - np.pi
-    y = np.where(y >= np.pi, -np.pi, y)
-    return np.where((x >= -np.pi) & (x < np.pi), x, y)
-
-
-def wrapped_diff(a: np.ndarray, b: np.ndarray, periodic: np.ndarray) -> np.ndarray:
-    """Difference ``a - b`` with the periodic dimensions wrapped into [-pi, pi).
-
-    Parameters
-    ----------
-    a, b : ndarray, shape (..., d)
-        States (broadcastable against each other).
-    periodic : ndarray of bool, shape (d,)
-        Which dimensions are angles.
-
-    Returns
-    -------
-    ndarray, shape of the broadcast of ``a`` and ``b``
-        The shortest signed difference on the circle in periodic dimensions, the plain
-        difference elsewhere.
-    """
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    periodic = np.asarray(periodic, dtype=bool)
-    if periodic.shape != (d.shape[-1],):
-        raise InputError(
-            f"periodic has shape {periodic.shape}, expected ({d.shape[-1]},) to match the states"
-        )
-    if periodic.any():
-        d[..., periodic] = wrap_angle(d[..., periodic])
-    return d

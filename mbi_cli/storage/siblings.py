@@ -15,7 +15,7 @@ conditions that keep a run log from steering mbi to files the user did not point
 
 A file that fails any of them counts as absent, with no word on which condition failed (a
 crafted log learns nothing about the folder). The file is then read as every input is
-(:mod:`mbi_cli.io.untrusted`). ``--use-run-paths`` still follows the paths themselves.
+(:mod:`mbi_cli.storage.untrusted`). ``--use-run-paths`` still follows the paths themselves.
 """
 
 from __future__ import annotations
