@@ -62,8 +62,7 @@ from mbi_cli.config import Config, load_config  # noqa: E402
 from mbi_cli.imitation.loop import episode_steps, imitate  # noqa: E402
 from mbi_cli.imitation.models import fit_reference, new_inverse  # noqa: E402
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up  # noqa: E402
-from mbi_cli.plants import make_plant  # noqa: E402
-from mbi_cli.teachers import record_demos  # noqa: E402
+from mbi_cli.plants import make_plant, record_demos  # noqa: E402
 from tests.llr_oracle import OracleLLR  # noqa: E402
 
 TARGETS = {  # scenario -> (median us, p99 us) for one full step, from the issue

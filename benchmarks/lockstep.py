@@ -34,8 +34,10 @@ from mbi_cli.evaluate.metrics import SuccessBands, success_rate  # noqa: E402
 from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen  # noqa: E402
 from mbi_cli.imitation.loop import imitate, initial_states  # noqa: E402
 from mbi_cli.imitation.models import fit_reference, new_inverse  # noqa: E402
-from mbi_cli.plants import make_plant  # noqa: E402
-from mbi_cli.teachers import record_demos  # noqa: E402
+from mbi_cli.plants import (
+    make_plant,  # noqa: E402
+    record_demos,  # noqa: E402
+)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -37,8 +37,7 @@ from mbi_cli.config import load_config
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import warm_up
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
 from mbi_cli.view import open_view
 
 ROOT = Path(__file__).resolve().parents[1]

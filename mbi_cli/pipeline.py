@@ -44,7 +44,7 @@ from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
-from mbi_cli.plants import make_plant
+from mbi_cli.plants import make_plant, record_demos
 from mbi_cli.storage.outputs import (
     check_folder,
     check_space,
@@ -53,7 +53,6 @@ from mbi_cli.storage.outputs import (
     save_rescued,
 )
 from mbi_cli.storage.siblings import file_checksums, own_file
-from mbi_cli.teachers import record_demos
 
 if TYPE_CHECKING:
     from mbi_cli.imitation.preprocess import ConditioningReport
@@ -563,7 +562,7 @@ def evaluate(
         extra = spec.metrics(run, demos, cfg)
         if extra is not None:
             result[spec.metrics_key] = extra
-            _merge_plant_success(result, extra, spec.name)
+            _merge_plant_success(result, extra, spec.name, spec.summary_keys)
     paths: list[Path] = []
     if plots is not None:
         from mbi_cli.evaluate.plots import plot_run
@@ -588,13 +587,12 @@ def _run_config(run: RunLog, overrides: list[str] | None = None) -> Config | Non
     return run.stored_config(overrides or ())
 
 
-def _merge_plant_success(result: dict, extra: dict, plant: str) -> None:
-    """A plant's metrics that judge success per episode, when the config's criterion is none."""
+def _merge_plant_success(result: dict, extra: dict, plant: str, shown: tuple[str, ...]) -> None:
+    """A plant's metrics that judge success per episode, when the config's criterion is none;
+    the plant's ``shown`` summary keys (:attr:`PlantSpec.summary_keys`) copied to the summary."""
     rows = extra.get("episodes") or []
     verdicts = {r["index"]: r["success"] for r in rows if r.get("success") is not None}
     s = result["summary"]
-    shown = ("ee_path_mean_m", "ee_path_p95_m", "ee_coverage", "ee_coverage_p95_m",
-             "period_ratio")  # the arm's, shown in the summary  # fmt: skip
     for key in shown:
         if key in (extra.get("summary") or {}):
             s[key] = extra["summary"][key]

@@ -62,7 +62,7 @@ def _cache_dir() -> Path:
 
 def bang_bang_time(params, Ts: float, u_max: float) -> float:
     """The time-optimal swing-up time for these parameters, cached on disk by their hash."""
-    from mbi_cli.teachers.pendulum import bang_bang_min_time
+    from mbi_cli.plants.pendulum.teacher import bang_bang_min_time
 
     key = hashlib.sha256(json.dumps([repr(params), Ts, u_max]).encode()).hexdigest()[:16]
     path = _cache_dir() / f"bang-bang-{key}.json"
@@ -87,9 +87,8 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
     from mbi_cli.imitation.loop import imitate, initial_states
     from mbi_cli.imitation.models import fit_reference, new_inverse
     from mbi_cli.io.runs import RunLog
-    from mbi_cli.plants import make_plant
-    from mbi_cli.teachers import record_demos
-    from mbi_cli.teachers.pendulum import PendulumTeacher, _rollout, swing_up_time
+    from mbi_cli.plants import make_plant, record_demos
+    from mbi_cli.plants.pendulum.teacher import PendulumTeacher, _rollout, swing_up_time
 
     cfg = load_config(config)
     Ts = cfg.system.Ts

@@ -45,8 +45,7 @@ from mbi_cli.config import load_config
 from mbi_cli.evaluate.metrics import SuccessBands, band_analysis
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
 
 SETTINGS = [
     ("relevance", True),

@@ -91,7 +91,7 @@ MUTANTS = (
     Mutant(
         "back-emf-k-over-r",
         "pendulum's back-EMF damping K/R instead of K^2/R",
-        "mbi_cli/plants/pendulum.py",
+        "mbi_cli/plants/pendulum/sim.py",
         "return self.b + self.K * self.K / self.R",
         "return self.b + self.K / self.R",
         ("tests/test_pendulum_plant.py",),
@@ -99,7 +99,7 @@ MUTANTS = (
     Mutant(
         "gain-k2-over-r",
         "pendulum's torque per volt K^2/R instead of K/R",
-        "mbi_cli/plants/pendulum.py",
+        "mbi_cli/plants/pendulum/sim.py",
         "return self.K / self.R",
         "return self.K * self.K / self.R",
         ("tests/test_pendulum_plant.py",),

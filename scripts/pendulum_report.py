@@ -24,10 +24,14 @@ from mbi_cli.config import load_config
 from mbi_cli.evaluate.metrics import upright_analysis
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
-from mbi_cli.plants import make_plant
-from mbi_cli.plants.pendulum import Pendulum
-from mbi_cli.teachers import record_demos
-from mbi_cli.teachers.pendulum import PendulumTeacher, _rollout, bang_bang_min_time, swing_up_time
+from mbi_cli.plants import make_plant, record_demos
+from mbi_cli.plants.pendulum.sim import Pendulum
+from mbi_cli.plants.pendulum.teacher import (
+    PendulumTeacher,
+    _rollout,
+    bang_bang_min_time,
+    swing_up_time,
+)
 
 
 def _upright(ep, Ts):

@@ -104,13 +104,13 @@ def test_mbi_plants_lists_every_plant_where_it_comes_from_and_its_layout(capsys)
     finally:
         registry._registered.pop("listedcart")
     assert code == 0, err
-    assert rows["pendulum"].origin == "built in (mbi_cli.plants.pendulum_spec)"
+    assert rows["pendulum"].origin == "built in (mbi_cli.plants.pendulum.spec)"
     assert rows["pendulum"].state_names == ("alpha", "alpha_dot")
     assert rows["edro"].input_names == ("u_alpha", "u_delta", "u_phi")
     assert rows["listedcart"].origin == f"registered by {__name__}"
     lines = out.splitlines()
     i = lines.index(f"listedcart: registered by {__name__}")
     assert lines[i + 1 : i + 3] == ["    a cart for this test", "    states: x, v; inputs: f"]
-    assert "pendulum: built in (mbi_cli.plants.pendulum_spec)" in lines
+    assert "pendulum: built in (mbi_cli.plants.pendulum.spec)" in lines
     with pytest.raises(ConfigError):
         config_keys("listedcart")  # unregistered again

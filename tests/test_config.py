@@ -324,7 +324,7 @@ def test_edro_path_out_of_reach_names_the_file(tmp_path):
 
 
 def test_make_plant_builds_the_edro_arm_at_the_demo_start():
-    from mbi_cli.teachers import record_demos
+    from mbi_cli.plants import record_demos
 
     cfg = load_config(EDRO)
     plant = make_plant(cfg)

@@ -185,7 +185,7 @@ def test_importing_the_core_imports_no_plant():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     loaded = r.stdout.split()
-    bad = [m for m in loaded if m.startswith(("mbi_cli.plants.", "mbi_cli.teachers.", "mujoco",
+    bad = [m for m in loaded if m.startswith(("mbi_cli.plants.", "mujoco",
                                               "gymnasium"))]  # fmt: skip
     assert bad == [], bad
 

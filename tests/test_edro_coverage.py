@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from mbi_cli.plants.edro_metrics import (
+from mbi_cli.plants.edro.metrics import (
     COVERAGE_TOL_M,
     SUCCESS_COVERAGE,
     SUCCESS_TEXT,
@@ -17,8 +17,8 @@ from mbi_cli.plants.edro_metrics import (
     polyline_distance,
     resample_path,
 )
-from mbi_cli.plants.edro_spec import FIGURE_EIGHT
-from mbi_cli.teachers.edro import WaypointPath
+from mbi_cli.plants.edro.spec import FIGURE_EIGHT
+from mbi_cli.plants.edro.teacher import WaypointPath
 
 
 def _circle(radius: float, n: int = 400, turns: float = 1.0, z: float = 0.3) -> np.ndarray:

@@ -129,7 +129,7 @@ def test_the_learning_curve_shows_what_an_arm_episode_is_judged_by(learned, tmp_
     # before: "time to success" of a periodic task (0 s for successes, 0.05 s for failures)
     from PIL import Image
 
-    from mbi_cli.plants.edro_metrics import JUDGED_BY
+    from mbi_cli.plants.edro.metrics import JUDGED_BY
 
     _, demos, _, _, run = learned
     result, plots = pipeline.evaluate(run, tmp_path, demos)

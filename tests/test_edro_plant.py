@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants.edro import (
+from mbi_cli.plants.edro.sim import (
     EdroArm,
     EdroInitialSpec,
     EdroParams,
@@ -404,8 +404,7 @@ def test_the_velocity_filter_is_a_first_order_low_pass_of_the_differences():
 def test_the_teacher_reads_through_the_same_sensor():
     from mbi_cli.config import load_config
     from mbi_cli.errors import ConfigError
-    from mbi_cli.plants import make_plant
-    from mbi_cli.teachers import record_demos
+    from mbi_cli.plants import make_plant, record_demos
 
     (plain,) = record_demos(load_config("configs/edro.yaml"))
     sensed = load_config("configs/edro.yaml", ["plant.sensor.delay_samples=1",

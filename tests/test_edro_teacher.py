@@ -11,16 +11,16 @@ import pytest
 from mbi_cli.config import load_config
 from mbi_cli.core.demo import Demo
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants.edro import EdroParams, JointLimits, check_joint_limits, end_effector
-from mbi_cli.teachers import (
+from mbi_cli.plants import record_demos
+from mbi_cli.plants.edro.sim import EdroParams, JointLimits, check_joint_limits, end_effector
+from mbi_cli.plants.edro.teacher import (
     EdroPath,
     demo_end_effector_path,
     edro_path_from_config,
     edro_teacher_start,
-    record_demos,
+    hand_phase,
     record_edro_demos,
 )
-from mbi_cli.teachers.edro import hand_phase
 
 EDRO = Path(__file__).resolve().parents[1] / "configs" / "edro.yaml"
 PATHS = ("tilted_loop", "circle")

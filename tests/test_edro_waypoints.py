@@ -12,12 +12,13 @@ import pytest
 
 from mbi_cli.config import load_config
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants.edro import EdroParams, JointLimits, inverse_kinematics
-from mbi_cli.plants.edro_spec import FIGURE_EIGHT
-from mbi_cli.teachers import demo_end_effector_path, record_demos
-from mbi_cli.teachers.edro import (
+from mbi_cli.plants import record_demos
+from mbi_cli.plants.edro.sim import EdroParams, JointLimits, inverse_kinematics
+from mbi_cli.plants.edro.spec import FIGURE_EIGHT
+from mbi_cli.plants.edro.teacher import (
     WaypointPath,
     check_waypoints,
+    demo_end_effector_path,
     edro_path_from_config,
     edro_teacher_start,
     record_edro_demos,

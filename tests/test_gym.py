@@ -68,7 +68,7 @@ def test_the_module_imports_without_gymnasium_and_says_how_to_install_it():
     code = (
         "import sys\n"
         "sys.modules['gymnasium'] = None  # as if not installed: importing it fails\n"
-        "import mbi_cli.plants.gym\n"
+        "import mbi_cli.plants.gym.spec\n"
         "from mbi_cli.config import load_config\n"
         "from mbi_cli.errors import ConfigError\n"
         "try:\n"
@@ -260,7 +260,7 @@ def test_make_kwargs_reach_the_environment(gym):
 def test_the_linearised_lqr_matches_the_known_pendulum_model(gym):
     import scipy.linalg
 
-    from mbi_cli.plants.gym import lqr_gain
+    from mbi_cli.plants.gym.spec import lqr_gain
 
     _, plant = _pendulum()
     K = lqr_gain(plant, np.zeros(2), np.array([1.0, 0.1]), np.array([0.1]))
@@ -273,7 +273,7 @@ def test_the_linearised_lqr_matches_the_known_pendulum_model(gym):
 
 
 def test_the_swing_up_teacher_records_states_only_and_ends_upright(gym):
-    from mbi_cli.teachers import record_demos
+    from mbi_cli.plants import record_demos
 
     cfg = load_config(PENDULUM)
     demos = record_demos(cfg)

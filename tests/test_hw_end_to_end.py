@@ -21,7 +21,7 @@ from mbi_cli.hardware.from_config import emulator
 from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
-from mbi_cli.plants.edro import end_effector
+from mbi_cli.plants.edro.sim import end_effector
 
 PENDULUM = ["teacher.n_per_direction=2", "episode.duration_s=3.0"]
 ROOT = Path(__file__).resolve().parents[1]

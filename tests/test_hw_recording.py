@@ -18,7 +18,7 @@ from mbi_cli.hardware import (
 )
 from mbi_cli.hardware.standin import JointStandIn
 from mbi_cli.plants import Pendulum
-from mbi_cli.teachers import record_pendulum_demos
+from mbi_cli.plants.pendulum.teacher import record_pendulum_demos
 
 from .realtime import Disturbed, on_time
 

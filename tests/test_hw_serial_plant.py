@@ -422,7 +422,7 @@ def test_the_emulator_serves_a_separate_process_until_sigint(tmp_path):
 
 def test_a_controller_swings_the_pendulum_up_through_a_faulty_link():
     """5 % dropped and 1 % corrupted frames at the real 33 Hz: the swing-up still works."""
-    from mbi_cli.teachers import PendulumTeacher
+    from mbi_cli.plants.pendulum.teacher import PendulumTeacher
 
     Ts = 0.03  # noqa: N806
     sim = Pendulum(Ts=Ts)

@@ -10,9 +10,8 @@ from mbi_cli.core.episode import BOOTSTRAP, NOT_LEARNED
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import LLR
-from mbi_cli.plants import make_plant
-from mbi_cli.plants.pendulum import Pendulum
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
+from mbi_cli.plants.pendulum.sim import Pendulum
 
 CONFIG = "configs/pendulum.yaml"
 

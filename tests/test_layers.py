@@ -7,7 +7,6 @@ imports under ``TYPE_CHECKING`` do not (they are annotations only).
 
 from __future__ import annotations
 
-import collections
 import importlib.util
 import shutil
 import subprocess
@@ -47,7 +46,7 @@ def _lint(config: Path, pythonpath: Path | None = None) -> subprocess.CompletedP
 def test_the_layer_contract_is_kept():
     r = _lint(PYPROJECT)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "1 kept, 0 broken" in r.stdout
+    assert "2 kept, 0 broken" in r.stdout
 
 
 def test_an_upward_import_breaks_the_contract(tmp_path):
@@ -59,7 +58,7 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
     angles.write_text(angles.read_text() + "\n\ndef _up():\n    import mbi_cli.cli  # noqa\n")
     r = _lint(PYPROJECT, pythonpath=tmp_path / "src")
     assert r.returncode == 1, r.stdout + r.stderr
-    assert "0 kept, 1 broken" in r.stdout
+    assert "each imports only the layers below it BROKEN" in r.stdout
     assert "mbi_cli.core.angles -> mbi_cli.cli" in r.stdout
 
 
@@ -67,36 +66,37 @@ def _graph() -> grimp.ImportGraph:
     return grimp.build_graph("mbi_cli", exclude_type_checking_imports=True, cache_dir=None)
 
 
-def _room(graph: grimp.ImportGraph, spec_module: str) -> set[str]:
-    """The plant-specific modules a built-in plant's spec pulls in: everything it imports,
-    directly or not, under mbi_cli.plants / mbi_cli.teachers, but their shared parts
-    (the packages themselves and modules other plants use as well)."""
-    return {spec_module} | {
-        m for m in graph.find_upstream_modules(spec_module)
-        if m.startswith(("mbi_cli.plants.", "mbi_cli.teachers."))
-    }  # fmt: skip
+def _rooms() -> dict[str, str]:
+    """Each built-in plant's room: the package of its spec (``mbi_cli.plants.<name>``)."""
+    return {name: target.partition(":")[0].rpartition(".")[0]
+            for name, target in registry.BUILTIN.items()}  # fmt: skip
 
 
 #: Plant modules imported elsewhere on purpose: the emulator simulates the paper's pendulum
 #: behind a pseudo-terminal, and ``mbi reproduce`` reproduces the paper's pendulum sections.
 KNOWN = {
-    ("mbi_cli.hardware.emulator", "mbi_cli.plants.pendulum"),
-    ("mbi_cli.reproduce", "mbi_cli.teachers.pendulum"),
+    ("mbi_cli.hardware.emulator", "mbi_cli.plants.pendulum.sim"),
+    ("mbi_cli.reproduce", "mbi_cli.plants.pendulum.teacher"),
 }
 
 
-def test_no_plant_is_imported_outside_the_plant_packages():
+def test_every_built_in_plant_has_a_room_of_its_own():
     graph = _graph()
-    rooms = {name: _room(graph, target.partition(":")[0])
-             for name, target in registry.BUILTIN.items()}  # fmt: skip
-    counts = collections.Counter(m for room in rooms.values() for m in room)
-    shared = {m for m, n in counts.items() if n > 1}  # e.g. plants.rig, plants.sensor
-    assert len(rooms) >= 3 and all(len(r - shared) >= 1 for r in rooms.values()), rooms
+    rooms = _rooms()
+    assert len(rooms) >= 3 and len(set(rooms.values())) == len(rooms), rooms
+    for name, room in rooms.items():
+        assert room.startswith("mbi_cli.plants.") and room.count(".") == 2, (name, room)
+        assert f"{room}.spec" in graph.find_children(room), (name, graph.find_children(room))
+
+
+def test_no_plant_is_imported_outside_its_room():
+    graph = _graph()
+    rooms = _rooms()
     outside = []
     for name, room in rooms.items():
-        for module in sorted(room - shared):
+        for module in sorted(graph.find_descendants(room) | {room}):
             for importer in graph.find_modules_that_directly_import(module):
-                if importer.startswith(("mbi_cli.plants.", "mbi_cli.teachers.")):
+                if importer == room or importer.startswith(room + "."):
                     continue
                 if (importer, module) not in KNOWN:
                     outside.append(f"{importer} -> {module} (plant {name})")
@@ -120,7 +120,7 @@ def test_the_lower_layers_import_nothing_above_them_at_run_time(package):
     assert r.returncode == 0, r.stderr
     above = {"core": ("storage", "llr", "config", "io"), "storage": ("llr", "config", "io"),
              "llr": ("config", "io"), "config": ("io",), "io": ()}[package]  # fmt: skip
-    higher = ("plants", "teachers", "imitation", "evaluate", "hardware", "pipeline", "sweep",
+    higher = ("plants", "imitation", "evaluate", "hardware", "pipeline", "sweep",
               "reproduce", "catalog", "view", "cli", "launch", *above)  # fmt: skip
     loaded = r.stdout.split()
     assert [m for m in loaded if m.split(".")[1:2] and m.split(".")[1] in higher] == []

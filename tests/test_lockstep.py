@@ -15,8 +15,7 @@ from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen, plant_
 from mbi_cli.imitation.loop import episode_steps, imitate, initial_states
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import reference_step
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
 
 CONFIG = "configs/pendulum.yaml"
 N = 8

@@ -17,8 +17,7 @@ from mbi_cli.imitation.lockstep import frozen_one_by_one, imitate_frozen, plant_
 from mbi_cli.imitation.loop import episode_steps, imitate, initial_states
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.llr import LLR
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
 
 CONFIG = "configs/pendulum.yaml"
 NOISY = ["episode.initial.kind=box", "plant.sensor.noise_std=[0.01,0.1]"]

@@ -17,8 +17,8 @@ from mbi_cli.config import load_config
 from mbi_cli.core.episode import BOOTSTRAP, NOT_LEARNED
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
-from mbi_cli.plants.pendulum import Pendulum
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import record_demos
+from mbi_cli.plants.pendulum.sim import Pendulum
 
 CONFIG = "configs/pendulum.yaml"
 N_STEPS = 50  # 1.5 s per episode

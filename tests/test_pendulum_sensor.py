@@ -13,10 +13,9 @@ import pytest
 from mbi_cli.config import load_config
 from mbi_cli.core.angles import wrap_angle
 from mbi_cli.errors import ConfigError, InputError
-from mbi_cli.plants import make_plant
-from mbi_cli.plants.pendulum import Pendulum
-from mbi_cli.teachers import record_demos
-from mbi_cli.teachers.pendulum import record_pendulum_demos
+from mbi_cli.plants import make_plant, record_demos
+from mbi_cli.plants.pendulum.sim import Pendulum
+from mbi_cli.plants.pendulum.teacher import record_pendulum_demos
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")

@@ -12,7 +12,7 @@ from mbi_cli.core.angles import wrap_angle
 from mbi_cli.core.demo import Demo
 from mbi_cli.errors import PlantError
 from mbi_cli.plants import Pendulum, PendulumParams
-from mbi_cli.teachers import (
+from mbi_cli.plants.pendulum.teacher import (
     PendulumTeacher,
     bang_bang_min_time,
     final_direction,

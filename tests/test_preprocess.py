@@ -25,7 +25,7 @@ from mbi_cli.imitation.preprocess import (
 )
 from mbi_cli.io.demos import DemoSet, write_demos
 from mbi_cli.llr import LLR
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import record_demos
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")

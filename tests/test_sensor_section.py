@@ -12,12 +12,11 @@ import pytest
 from mbi_cli.cli import main
 from mbi_cli.config import config_from_yaml_text, load_config
 from mbi_cli.errors import ConfigError
-from mbi_cli.plants import make_plant
-from mbi_cli.plants.edro_spec import EdroPlantConfig
-from mbi_cli.plants.pendulum_spec import PendulumPlantConfig
+from mbi_cli.plants import make_plant, record_demos
+from mbi_cli.plants.edro.spec import EdroPlantConfig
+from mbi_cli.plants.pendulum.spec import PendulumPlantConfig
 from mbi_cli.plants.sensor import SensorConfig
 from mbi_cli.schema import ConfigDeprecationWarning
-from mbi_cli.teachers import record_demos
 
 
 def _sensor_schema(section: type) -> type:

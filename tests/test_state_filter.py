@@ -10,8 +10,7 @@ from mbi_cli.errors import ConfigError
 from mbi_cli.evaluate.metrics import SuccessBands, success_rate
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
-from mbi_cli.plants import make_plant
-from mbi_cli.teachers import record_demos
+from mbi_cli.plants import make_plant, record_demos
 
 CONFIG = "configs/pendulum.yaml"
 NOISE = "plant.sensor.noise_std=[0.02,0.5]"

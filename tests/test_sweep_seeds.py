@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 from mbi_cli.config import config_from_yaml_text, load_config
+from mbi_cli.plants import record_demos
 from mbi_cli.sweep import parse_grid, plan_runs
-from mbi_cli.teachers import record_demos
 
 TINY = ["teacher.n_per_direction=1"]
 SEEDS = [0, 1, 7]

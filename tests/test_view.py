@@ -124,7 +124,7 @@ def _arm_run(tmp_path: Path) -> Path:
 
 
 def test_an_arm_run_log_is_shown_in_3d_with_its_link_faults_and_deadline_misses(tmp_path, capsys):
-    from mbi_cli.plants.edro import elbow_position, end_effector
+    from mbi_cli.plants.edro.sim import elbow_position, end_effector
 
     path = _arm_run(tmp_path)
     rrd = tmp_path / "arm.rrd"

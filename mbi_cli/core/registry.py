@@ -64,9 +64,9 @@ ENTRY_POINT_GROUP = "mbi.plants"
 
 #: Plants of this package: name -> "module:attribute" of their spec (imported on demand).
 BUILTIN: dict[str, str] = {
-    "pendulum": "mbi_cli.plants.pendulum_spec:SPEC",
-    "edro": "mbi_cli.plants.edro_spec:SPEC",
-    "gymnasium": "mbi_cli.plants.gym:SPEC",
+    "pendulum": "mbi_cli.plants.pendulum.spec:SPEC",
+    "edro": "mbi_cli.plants.edro.spec:SPEC",
+    "gymnasium": "mbi_cli.plants.gym.spec:SPEC",
 }
 
 #: ``plant.type`` of a config that names none (the paper's first experiment).
@@ -111,6 +111,9 @@ class PlantSpec:
         ``"summary"``, stored in the evaluation under ``metrics_key``.
     metrics_key : str
         Key of those metrics in the evaluation (e.g. ``"arm"``).
+    summary_keys : tuple of str
+        Keys of those metrics' ``"summary"`` copied into the evaluation's own summary (the
+        headline numbers ``mbi evaluate`` and a sweep's table show), e.g. the arm's path error.
     table : callable ``(metrics) -> rich renderable``, optional
         How ``mbi evaluate`` prints them.
     plots : callable ``(run, folder, demos, config) -> list of Path``, optional
@@ -152,6 +155,7 @@ class PlantSpec:
     check_demos: Callable[[DemoSet, Config, str], None] | None = None
     metrics: Callable[[RunLog, DemoSet | None, Config], dict | None] | None = None
     metrics_key: str = "plant"
+    summary_keys: tuple[str, ...] = ()
     table: Callable[[dict], Any] | None = None
     plots: Callable[[RunLog, Path, DemoSet | None, Config], list[Path]] | None = None
     serial_protocol: str = "mbi-line"

@@ -803,7 +803,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     if a.plant == "pendulum":
-        from mbi_cli.plants.pendulum import Pendulum
+        from mbi_cli.plants.pendulum.sim import Pendulum
 
         plant: Any = Pendulum(Ts=a.Ts or 0.03)
     else:

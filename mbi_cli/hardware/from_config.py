@@ -53,8 +53,7 @@ def emulator(config: Config, *, link: str | None = None, passive: bool = False,
     """A device emulator for the config's simulator: the protocol of ``serial``, the faults
     of ``emulator.faults`` (or ``faults``), and with ``passive`` the teacher's demonstrations
     replayed as if the rig were moved by hand (motors held at zero)."""
-    from mbi_cli.plants import make_plant
-    from mbi_cli.teachers import record_demos
+    from mbi_cli.plants import make_plant, record_demos
 
     faults = faults or config.emulator.faults  # the section is the emulator's Faults
     proto = protocol(config)

@@ -1,7 +1,7 @@
 """The DC-motor pendulum of the paper's Section V-A as an mbi plant: config section, defaults,
 simulator, simulated teacher and success criterion, registered as ``plant.type: pendulum``.
 
-The model is :mod:`mbi_cli.plants.pendulum`, the teacher :mod:`mbi_cli.teachers.pendulum`.
+The model is :mod:`mbi_cli.plants.pendulum.sim`, the teacher :mod:`mbi_cli.plants.pendulum.teacher`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from mbi_cli.config import TeacherConfig
 from mbi_cli.core.registry import PlantSpec, register
-from mbi_cli.plants.pendulum import Pendulum, PendulumParams
+from mbi_cli.plants.pendulum.sim import Pendulum, PendulumParams
 from mbi_cli.plants.rig import RigConfig, check_rig, resolve
 from mbi_cli.plants.sensor import SensorConfig, noise_or_zeros
 from mbi_cli.schema import (
@@ -135,7 +135,7 @@ def make_plant(config: Config) -> Pendulum:
 
 def record_demos(config: Config) -> list[Demo]:
     """The teacher's swing-ups (its voltage limit: the smaller of ``|u_low|`` and ``u_high``)."""
-    from mbi_cli.teachers.pendulum import record_pendulum_demos
+    from mbi_cli.plants.pendulum.teacher import record_pendulum_demos
 
     t, s, p = config.teacher, config.system, config.plant
     return record_pendulum_demos(

@@ -6,7 +6,7 @@ the joint states are recorded. Here the hand is an ideal position source: it mov
 effector along a closed path in 3-D; the joint angles follow by inverse kinematics (one
 elbow branch throughout, so they are smooth and, after a whole number of loops, back where
 they started). The recorded state passes through the arm's sensor model exactly as the
-plant's does (:class:`~mbi_cli.plants.edro.EdroSensor`: encoder quantisation and noise,
+plant's does (:class:`~mbi_cli.plants.edro.sim.EdroSensor`: encoder quantisation and noise,
 velocities by differencing successive readings over ``Ts``, optional velocity filter and
 measurement delay). No actions are recorded.
 
@@ -16,7 +16,7 @@ exactly ``loops`` loops, with the hand still moving, so the last sample is at th
 point again and the demonstrated dynamics close on themselves (the reference model then
 keeps cycling). Before t = 0 the hand was at rest, so the first measured velocity is 0.
 
-Three kinds of path (all lengths in m, in the world frame of :mod:`mbi_cli.plants.edro`):
+Three kinds of path (all lengths in m, in the world frame of :mod:`mbi_cli.plants.edro.sim`):
 
 - ``tilted_loop``: an ellipse ``c + a cos(s) e1 + b sin(s) e2`` with ``e1`` the world y
   axis (sideways for the arm at alpha = 0) and ``e2 = (cos tau, 0, sin tau)``, the forward
@@ -38,7 +38,7 @@ import numpy as np
 
 from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError
-from mbi_cli.plants.edro import (
+from mbi_cli.plants.edro.sim import (
     JOINT_NAMES,
     EdroParams,
     EdroSensor,
@@ -394,7 +394,7 @@ def record_edro_demos(
     joint_limits : JointLimits, optional
         Every demonstrated angle must lie within them.
     encoder_counts, noise_std, delay_samples, velocity_filter_s
-        Sensor model (:class:`~mbi_cli.plants.edro.EdroSensor`, as the plant's).
+        Sensor model (:class:`~mbi_cli.plants.edro.sim.EdroSensor`, as the plant's).
     seed : int
         Seeds the sensor noise.
     max_step_rad : float

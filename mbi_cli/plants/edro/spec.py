@@ -2,8 +2,8 @@
 defaults, MuJoCo simulator, kinesthetic teacher, path metrics and plots, registered as
 ``plant.type: edro``.
 
-The model is :mod:`mbi_cli.plants.edro`, the teacher :mod:`mbi_cli.teachers.edro`, the
-metrics :mod:`mbi_cli.plants.edro_metrics` and plots :mod:`mbi_cli.plants.edro_plots`.
+The model is :mod:`mbi_cli.plants.edro.sim`, the teacher :mod:`mbi_cli.plants.edro.teacher`, the
+metrics :mod:`mbi_cli.plants.edro.metrics` and plots :mod:`mbi_cli.plants.edro.plots`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 from mbi_cli.config import TeacherConfig
 from mbi_cli.core.registry import PlantSpec, register
 from mbi_cli.errors import ConfigError, DataFormatError, InputError
-from mbi_cli.plants.edro import (
+from mbi_cli.plants.edro.sim import (
     EdroArm,
     EdroInitialSpec,
     EdroParams,
@@ -135,7 +135,7 @@ class JointLimitsConfig:
 
 @dataclass(frozen=True)
 class EdroPlantConfig:
-    """The simulated EdRo arm (``plant.type: edro``; MuJoCo, see :mod:`mbi_cli.plants.edro`).
+    """The simulated EdRo arm (``plant.type: edro``; MuJoCo, see :mod:`mbi_cli.plants.edro.sim`).
 
     Attributes
     ----------
@@ -228,7 +228,7 @@ FIGURE_EIGHT: tuple[tuple[float, float, float], ...] = (
 class WaypointsPathConfig:
     """Any closed path (``teacher.path.waypoints``): a periodic cubic spline through
     end-effector points, traversed at constant speed (see
-    :class:`~mbi_cli.teachers.edro.WaypointPath`).
+    :class:`~mbi_cli.plants.edro.teacher.WaypointPath`).
 
     Attributes
     ----------
@@ -335,7 +335,7 @@ def validate(cfg: Config, ctx: Context) -> None:
             f"got {path.ramp_s:g}",
         )
     # The demonstration must be feasible: within reach and the joint limits, no jumps.
-    from mbi_cli.teachers.edro import edro_path_from_config, record_edro_demos
+    from mbi_cli.plants.edro.teacher import edro_path_from_config, record_edro_demos
 
     key = ("teacher", "path", path.kind) + (("points",) if path.kind == "waypoints" else ())
     try:
@@ -391,7 +391,7 @@ def make_plant(config: Config) -> EdroArm:
 def record_demos(config: Config) -> list[Demo]:
     """One kinesthetic demonstration along ``teacher.path`` lasting ``teacher.duration_s``,
     through the plant's sensor model (noise seeded by ``teacher.seed``)."""
-    from mbi_cli.teachers.edro import edro_path_from_config, record_edro_demos
+    from mbi_cli.plants.edro.teacher import edro_path_from_config, record_edro_demos
 
     t, s, p = config.teacher, config.system, config.plant
     try:
@@ -416,7 +416,7 @@ def record_demos(config: Config) -> list[Demo]:
 
 def demo_start(config: Config) -> np.ndarray:
     """The demonstration's first true state at rest (the path's start point), shape (6,)."""
-    from mbi_cli.teachers.edro import edro_teacher_start
+    from mbi_cli.plants.edro.teacher import edro_teacher_start
 
     return edro_teacher_start(config)
 
@@ -432,9 +432,9 @@ def check_demos(demos: DemoSet, config: Config, path: str) -> None:
 
 def metrics(run: RunLog, demos: DemoSet | None, config: Config) -> dict | None:
     """Path metrics and each episode's success
-    (:func:`mbi_cli.plants.edro_metrics.arm_metrics`: coverage of the demonstrated path,
+    (:func:`mbi_cli.plants.edro.metrics.arm_metrics`: coverage of the demonstrated path,
     distance to it and pace; the criterion is in that module's docstring)."""
-    from mbi_cli.plants.edro_metrics import arm_metrics
+    from mbi_cli.plants.edro.metrics import arm_metrics
 
     if demos is None:
         raise DataFormatError(
@@ -446,14 +446,14 @@ def metrics(run: RunLog, demos: DemoSet | None, config: Config) -> dict | None:
 
 def table(arm: dict) -> Any:
     """The path metrics as a rich table."""
-    from mbi_cli.plants.edro_metrics import arm_table
+    from mbi_cli.plants.edro.metrics import arm_table
 
     return arm_table(arm)
 
 
 def plots(run: RunLog, folder: Path, demos: DemoSet | None, config: Config) -> list[Path]:
     """Fig. 10 (joints, demonstration and imitation) and the 3-D end-effector paths."""
-    from mbi_cli.plants.edro_plots import plot_arm
+    from mbi_cli.plants.edro.plots import plot_arm
 
     return plot_arm(run, folder, demos)
 
@@ -461,7 +461,7 @@ def plots(run: RunLog, folder: Path, demos: DemoSet | None, config: Config) -> l
 def view_3d(states: np.ndarray, config: Config) -> dict[str, np.ndarray]:
     """The arm for the live view: its links (base, shoulder, elbow, end effector) and the
     end effector, per state (forward kinematics of the config's arm)."""
-    from mbi_cli.plants.edro import elbow_position, end_effector
+    from mbi_cli.plants.edro.sim import elbow_position, end_effector
 
     params = config.plant.params
     q = np.asarray(states, dtype=float)[:, 0::2]  # alpha, delta, phi
@@ -501,6 +501,13 @@ SPEC = register(
         check_demos=check_demos,
         metrics=metrics,
         metrics_key="arm",
+        summary_keys=(
+            "ee_path_mean_m",
+            "ee_path_p95_m",
+            "ee_coverage",
+            "ee_coverage_p95_m",
+            "period_ratio",
+        ),  # fmt: skip
         table=table,
         plots=plots,
         serial_protocol="edro-legacy",

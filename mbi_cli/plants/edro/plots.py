@@ -13,8 +13,8 @@ from matplotlib.figure import Figure
 from mbi_cli.evaluate.plots import save_figure
 from mbi_cli.io.demos import DemoSet
 from mbi_cli.io.runs import RunLog
-from mbi_cli.plants.edro import end_effector
-from mbi_cli.plants.edro_metrics import SUCCESS_TEXT, arm_metrics, run_config
+from mbi_cli.plants.edro.metrics import SUCCESS_TEXT, arm_metrics, run_config
+from mbi_cli.plants.edro.sim import end_effector
 
 
 def plot_arm(run: RunLog, out_dir: str | Path, demos: DemoSet | None) -> list[Path]:

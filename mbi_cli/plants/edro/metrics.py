@@ -92,7 +92,7 @@ def run_config(run: RunLog) -> Config | None:
 
 
 def _ee(states: np.ndarray, params) -> np.ndarray:
-    from mbi_cli.plants.edro import end_effector
+    from mbi_cli.plants.edro.sim import end_effector
 
     return end_effector(np.asarray(states)[:, 0::2], params)
 
@@ -294,7 +294,7 @@ def arm_metrics(run: RunLog, demo_states: list[np.ndarray]) -> dict[str, Any] | 
 
 
 def arm_table(arm: dict):
-    """A ``rich`` table of :func:`mbi_cli.plants.edro_metrics.arm_metrics`: one row per episode."""
+    """A ``rich`` table of :func:`mbi_cli.plants.edro.metrics.arm_metrics`: one row per episode."""
     from rich import box
     from rich.table import Table
 

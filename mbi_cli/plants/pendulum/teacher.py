@@ -20,7 +20,7 @@ import scipy.linalg
 from mbi_cli.core.angles import wrap_angle
 from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.plants.pendulum import Pendulum, PendulumParams
+from mbi_cli.plants.pendulum.sim import Pendulum, PendulumParams
 
 __all__ = [
     "BangBangResult",
@@ -214,7 +214,7 @@ def record_pendulum_demos(
     alpha_spread, alpha_dot_spread : float
         Half-widths of the start box around hanging rest, rad and rad/s.
     substeps, noise_std, encoder_counts, velocity, velocity_filter_s, delay_steps
-        The sensor model, passed to :class:`~mbi_cli.plants.pendulum.Pendulum`; the
+        The sensor model, passed to :class:`~mbi_cli.plants.pendulum.sim.Pendulum`; the
         recorded states are the *measured* ones, the teacher acts on the true state (it is
         the hand). A delayed sensor records the same measurements ``delay_steps`` periods
         later: the rollout runs that much longer and the first delayed readings (copies of
