@@ -49,8 +49,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import _alternate as alt  # noqa: E402
 
 from mbi_cli.hardware import Emulator, Layout, SerialPlant  # noqa: E402
-from mbi_cli.hardware.standin import JointStandIn  # noqa: E402
 from mbi_cli.plants import Pendulum  # noqa: E402
+from tests.standin import JointStandIn  # noqa: E402
 
 
 def _pct(x: list[float], q: float) -> float:
@@ -100,10 +100,19 @@ def _start_device(protocol: str, Ts: float, in_process: bool):  # noqa: N803
     if in_process:
         emu = Emulator(plant, protocol=protocol).start()
         return plant, emu.path, emu.stop
-    kind = "pendulum" if protocol == "mbi-line" else "arm-standin"
+    # the same device in a process of its own (as a rig is): prints its pty, serves until SIGTERM
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[3])\n"
+        "from mbi_cli.hardware.emulator import Emulator, serve\n"
+        "from mbi_cli.plants import Pendulum\n"
+        "from tests.standin import JointStandIn\n"
+        "Ts = float(sys.argv[2])\n"
+        "plant = Pendulum(Ts=Ts) if sys.argv[1] == 'mbi-line' else JointStandIn(Ts=Ts)\n"
+        "ready = lambda e: print(e.path, flush=True)\n"
+        "serve(Emulator(plant, protocol=sys.argv[1]), on_ready=ready)\n"
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mbi_cli.hardware", "--protocol", protocol,
-         "--plant", kind, "--Ts", str(Ts)],
+        [sys.executable, "-c", code, protocol, str(Ts), str(ROOT)],
         cwd=ROOT, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     path = proc.stdout.readline().strip()

@@ -166,10 +166,11 @@ def test_unknown_and_misregistered_plants_are_clear_errors():
 # -- the core names no plant ---------------------------------------------------------------
 
 CORE = [
-    "mbi_cli/cli.py", "mbi_cli/schema.py", "mbi_cli/pipeline.py",
+    "mbi_cli/schema.py", "mbi_cli/pipeline.py",
     "mbi_cli/signals.py", "mbi_cli/launch.py", "mbi_cli/errors.py",
     *sorted(str(p.relative_to(ROOT))
-            for d in ("core", "storage", "config", "llr", "imitation", "io", "evaluate", "sweep")
+            for d in ("core", "storage", "config", "llr", "imitation", "io", "evaluate", "sweep",
+                      "cli")
             for p in (ROOT / "mbi_cli" / d).rglob("*.py")),
 ]  # fmt: skip
 PLANT_WORDS = ("pendulum", "edro", "alpha", "mujoco", "gymnasium")

@@ -1,6 +1,6 @@
 """SerialPlant <-> Emulator over a real pty with the EdRo legacy byte protocol.
 
-The arm is a 3-joint stand-in (damped double integrators, ``mbi_cli.hardware.standin``), so
+The arm is a 3-joint stand-in (damped double integrators, ``tests/standin.py``), so
 these tests do not depend on the EdRo simulator.
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware import Calibration, Emulator, Faults, Layout, SerialPlant
-from mbi_cli.hardware.standin import JointStandIn
+from tests.standin import JointStandIn
 
 from .realtime import Disturbed, on_time
 

@@ -16,9 +16,9 @@ from mbi_cli.hardware import (
     SerialPlant,
     record_hand_demo,
 )
-from mbi_cli.hardware.standin import JointStandIn
 from mbi_cli.plants import Pendulum
 from mbi_cli.plants.pendulum.teacher import record_pendulum_demos
+from tests.standin import JointStandIn
 
 from .realtime import Disturbed, on_time
 

@@ -6,7 +6,6 @@ or a scripted device for protocol corner cases) in real time, at a fast Ts.
 
 from __future__ import annotations
 
-import ast
 import contextlib
 import os
 import select
@@ -394,29 +393,28 @@ def test_port_errors_are_plant_errors():
         parse_plant_spec("serial:")
 
 
-def test_the_emulator_serves_a_separate_process_until_sigint(tmp_path):
+def test_mbi_emulate_serves_a_separate_process_until_sigint(tmp_path):
     link = tmp_path / "rig"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mbi_cli.hardware", "--Ts", str(TS), "--link", str(link)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+        [sys.executable, "-c", "from mbi_cli.launch import main; main()", "emulate", "-c",
+         "pendulum", "--set", f"system.Ts={TS}", "--link", str(link)],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "COLUMNS": "400"},
+    )  # fmt: skip
     try:
-        assert proc.stdout.readline().strip() == str(link)
+        first = proc.stdout.readline()
+        assert f"on {link}" in first and f"--plant serial:{link}" in first, first
         with SerialPlant(str(link), _layout()) as plant:
             plant.reset(state=[3.0, 0.0])
             for _ in range(10):
                 _, info = plant.step(1.0)
             assert plant.totals["lost"] == 0
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=5)
+        out, err = proc.communicate(timeout=10)
     finally:
         proc.kill()
     assert proc.returncode == 0, err
-    counters = ast.literal_eval(out.strip().splitlines()[-1])
-    assert counters["commands_received"] == 11 and counters["hellos"] == 1  # 10 + zero
+    assert "11 commands received" in out and "no faults injected" in out, out  # 10 + zero
     assert not link.exists()
 
 

@@ -72,10 +72,9 @@ def _rooms() -> dict[str, str]:
             for name, target in registry.BUILTIN.items()}  # fmt: skip
 
 
-#: Plant modules imported elsewhere on purpose: the emulator simulates the paper's pendulum
-#: behind a pseudo-terminal, and ``mbi reproduce`` reproduces the paper's pendulum sections.
+#: Plant modules imported elsewhere on purpose: ``mbi reproduce`` reproduces the paper's
+#: pendulum section (the swing-up time of its time-optimal bang-bang teacher).
 KNOWN = {
-    ("mbi_cli.hardware.emulator", "mbi_cli.plants.pendulum.sim"),
     ("mbi_cli.reproduce", "mbi_cli.plants.pendulum.teacher"),
 }
 

@@ -16,7 +16,7 @@ import pytest
 from mbi_cli.config import load_config
 from mbi_cli.errors import ConfigError
 from mbi_cli.hardware import Calibration, Emulator, Faults, from_config
-from mbi_cli.hardware.standin import JointStandIn
+from tests.standin import JointStandIn
 
 PROTOCOLS = Path(__file__).resolve().parents[1] / "docs" / "protocols.md"
 

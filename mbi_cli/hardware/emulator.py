@@ -22,7 +22,6 @@ corrupted (one byte per frame, or per byte), delayed, and a disconnect (the pty 
 
 from __future__ import annotations
 
-import argparse
 import os
 import select
 import signal
@@ -41,7 +40,7 @@ from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware import edro_legacy as legacy
 from mbi_cli.hardware import mbi_line as ml
 
-__all__ = ["Emulator", "EmulatorCounters", "Faults", "main", "serve"]
+__all__ = ["Emulator", "EmulatorCounters", "Faults", "serve"]
 
 _OUT_CAP = 1 << 16  # bytes queued for a host that does not read, before dropping
 
@@ -778,55 +777,3 @@ def serve(
     if emulator.error is not None:
         raise PlantError(f"the emulator stopped on an error: {emulator.error}") from emulator.error
     return emulator.counters
-
-
-# -- a small command line, for benchmarks and tests run in a separate process -------------
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mbi_cli.hardware``: serve a pendulum or a 3-joint stand-in.
-
-    Prints the pty path on the first line of stdout, then serves until SIGINT/SIGTERM and
-    prints the counters. (The project's ``mbi emulate CONFIG`` builds the plant from a
-    config instead.)
-    """
-    ap = argparse.ArgumentParser(prog="python -m mbi_cli.hardware")
-    ap.add_argument("--protocol", default="mbi-line", choices=["mbi-line", "edro-legacy"])
-    ap.add_argument("--plant", default="pendulum", choices=["pendulum", "arm-standin"])
-    ap.add_argument("--Ts", type=float, default=None, help="sampling period, s")
-    ap.add_argument("--link", default=None, help="also make a symlink here")
-    ap.add_argument("--drop", type=float, default=0.0)
-    ap.add_argument("--corrupt", type=float, default=0.0, help="fraction of frames corrupted")
-    ap.add_argument("--delay", type=float, default=0.0, help="fraction of frames delayed")
-    ap.add_argument("--delay-s", type=float, default=0.0)
-    ap.add_argument("--disconnect-after", type=float, default=None)
-    ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args(argv)
-    if a.plant == "pendulum":
-        from mbi_cli.plants.pendulum.sim import Pendulum
-
-        plant: Any = Pendulum(Ts=a.Ts or 0.03)
-    else:
-        from mbi_cli.hardware.standin import JointStandIn
-
-        plant = JointStandIn(Ts=a.Ts or 0.05)
-    emu = Emulator(
-        plant,
-        protocol=a.protocol,
-        link=a.link,
-        faults=Faults(
-            drop=a.drop,
-            corrupt_frames=a.corrupt,
-            delay=a.delay,
-            delay_s=a.delay_s,
-            disconnect_after_s=a.disconnect_after,
-            seed=a.seed,
-        ),
-    )
-
-    def ready(e: Emulator) -> None:
-        print(e.path, flush=True)
-
-    counters = serve(emu, on_ready=ready)
-    print(counters.as_dict(), flush=True)
-    return 0
