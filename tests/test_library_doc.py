@@ -1,19 +1,30 @@
-"""docs/library.md's example (a custom plant driven end to end) runs as written, and its plant
-passes check_plant."""
+"""docs/library.md's examples run as written: a custom plant driven end to end (and its plant
+passes check_plant), an import format and a metric, each added by one file given to
+``mbi --plugin``."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mbi_cli.io.demos import packaged_demos, read_demos
+from mbi_cli.io.runs import read_run
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "library.md"
 
 
 def _blocks() -> list[str]:
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 2, "docs/library.md should hold the example and the check of its plant"
+    assert len(blocks) == 4, (
+        "docs/library.md should hold the plant example, the check of its plant, an import "
+        "format and a metric"
+    )
     return blocks
 
 
@@ -27,7 +38,7 @@ def test_the_example_is_at_most_30_lines():
 
 
 def test_the_example_runs_and_imitates_and_its_plant_passes_the_check(tmp_path):
-    example, check = _blocks()
+    example, check = _blocks()[:2]
     assert "check_plant(Rail(cfg), cfg)" in check
     code = example + check + "\nprint('checked')\n"
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
@@ -36,3 +47,54 @@ def test_the_example_runs_and_imitates_and_its_plant_passes_the_check(tmp_path):
     *_, rate, checked = r.stdout.strip().splitlines()
     assert float(rate) >= 0.8 and checked == "checked"  # check_plant raised nothing
     assert (tmp_path / "runs" / "rail" / "run.h5").is_file()
+
+
+def _mbi(cwd: Path, *argv: str) -> subprocess.CompletedProcess:
+    """``mbi ARGV`` in a process of its own: the plugin's registration stays in it."""
+    code = "from mbi_cli.launch import main; main()"
+    return subprocess.run([sys.executable, "-c", code, *map(str, argv)], cwd=cwd,
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+
+
+def test_the_import_format_example_reads_a_log_back_exactly(tmp_path):
+    (tmp_path / "jsonl_format.py").write_text(_blocks()[2])
+    demo = read_demos(packaged_demos()["pendulum"]).demos[0]
+    with open(tmp_path / "log.jsonl", "w") as f:  # a logger's own clock: starts at 12.5 s
+        for t, (alpha, alpha_dot) in zip(demo.t.tolist(), demo.state.tolist(), strict=True):
+            f.write(json.dumps({"t": 12.5 + t, "alpha": alpha, "alpha_dot": alpha_dot}) + "\n")
+    r = _mbi(tmp_path, "--plugin", "jsonl_format.py", "import", "log.jsonl", "-c", "pendulum",
+             "--out", "demos.h5")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    got = read_demos(tmp_path / "demos.h5").demos
+    assert len(got) == 1
+    np.testing.assert_array_equal(got[0].state, demo.state)  # states bit for bit
+    np.testing.assert_allclose(got[0].t, demo.t, rtol=0, atol=1e-12)  # 12.5 + t - 12.5
+    r = _mbi(tmp_path, "import", "log.jsonl", "-c", "pendulum", "--out", "again.h5")
+    assert r.returncode == 2 and "cannot tell the format" in r.stderr  # no plugin, no format
+
+
+@pytest.mark.slow
+def test_the_metric_example_is_in_the_evaluation_and_the_sweep(tmp_path):
+    (tmp_path / "effort.py").write_text(_blocks()[3])
+    r = _mbi(tmp_path, "--plugin", "effort.py", "run", "-c", "pendulum", "-n", "2", "--seed",
+             "4", "-o", "out")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "metrics: input_effort " in " ".join(r.stdout.split()) and "V^2 s" in r.stdout
+    evaluation = json.loads((tmp_path / "out" / "evaluation.json").read_text())
+    run = read_run(tmp_path / "out" / "run.h5")
+    by_hand = [float(np.dot(ep.u.ravel(), ep.u.ravel()) * run.Ts) for ep in run.episodes]
+    got = [row["input_effort"] for row in evaluation["episodes"]]
+    assert got == pytest.approx(by_hand, rel=1e-12) and min(by_hand) > 0
+    assert evaluation["summary"]["input_effort"] == pytest.approx(np.mean(by_hand), rel=1e-12)
+    # the sweep's workers import the plugin too: a column of the table, summarised per point
+    r = _mbi(tmp_path, "--plugin", "effort.py", "sweep", "-c", "pendulum", "--grid",
+             "inverse.k=8,10", "--seeds", "0-1", "--set", "run.episodes=1", "--out", "sw",
+             "--workers", "2")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "input_effort" in r.stdout
+    from mbi_cli.sweep import read_table
+
+    table, summary = read_table(tmp_path / "sw" / "sweep.h5")
+    assert len(table["input_effort"]) == 4 and np.all(np.isfinite(table["input_effort"]))
+    assert len(summary["input_effort.mean"]) == 2  # one per grid point
+    assert np.all(np.isfinite(summary["input_effort.mean"]))

@@ -256,14 +256,30 @@ def _plural(n: int, word: str) -> str:
 
 
 def _print_plant_table(result: dict, wide: bool = False) -> None:
-    """The plant's own metrics (e.g. the arm's path errors), as its spec prints them."""
-    if "plant" not in result:
-        return
-    from mbi_cli.core import registry
+    """The plant's own metrics (e.g. the arm's path errors), as its spec prints them, and
+    the registered metrics' values."""
+    if "plant" in result:
+        from mbi_cli.core import registry
 
-    spec = registry.get(result["plant"])
-    if spec.table is not None and spec.metrics_key in result:
-        console.print(spec.table(result[spec.metrics_key]))
+        spec = registry.get(result["plant"])
+        if spec.table is not None and spec.metrics_key in result:
+            console.print(spec.table(result[spec.metrics_key]))
+    _print_registered_metrics(result)
+
+
+def _print_registered_metrics(result: dict) -> None:
+    """One line with the run's value of each registered metric (``mbi --plugin``)."""
+    s = result.get("summary") or {}
+    shown = [
+        f"{name} {_fmt_value(s.get(name))}" + (f" {about['unit']}" if about.get("unit") else "")
+        for name, about in (s.get("registered_metrics") or {}).items()
+    ]
+    if shown:
+        console.print("metrics: " + ", ".join(shown))
+
+
+def _fmt_value(value) -> str:
+    return "-" if value is None else f"{value:.4g}"
 
 
 def _episode_choice(values: list[str]) -> list[int] | str | None:

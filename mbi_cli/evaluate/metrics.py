@@ -486,7 +486,9 @@ def evaluate_run(
         ``saturated_fraction``, ``guard_fraction``, ``bootstrap_fraction``,
         ``not_learned_fraction``, ``deadline_misses``, ``step_time_median_ms``,
         ``step_time_p99_ms``, ``n_steps``, ``duration_s``, ``final_memory_size``,
-        ``interrupted``. Quantities over zero steps are None.
+        ``interrupted``. Quantities over zero steps are None. Every registered metric
+        (:func:`mbi_cli.evaluate.registry.register_metric`) adds its name to each episode
+        and to the summary, which then lists them under ``registered_metrics``.
     """
     if not isinstance(run, RunLog):
         raise InputError(f"run: expected a RunLog, got {type(run).__name__}")
@@ -561,7 +563,30 @@ def evaluate_run(
         "source": run.source,
         "meta": to_jsonable(run.meta),
     }
+    _add_registered(run, rows, summary)
     return {"summary": summary, "episodes": rows}
+
+
+def _add_registered(run: RunLog, rows: list[dict], summary: dict) -> None:
+    """The registered metrics (:mod:`mbi_cli.evaluate.registry`) into each row and the summary."""
+    from mbi_cli.evaluate.registry import metrics
+
+    extra = metrics()
+    built_in = set(summary) | (set(rows[0]) if rows else set())
+    for metric in extra:
+        if metric.name in built_in:
+            raise InputError(
+                f"metric {metric.name!r}: the name of a built-in key of the evaluation; "
+                "register it under another name"
+            )
+        values, total = metric.values(run)
+        for row, value in zip(rows, values, strict=True):
+            row[metric.name] = value
+        summary[metric.name] = total
+    if extra:
+        summary["registered_metrics"] = {
+            m.name: {"description": m.description, "unit": m.unit, "sweep": m.sweep} for m in extra
+        }
 
 
 # -- table ---------------------------------------------------------------------------------

@@ -888,6 +888,23 @@ def _count(value: Any) -> int:
     return int(value) if isinstance(value, int) and not isinstance(value, bool) else -1
 
 
+#: Columns of the sweep's table that a registered metric cannot be named.
+_RESERVED = ("run", "seed", "status", "success_rate", "n_success", "n_judged",
+             "median_time_to_success_s", "final_memory_size", "n_steps", "episodes", "wall_s",
+             "error")  # fmt: skip
+
+
+def _sweep_metrics() -> list[str]:
+    """Names of the registered metrics with ``sweep=True`` (columns after the RMSEs)."""
+    from mbi_cli.evaluate.registry import metrics
+
+    names = [m.name for m in metrics() if m.sweep]
+    taken = [n for n in names if n in _RESERVED]
+    if taken:
+        raise InputError(f"metric {taken[0]!r}: the name of a column of the sweep's table")
+    return names
+
+
 def _tables(records, runs, axes, base) -> SweepResult:
     import numpy as np
 
@@ -896,6 +913,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
         rmse = ((rec.get("evaluation") or {}).get("summary") or {}).get("tracking_rmse") or {}
         states += [s for s in rmse if s not in states]
     keys = [a.key for a in axes]
+    extra = _sweep_metrics()
     rows = []
     for run, rec in records:
         s = (rec.get("evaluation") or {}).get("summary") or {}
@@ -911,6 +929,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
                 "n_judged": _count(s.get("n_judged")),
                 "median_time_to_success_s": _num(s.get("median_time_to_success_s")),
                 **{_rmse_column(st): _num(rmse.get(st)) for st in states},
+                **{name: _num(s.get(name)) for name in extra},
                 "final_memory_size": _count(s.get("final_memory_size")),
                 "n_steps": _count(s.get("n_steps")),
                 "episodes": _count(s.get("episodes")),
@@ -919,7 +938,7 @@ def _tables(records, runs, axes, base) -> SweepResult:
             }
         )
     names = ["run", *keys, "seed", "status", "success_rate", "n_success", "n_judged",
-             "median_time_to_success_s", *(_rmse_column(st) for st in states),
+             "median_time_to_success_s", *(_rmse_column(st) for st in states), *extra,
              "final_memory_size", "n_steps", "episodes", "wall_s", "error"]  # fmt: skip
     table = {}
     for name in names:
@@ -934,8 +953,8 @@ def _tables(records, runs, axes, base) -> SweepResult:
         else:
             table[name] = np.array(col, dtype=float)
     rmse_names = [_rmse_column(st) for st in states]
-    metrics = ["success_rate", "median_time_to_success_s", *rmse_names, "final_memory_size"]
-    metrics.append("wall_s")
+    metrics = ["success_rate", "median_time_to_success_s", *rmse_names, *extra,
+               "final_memory_size", "wall_s"]  # fmt: skip
     summary = _summary(table, runs, axes, metrics)
     bands = [name for name, _ in (base.success.bands or ())]
     shown = [st for st in states if st in bands] or states[:2]
@@ -1145,13 +1164,18 @@ def summary_table(result: SweepResult) -> Any:
     t.add_column("t_success s", justify="right")
     for st in result.shown_states:
         t.add_column(f"rmse {st}", justify="right")
+    built_in = ("success_rate", "median_time_to_success_s", "final_memory_size", "wall_s")
+    extra = [m for m in result.metrics
+             if m not in built_in and not m.startswith("tracking_rmse.")]  # fmt: skip
+    for m in extra:  # registered metrics with sweep=True
+        t.add_column(m, justify="right")
     n_points = len(s["n_ok"])
     for i in range(n_points):
         cells = [str(_item(s[k][i])) for k in result.grid_keys]
         n = str(int(s["n_ok"][i])) + (f"+{int(s['n_failed'][i])}!" if s["n_failed"][i] else "")
         cells.append(n)
         for m in ["success_rate", "median_time_to_success_s",
-                  *(_rmse_column(st) for st in result.shown_states)]:  # fmt: skip
+                  *(_rmse_column(st) for st in result.shown_states), *extra]:  # fmt: skip
             lo, hi = s[f"{m}.ci_low"][i], s[f"{m}.ci_high"][i]
             if m == "success_rate" and math.isfinite(lo):  # Wilson's is not symmetric
                 cells.append(f"{s[f'{m}.mean'][i]:.2f} [{lo:.2f}, {hi:.2f}]")

@@ -83,25 +83,37 @@ class Importer:
     ----------
     name : str
         Its name (``mbi import --format NAME``).
-    read : str
-        ``"module:function"`` of the reader ``(path, config, notes) -> DemoSet``.
+    read : str or callable
+        The reader ``(path, config, notes) -> DemoSet``, or its ``"module:function"``
+        (imported only when the format is read: how the built-in ones keep optional
+        packages such as rosbags out of ``mbi``'s start-up).
     suffixes : tuple of str
         File suffixes (lower case, with the dot) that are this format.
-    claims : str, optional
-        ``"module:function"`` of ``(path) -> bool``, asked before any suffix: whether a
-        path (a folder, a ``minari:ID`` name) is this format's.
+    claims : str or callable, optional
+        ``(path) -> bool`` (or its ``"module:function"``), asked before any suffix: whether
+        a path (a folder, a ``minari:ID`` name) is this format's.
     folder : bool
         A folder that no importer claims is this format's (ROS 2 bags).
     """
 
     name: str
-    read: str
+    read: str | Callable
     suffixes: tuple[str, ...] = ()
-    claims: str | None = None
+    claims: str | Callable | None = None
     folder: bool = False
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name):
+            raise InputError(f"Importer: name must be a non-empty string, got {self.name!r}")
+        bad = [s for s in self.suffixes
+               if not (isinstance(s, str) and s.startswith(".") and s == s.lower())]  # fmt: skip
+        if bad or isinstance(self.suffixes, str):
+            raise InputError(f"Importer {self.name!r}: suffixes must be like ('.csv',), lower case")
 
-def _function(target: str) -> Callable:
+
+def _function(target: str | Callable) -> Callable:
+    if callable(target):
+        return target
     module, _, attr = target.partition(":")
     return getattr(importlib.import_module(module), attr)
 
@@ -118,7 +130,9 @@ def register_importer(importer: Importer, *, replace: bool = False) -> Importer:
 
     Raises InputError when the name is taken and ``replace`` is False.
     """
-    if importer.name in IMPORTERS and not replace:
+    if not isinstance(importer, Importer):
+        raise InputError(f"register_importer: expected an Importer, got {type(importer).__name__}")
+    if importer.name in IMPORTERS and IMPORTERS[importer.name] is not importer and not replace:
         raise InputError(f"import format {importer.name!r} is already registered")
     IMPORTERS[importer.name] = importer
     return importer
