@@ -97,6 +97,7 @@ from mbi_cli.config import TeacherConfig
 from mbi_cli.core.angles import wrap_angle, wrapped_diff
 from mbi_cli.core.registry import PlantSpec, register
 from mbi_cli.errors import ConfigError, InputError, PlantError
+from mbi_cli.plants.swing_up import EnergyPump
 from mbi_cli.schema import (
     MAX_LIST_ITEMS,
     MAX_TOTAL_STEPS,
@@ -1057,33 +1058,12 @@ def lqr_gain(
     return np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A)
 
 
-class _SwingUp:
-    """Energy pumping for the classic-control pendulum (acting on ``unwrapped.state``):
-    push one way until the pendulum moves, keep pushing until it turns, then
-    ``u = sat(k (E_up - E) sign(theta_dot))`` with ``E = theta_dot^2 / 2 + a cos(theta)``,
-    ``a = 3 g / (2 l)`` (its model: ``theta'' = a sin(theta) + 3 u / (m l^2)``)."""
-
-    def __init__(self, unwrapped: Any, u_max: float, gain: float) -> None:
-        self.a = 3.0 * float(unwrapped.g) / (2.0 * float(unwrapped.l))
-        self.u_max, self.gain = u_max, gain
-        self.first, self.phase = 1, 0
-
-    def reset(self, first: int) -> None:
-        self.first, self.phase = first, 0
-
-    def __call__(self, theta: float, theta_dot: float) -> float:
-        d = self.first
-        if self.phase == 0:
-            if theta_dot * d > 0.3:  # moving the chosen way: now wait for the turn
-                self.phase = 1
-            return self.u_max * d
-        if self.phase == 1:
-            if theta_dot * d > 0.0:
-                return self.u_max * d
-            self.phase = 2
-        energy = 0.5 * theta_dot * theta_dot + self.a * math.cos(theta)
-        u = self.gain * (self.a - energy) * (1.0 if theta_dot >= 0 else -1.0)
-        return max(-self.u_max, min(self.u_max, u))
+def _swing_up(unwrapped: Any, u_max: float, gain: float) -> EnergyPump:
+    """Energy pumping for the classic-control pendulum (acting on ``unwrapped.state``), its
+    model ``theta'' = a sin(theta) + 3 u / (m l^2)`` with ``a = 3 g / (2 l)``: the energy per
+    unit inertia ``theta_dot^2 / 2 + a cos(theta)``."""
+    a = 3.0 * float(unwrapped.g) / (2.0 * float(unwrapped.l))
+    return EnergyPump(1.0, a, u_max, gain, moving_rate=0.3)
 
 
 def _starts(config: Config, rng: np.random.Generator) -> np.ndarray:
@@ -1118,7 +1098,7 @@ def record_demos(config: Config) -> list[Demo]:
         u_max = np.minimum(-plant.u_low, plant.u_high)
         swing = None
         if t.kind == "pendulum_swing_up":
-            swing = _SwingUp(plant.env.unwrapped, float(u_max[0]), t.energy_gain)
+            swing = _swing_up(plant.env.unwrapped, float(u_max[0]), t.energy_gain)
         demos = []
         for i, start in enumerate(starts):
             s, _ = plant.reset(seed=t.seed + 1 + i, state=start)

@@ -21,6 +21,7 @@ from mbi_cli.core.angles import wrap_angle
 from mbi_cli.core.demo import Demo
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.plants.pendulum.sim import Pendulum, PendulumParams
+from mbi_cli.plants.swing_up import EnergyPump
 
 __all__ = [
     "BangBangResult",
@@ -104,15 +105,14 @@ class PendulumTeacher:
         self.switch_angle = float(switch_angle)
         self.k_energy = self.u_max / (energy_band * self.params.mgl)  # V/J
         self.gain = pendulum_lqr_gain(self.params, self.Ts)
-        self._first = 1
-        self._phase = 0
+        self._pump = EnergyPump(self.params.J, self.params.mgl, self.u_max, self.k_energy,
+                                moving_rate=0.5)  # fmt: skip
 
     def reset(self, first_push: int) -> None:
         """Start a swing-up whose first push has sign ``first_push`` (+1 or -1)."""
         if first_push not in (1, -1):
             raise InputError(f"first_push must be +1 or -1, got {first_push!r}")
-        self._first = first_push
-        self._phase = 0
+        self._pump.reset(first_push)
 
     def __call__(self, state: np.ndarray) -> float:
         """Voltage, V, for the true state ``[alpha (rad), alpha_dot (rad/s)]``, shape (2,)."""
@@ -120,20 +120,7 @@ class PendulumTeacher:
         if abs(a) < self.switch_angle:
             u = -(self.gain[0] * a + self.gain[1] * w)
             return max(-self.u_max, min(self.u_max, u))
-        d = self._first
-        if self._phase == 0:
-            if w * d > 0.5:  # moving the chosen way: now wait for the turn
-                self._phase = 1
-            return self.u_max * d
-        if self._phase == 1:
-            if w * d > 0.0:
-                return self.u_max * d
-            self._phase = 2
-        p = self.params
-        energy = 0.5 * p.J * w * w + p.mgl * math.cos(a)
-        sign = 1.0 if w >= 0 else -1.0
-        u = self.k_energy * (p.mgl - energy) * sign
-        return max(-self.u_max, min(self.u_max, u))
+        return self._pump(a, w)
 
 
 def swing_up_time(state: np.ndarray, Ts: float, alpha_tol: float = 0.1) -> float:
