@@ -469,7 +469,8 @@ def _run_log_bytes(config: Config, episodes: int) -> int:
     """An upper estimate of the run log's size: every array and extra of every step, 8 bytes
     a number, plus the HDF5 overhead per episode (measured: 3 KiB a dataset, 24 KiB for a
     simulated episode's 7, 32 KiB for a serial one's 11; at most 12)."""
-    from mbi_cli.imitation.loop import EXTRA_KEYS, episode_steps
+    from mbi_cli.imitation.loop import episode_steps
+    from mbi_cli.imitation.recorder import EXTRA_KEYS
 
     d, m = config.system.n_state, config.system.n_input
     per_step = 8 * (3 * d + 2 * m + 4 + len(EXTRA_KEYS))  # t, step_time, flags, memory_size

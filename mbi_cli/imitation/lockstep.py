@@ -27,22 +27,13 @@ from mbi_cli.config import Config
 from mbi_cli.core.episode import (
     DEADLINE_MISS,
     GUARD,
-    NOT_LEARNED,
     SATURATED,
     EpisodeLog,
-    episode_end,
 )
 from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
-from mbi_cli.imitation.loop import (
-    EXTRA_KEYS,
-    _as_number,
-    _Controller,
-    _finish_extra,
-    _run_delay,
-    episode_steps,
-    run_episode,
-)
+from mbi_cli.imitation.loop import _Controller, _run_delay, episode_steps, run_episode
+from mbi_cli.imitation.recorder import EpisodeRecorder
 from mbi_cli.llr import LLR, kernels, warm_up
 from mbi_cli.llr import index as kdindex
 
@@ -238,24 +229,18 @@ def imitate_frozen(
     for k, plant in enumerate(plants):
         plant.reset(seed=plant_seed(seed, k))
         S[k], _ = plant.reset(state=init[k])
-    state = np.empty((N, n_steps + 1, d))
-    state[:, 0] = S
-    desired = np.empty((N, n_steps, d))
-    u_log = np.empty((N, n_steps, n_u))
-    step_time = np.zeros((N, n_steps))
-    flags = np.zeros((N, n_steps), dtype=np.uint8)
-    done = np.zeros(N, dtype=np.int64)
+    recs = [EpisodeRecorder(n_steps, d, n_u) for _ in range(N)]
+    for k, rec in enumerate(recs):
+        rec.state[0] = S[k]
     active = np.ones(N, dtype=np.bool_)
     interrupted = np.zeros(N, dtype=bool)
-    ep_info: list[dict] = [{} for _ in range(N)]
-    last_info: list[dict | None] = [None] * N
-    extras: list[dict[str, np.ndarray]] = [{} for _ in range(N)]
     out = (np.zeros((N, d)), np.zeros((N, d)), np.zeros((N, n_u)), np.zeros(N, np.bool_),
            np.zeros(N, np.bool_))  # fmt: skip
     _, DES, U, GREF, GINV = out
     with signals.no_raise():  # numba's JIT would swallow a KeyboardInterrupt
         warm_up()
         _batched_model_step(reference, inverse, S, np.zeros(N, np.bool_), out)  # compiles
+    mem = len(inverse)
     pc = time.perf_counter
     with signals.checkpointed() as stop:
         try:
@@ -274,58 +259,23 @@ def imitate_frozen(
                 if share > Ts:
                     fl |= DEADLINE_MISS
                 for k in rows:
+                    rec = recs[k]
                     try:
                         s_next, info = plants[k].step(ua[k].copy())
                     except PlantError as exc:
                         interrupted[k], active[k] = True, False
-                        ep_info[k]["plant_error"] = str(exc)
+                        rec.info["plant_error"] = str(exc)
                         continue
-                    last_info[k] = info
-                    f = int(fl[k])
-                    if info.get("deadline_miss", False):
-                        f |= DEADLINE_MISS
-                    if info.get("saturated", False):
-                        f |= SATURATED
-                    if info.get("not_learned", False):
-                        f |= NOT_LEARNED
-                    for key in EXTRA_KEYS:
-                        value = info.get(key)
-                        if value is not None:
-                            if key not in extras[k]:
-                                extras[k][key] = np.full(n_steps, np.nan)
-                            extras[k][key][t] = _as_number(value, key)
-                    flags[k, t], step_time[k, t] = f, share
-                    desired[k, t], u_log[k, t] = DES[k], ua[k]
-                    state[k, t + 1] = S[k] = s_next
-                    done[k] = t + 1
-                    if info.get("done", False) and done[k] < n_steps:
-                        ep_info[k]["plant_done"] = True
+                    f = int(fl[k]) | rec.plant_flags(info, t)
+                    rec.record(t, DES[k], ua[k], s_next, f, share, mem)
+                    S[k] = s_next
+                    if rec.plant_ended(info):
                         active[k] = False
         except KeyboardInterrupt:
             interrupted[active] = True
     if stop:
         interrupted[active] = True
-    mem = len(inverse)
-    logs = []
-    for k in range(N):
-        n = int(done[k])
-        logs.append(
-            EpisodeLog(
-                index=k,
-                t=np.arange(n) * Ts,
-                state=state[k, : n + 1].copy(),
-                desired=desired[k, :n].copy(),
-                u=u_log[k, :n].copy(),
-                step_time=step_time[k, :n].copy(),
-                flags=flags[k, :n].copy(),
-                memory_size=np.full(n, mem, dtype=np.int64),
-                interrupted=bool(interrupted[k]),
-                extras={key: _finish_extra(key, v[:n]) for key, v in extras[k].items()},
-                info=ep_info[k],
-                end=episode_end(bool(interrupted[k]), last_info[k]),
-            )
-        )
-    return logs
+    return [rec.log(k, Ts, bool(interrupted[k])) for k, rec in enumerate(recs)]
 
 
 def frozen_one_by_one(

@@ -39,7 +39,6 @@ from mbi_cli.core.episode import (
     NOT_LEARNED,
     SATURATED,
     EpisodeLog,
-    episode_end,
 )
 from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
@@ -52,11 +51,9 @@ from mbi_cli.imitation.delay import (
     roll_forward,
 )
 from mbi_cli.imitation.initial import InitialStates
+from mbi_cli.imitation.recorder import EpisodeRecorder
 from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
-
-#: Numbers a plant may report per step in its ``info`` that the run log keeps as extras.
-EXTRA_KEYS = ("contact_force", "state_age_s", "rtt_s", "lost", "corrupt")
 
 #: ``on_step(episode_index, t_seconds, tracking_error_norm, memory_size)``; a callback with
 #: the attribute ``wants_detail = True`` (e.g. :class:`mbi_cli.view.RunView`) is also given a
@@ -382,22 +379,6 @@ class _TrackerAdapter:
         self.tracker.reset()
 
 
-#: Extras that count events: a step without a report counted none. The others are
-#: measurements, NaN at steps where the plant reported none (an unknown round trip is not 0 s).
-_COUNT_EXTRAS = frozenset({"lost", "corrupt"})
-
-
-def _as_number(value, key: str) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise PlantError(f"the plant reported {key}={value!r}, expected a number") from None
-
-
-def _finish_extra(key: str, values: np.ndarray) -> np.ndarray:
-    return np.nan_to_num(values, nan=0.0) if key in _COUNT_EXTRAS else values.copy()
-
-
 def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
     return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)
 
@@ -420,66 +401,41 @@ def run_episode(
     plant's ``info["terminated"]`` / ``["truncated"]`` tell a terminal state from a time
     limit).
     """
-    n, m = plant.n_state, plant.n_input
     Ts = plant.Ts
-    state = np.empty((n_steps + 1, n))
-    desired = np.empty((n_steps, n))
-    u_log = np.empty((n_steps, m))
-    step_time = np.empty(n_steps)
-    flags = np.zeros(n_steps, dtype=np.uint8)
-    mem = np.zeros(n_steps, dtype=np.int64)
-    extras: dict[str, np.ndarray] = {}
-    ep_info: dict = {}
+    rec = EpisodeRecorder(n_steps, plant.n_state, plant.n_input)
     controller.start_episode()
     prev_s = prev_u = None
-    done = 0
     interrupted = measured = False
-    last_info: dict | None = None
     pc = time.perf_counter
     detailed = getattr(on_step, "wants_detail", False) is True
     try:
         s, _ = plant.reset(state=initial_state)  # a link can die here too
-        state[0] = s
+        rec.state[0] = s
         measured = True
         for t in range(n_steps):
             signals.check()  # Ctrl-C stops here, between steps, never inside the models
             t0 = pc()
             des, u, fl = controller.act(s, prev_s, prev_u)
-            step_time[t] = elapsed = pc() - t0
+            elapsed = pc() - t0
             if elapsed > Ts:
                 fl |= DEADLINE_MISS
             s_next, info = plant.step(u)
-            last_info = info
-            if info.get("deadline_miss", False):
-                fl |= DEADLINE_MISS
-            if info.get("saturated", False):
-                fl |= SATURATED
-            for key in EXTRA_KEYS:
-                value = info.get(key)
-                if value is not None:  # None: the plant measured nothing (e.g. no round trip)
-                    if key not in extras:
-                        extras[key] = np.full(n_steps, np.nan)
-                    extras[key][t] = _as_number(value, key)
-            desired[t], u_log[t], mem[t] = des, u, len(controller.inverse)
-            state[t + 1] = s_next
-            if info.get("not_learned", False):
-                # a lost or corrupt frame: the transition into s_next is not learned from
-                flags[t] = fl | NOT_LEARNED
-                prev_s, prev_u = None, None
+            fl |= rec.plant_flags(info, t)
+            rec.record(t, des, u, s_next, fl, elapsed, len(controller.inverse))
+            if fl & NOT_LEARNED:  # a lost or corrupt frame: the transition into s_next is
+                prev_s, prev_u = None, None  # not learned from
             else:
-                flags[t] = fl
                 prev_s, prev_u = s, u
             s = s_next
-            done = t + 1
             if on_step is not None:
                 err = _wrapped(s_next - des, controller.periodic)
+                mem = rec.memory_size[t]
                 if detailed:
-                    step = StepDetail(s_next, desired[t], u_log[t], err, int(flags[t]), info)
-                    on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t], step)
+                    step = StepDetail(s_next, rec.desired[t], rec.u[t], err, int(fl), info)
+                    on_step(index, rec.done * Ts, float(np.linalg.norm(err)), mem, step)
                 else:
-                    on_step(index, done * Ts, float(np.linalg.norm(err)), mem[t])
-            if info.get("done", False) and done < n_steps:  # the plant ended the episode
-                ep_info["plant_done"] = True
+                    on_step(index, rec.done * Ts, float(np.linalg.norm(err)), mem)
+            if rec.plant_ended(info):
                 break
         if prev_s is not None:
             controller.learn_last(prev_s, s, prev_u)
@@ -487,28 +443,15 @@ def run_episode(
         interrupted = True
     except PlantError as exc:  # a dead link: keep what was done, the caller saves and says so
         interrupted = True
-        ep_info["plant_error"] = str(exc)
-    if done:
+        rec.info["plant_error"] = str(exc)
+    if rec.done:
         # the memory after the episode's last learning: also when the link died in the step
         # after it (that step's act learned the transition into state[done], which is logged)
-        mem[done - 1] = len(controller.inverse)
+        rec.memory_size[rec.done - 1] = len(controller.inverse)
     if not measured:  # the reset itself failed or was interrupted: no state to log
-        state[0] = np.nan
-        ep_info["no_state"] = True
-    return EpisodeLog(
-        index=index,
-        t=np.arange(done) * Ts,
-        state=state[: done + 1].copy(),
-        desired=desired[:done].copy(),
-        u=u_log[:done].copy(),
-        step_time=step_time[:done].copy(),
-        flags=flags[:done].copy(),
-        memory_size=mem[:done].copy(),
-        interrupted=interrupted,
-        extras={k: _finish_extra(k, v[:done]) for k, v in extras.items()},
-        info=ep_info,
-        end=episode_end(interrupted, last_info),
-    )
+        rec.state[0] = np.nan
+        rec.info["no_state"] = True
+    return rec.log(index, Ts, interrupted)
 
 
 def imitate(
