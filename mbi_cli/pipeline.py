@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mbi_cli import signals
+from mbi_cli import signals, steps
 from mbi_cli.config import Config
 from mbi_cli.core.episode import NOT_LEARNED
 from mbi_cli.core.plant import Plant
@@ -34,17 +34,15 @@ from mbi_cli.imitation.models import (
     check_demos_fit_config,
     check_inverse,
     check_reference,
-    degenerate_demos,
-    leave_one_demo_out,
     new_inverse,
     new_reference,
     settings_changed,
 )
-from mbi_cli.imitation.models import fit_reference as _fit_reference_model
 from mbi_cli.io.demos import DemoSet, read_demos, write_demos
 from mbi_cli.io.runs import RunLog, read_run, to_jsonable, write_run
 from mbi_cli.llr import LLR, warm_up
-from mbi_cli.plants import make_plant, record_demos
+from mbi_cli.plants import make_plant
+from mbi_cli.steps import ReferenceReport
 from mbi_cli.storage.outputs import (
     check_folder,
     check_space,
@@ -55,7 +53,7 @@ from mbi_cli.storage.outputs import (
 from mbi_cli.storage.siblings import file_checksums, own_file
 
 if TYPE_CHECKING:
-    from mbi_cli.imitation.preprocess import ConditioningReport
+    pass
 
 PathLike = str | os.PathLike
 
@@ -129,43 +127,16 @@ def record_hand(
 
 
 def record(config: Config, out: PathLike, *, overwrite: bool = True) -> DemoSet:
-    """Record the simulated teacher's demonstrations (states only) into ``out``.
+    """Record the simulated teacher's demonstrations (states only) into ``out``
+    (:func:`mbi_cli.steps.record`, then the file).
 
     Raises ConfigError (nothing written) when they are degenerate (all the same path, or
     nothing moves: see :func:`mbi_cli.imitation.models.degenerate_demos`).
     """
     with claim_outputs({"demonstrations": out}, overwrite=overwrite):
-        demos = record_demos(config)
-        why = degenerate_demos(demos, config.system.periodic_mask)
-        if why is not None:
-            raise ConfigError(
-                f"{config.source}: teacher: the demonstrations it recorded for {out} (not "
-                f"written) are degenerate: {why}"
-            )
-        demo_set = DemoSet.from_config(demos, config, source=str(out))
+        demo_set = steps.record(config, source=str(out))
         write_demos(out, demo_set)
     return demo_set
-
-
-@dataclass
-class ReferenceReport:
-    """What :func:`fit_reference` did: samples, demos, leave-one-demo-out error.
-
-    ``loo_rmse`` / ``loo_per_demo`` are those of the model as fitted (on the conditioned
-    demonstrations, see ``reference.preprocess``); ``loo_rmse_raw`` the same on the
-    demonstrations as recorded (None when conditioning is off). ``conditioning`` holds the
-    noise estimates per demonstration and state; ``warnings`` sentences for the user (e.g.
-    a demonstration whose start the reference model holds still).
-    """
-
-    n_samples: int
-    n_demos: int
-    loo_rmse: dict | None
-    loo_per_demo: list
-    path: Path
-    loo_rmse_raw: dict | None = None
-    conditioning: ConditioningReport | None = None
-    warnings: list[str] = field(default_factory=list)
 
 
 def fit_reference(
@@ -182,42 +153,10 @@ def fit_reference(
 
 
 def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> ReferenceReport:
-    ds = read_demos(demos_path)
-    check_demos_fit_config(ds.state_names, ds.Ts, config, str(demos_path))
-    why = degenerate_demos(ds.demos, config.system.periodic_mask)
-    if why is not None:
-        raise DataFormatError(f"{demos_path}: degenerate demonstrations: {why}")
-    n = sum(len(d.state) - 1 for d in ds.demos)
-    if n < config.reference.k:
-        raise DataFormatError(
-            f"{demos_path}: {n} transitions in all, fewer than reference.k = "
-            f"{config.reference.k}; record longer or more demonstrations"
-        )
-    spec = config.plant_spec
-    if spec.check_demos is not None:  # e.g. the arm refuses demos outside its joint limits
-        spec.check_demos(ds, config, str(demos_path))
-    from mbi_cli.imitation.preprocess import condition_demos, still_starts
-
-    demos, conditioning = condition_demos(ds.demos, config)
-    origin = conditioning.origin  # a demo that rests midway comes back in pieces
-    model = _fit_reference_model(demos, config, condition=False)
-    # each left-out demonstration predicted whole (its rest too), as without conditioning
-    loo = leave_one_demo_out(demos, config, groups=origin, targets=conditioning.whole or None)
-    raw = None if conditioning.mode == "off" else leave_one_demo_out(ds.demos, config)["rmse"]
-    firsts = [j for j, o in enumerate(origin) if j == 0 or origin[j - 1] != o]
-    warnings = [
-        f"{demos_path}: the reference field is ~0 at the start of demonstration {origin[j]} "
-        f"(|R(s_0)| = {ratio:.2g} x the demonstrations' mean step): imitation started "
-        "there would never leave it"
-        for j, ratio in still_starts(
-            model, demos, config.reference.weights, config.system.periodic_mask, starts=firsts
-        )
-    ]
+    model, report = steps.fit_reference(read_demos(demos_path), config)
     model.save(out, kind="reference", config_yaml=config.to_yaml())
-    return ReferenceReport(
-        len(model), len(ds.demos), loo["rmse"], loo["per_demo"], out, raw, conditioning,
-        warnings,
-    )  # fmt: skip
+    report.path = out
+    return report
 
 
 def load_reference(path: PathLike, config: Config, changed: list[str] | None = None) -> LLR:
@@ -360,14 +299,7 @@ def _imitate_files(
         tracker, demo_set = _tracker(config, demos_path)
     elif demos_path is not None:
         demo_set = read_demos(demos_path)  # validated now rather than found broken later
-    demo_starts = None
-    if config.episode.initial.kind == "demo_start" and config.plant_spec.demo_start is None:
-        if demo_set is None:
-            raise InputError(
-                "episode.initial.kind demo_start: this plant has no teacher start; give the "
-                "demonstrations (--demos FILE) so that episodes start where they do"
-            )
-        demo_starts = np.array([d.state[0] for d in demo_set.demos])
+    demo_starts = steps.demo_starts(config, demo_set, "--demos FILE")
     n_episodes = config.run.episodes if episodes is None else int(episodes)
     needs = {"run log": (run_out, _run_log_bytes(config, n_episodes))}
     if inverse_out is not None:
@@ -563,7 +495,7 @@ def evaluate(
         extra = spec.metrics(run, demos, cfg)
         if extra is not None:
             result[spec.metrics_key] = extra
-            _merge_plant_success(result, extra, spec.name, spec.summary_keys)
+            steps.merge_plant_success(result, extra, spec.name, spec.summary_keys)
     paths: list[Path] = []
     if plots is not None:
         from mbi_cli.evaluate.plots import plot_run
@@ -586,35 +518,6 @@ def evaluate(
 def _run_config(run: RunLog, overrides: list[str] | None = None) -> Config | None:
     """The config a run was made with (see :meth:`RunLog.stored_config`)."""
     return run.stored_config(overrides or ())
-
-
-def _merge_plant_success(result: dict, extra: dict, plant: str, shown: tuple[str, ...]) -> None:
-    """A plant's metrics that judge success per episode, when the config's criterion is none;
-    the plant's ``shown`` summary keys (:attr:`PlantSpec.summary_keys`) copied to the summary."""
-    rows = extra.get("episodes") or []
-    verdicts = {r["index"]: r["success"] for r in rows if r.get("success") is not None}
-    s = result["summary"]
-    for key in shown:
-        if key in (extra.get("summary") or {}):
-            s[key] = extra["summary"][key]
-    if not verdicts or s.get("success_criterion") is not None:
-        return
-    for row in result["episodes"]:
-        if row["index"] in verdicts:
-            row["success"] = bool(verdicts[row["index"]]) and not row["interrupted"]
-    judged = [r for r in result["episodes"] if r["success"] is not None]
-    s["n_success"] = sum(1 for r in judged if r["success"])
-    s["n_judged"] = len(judged)
-    s["success_rate"] = s["n_success"] / len(judged) if judged else None
-    how = (extra.get("summary") or {}).get("success_criterion")  # the plant's, in words
-    s["success_by"] = f"the {plant} plant's metrics" + (f": {how}" if how else "")
-    judged_by = (extra.get("summary") or {}).get("judged_by")
-    if judged_by:  # the quantities behind each verdict, for the learning curve
-        s["success_judged_by"] = judged_by
-        by_index = {r["index"]: r for r in rows}
-        for row in result["episodes"]:
-            plant_row = by_index.get(row["index"], {})
-            row["judged"] = {q["key"]: plant_row.get(q["key"]) for q in judged_by}
 
 
 def _read_named(run: RunLog, key: str, read: Callable):
