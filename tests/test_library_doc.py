@@ -1,6 +1,6 @@
 """docs/library.md's examples run as written: a custom plant driven end to end (and its plant
-passes check_plant), an import format and a metric, each added by one file given to
-``mbi --plugin``."""
+passes check_plant), an import format, a metric and a serial protocol, each added by one file
+given to ``mbi --plugin``."""
 
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "library.md"
 
 def _blocks() -> list[str]:
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 4, (
+    assert len(blocks) == 5, (
         "docs/library.md should hold the plant example, the check of its plant, an import "
-        "format and a metric"
+        "format, a metric and a serial protocol"
     )
     return blocks
 
@@ -98,3 +98,40 @@ def test_the_metric_example_is_in_the_evaluation_and_the_sweep(tmp_path):
     assert len(table["input_effort"]) == 4 and np.all(np.isfinite(table["input_effort"]))
     assert len(summary["input_effort.mean"]) == 2  # one per grid point
     assert np.all(np.isfinite(summary["input_effort.mean"]))
+
+
+def test_the_protocol_example_serves_the_simulator_exactly_over_a_pty(tmp_path):
+    (tmp_path / "ascii_protocol.py").write_text(_blocks()[4])
+    # host and device in one process of their own, over a real pseudo-terminal: the states
+    # that come back are the simulator's, stepped directly from the same start, bit for bit
+    check = """
+import sys, numpy as np
+from mbi_cli.config import config_from_yaml_text
+from mbi_cli.errors import ConfigError
+try:
+    config_from_yaml_text("serial: {protocol: ascii}")
+    sys.exit("the config took an unknown protocol")
+except ConfigError as exc:
+    assert "expected one of auto, mbi-line, edro-legacy" in str(exc), exc
+sys.path.insert(0, ".")
+import ascii_protocol  # registers it
+cfg = config_from_yaml_text("serial: {protocol: ascii}")
+from mbi_cli.hardware import Emulator, Layout, SerialPlant
+from mbi_cli.plants import Pendulum
+u = np.r_[np.full(20, 3.0), np.full(20, -3.0), np.linspace(-1, 1, 20)]
+direct = Pendulum(Ts=0.02)
+s, _ = direct.reset()
+want = [s] + [direct.step(v)[0] for v in u]
+with Emulator(Pendulum(Ts=0.02), protocol="ascii") as emu:
+    with SerialPlant(emu.path, Layout.from_plant(direct), protocol="ascii") as plant:
+        s, info = plant.reset()
+        got = [s] + [plant.step(v)[0] for v in u]
+        rtt = [plant.step(0.0)[1]["rtt_s"] for _ in range(3)]
+np.testing.assert_array_equal(np.array(got), np.array(want))
+assert all(0 < r < 0.5 for r in rtt) and emu.counters.commands_received == 64, emu.counters
+print("served", len(got), "states")
+"""
+    r = subprocess.run([sys.executable, "-c", check], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "served 61 states"

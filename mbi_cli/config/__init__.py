@@ -558,6 +558,15 @@ class CalibrationConfig:
             object.__setattr__(self, name, value)
 
 
+def _protocol_name(value: Any) -> str:
+    from mbi_cli.core import protocols
+
+    names = ["auto", *protocols.available()]
+    if value not in names:
+        raise Invalid(f"expected one of {', '.join(names)}, {got(value)}")
+    return value
+
+
 @dataclass(frozen=True)
 class SerialConfig:
     """A rig over a serial port (``--plant serial:PORT``); see ``docs/protocols.md``.
@@ -567,8 +576,10 @@ class SerialConfig:
     port : str or None
         The rig's port (any pyserial URL, e.g. ``/dev/ttyUSB0``): commands use it when no
         ``--plant`` is given; None: the simulator.
-    protocol : {"auto", "mbi-line", "edro-legacy"}
-        ``auto``: the plant type's own protocol (see its PlantSpec; mbi-line unless it says).
+    protocol : str
+        ``auto``: the plant type's own protocol (see its PlantSpec; mbi-line unless it says);
+        else a registered protocol: ``mbi-line``, ``edro-legacy``, or one a plugin registers
+        (:mod:`mbi_cli.core.protocols`).
     baudrate : int
     timeout_s : float or None
         How long to wait for a state before the link counts as dead (None: the driver's
@@ -583,7 +594,7 @@ class SerialConfig:
     """
 
     port: str | None = setting(None, optional(text_, "the simulator"))
-    protocol: str = setting("auto", choice("auto", "mbi-line", "edro-legacy"))
+    protocol: str = setting("auto", _protocol_name)
     baudrate: int = setting(115200, integer(1, 100_000_000))
     timeout_s: float | None = setting(
         None, optional(number(0.0, 3600.0, lo_open=True), "the driver's default")

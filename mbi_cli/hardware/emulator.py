@@ -36,11 +36,12 @@ from typing import Any
 import numpy as np
 
 from mbi_cli.config import FaultsConfig
-from mbi_cli.errors import InputError, PlantError
+from mbi_cli.core import protocols
+from mbi_cli.errors import ConfigError, InputError, PlantError
 from mbi_cli.hardware import edro_legacy as legacy
 from mbi_cli.hardware import mbi_line as ml
 
-__all__ = ["Emulator", "EmulatorCounters", "Faults", "serve"]
+__all__ = ["Emulator", "EmulatorCounters", "Faults", "LegacyDevice", "MbiLineDevice", "serve"]
 
 _OUT_CAP = 1 << 16  # bytes queued for a host that does not read, before dropping
 
@@ -151,7 +152,9 @@ class Emulator:
     plant : Plant
         The simulator (its Ts, input limits and state layout are the device's). For
         edro-legacy its state is ``[q1, q1_dot, q2, q2_dot, ...]``, one input per joint.
-    protocol : {"mbi-line", "edro-legacy"}
+    protocol : str
+        A registered serial protocol with a device side (``mbi-line``, ``edro-legacy``, or
+        one a plugin registers: :mod:`mbi_cli.core.protocols`).
     demos : sequence of arrays (n_i, n_state) or of Demo, optional
         Passive mode: replay these instead of simulating; commands are received (and feed
         the watchdog) but the motors are held at zero.
@@ -200,8 +203,10 @@ class Emulator:
         initial_state: Sequence[float] | np.ndarray | None = None,
         resync_gap_s: float | None = None,
     ) -> None:
-        if protocol not in ("mbi-line", "edro-legacy"):
-            raise InputError(f"protocol must be 'mbi-line' or 'edro-legacy', got {protocol!r}")
+        try:
+            spec = protocols.get(protocol)
+        except ConfigError as exc:
+            raise InputError(str(exc)) from None
         if not watchdog_periods > 0:
             raise InputError(f"watchdog_periods must be > 0, got {watchdog_periods!r}")
         self.plant = plant
@@ -220,14 +225,6 @@ class Emulator:
         if min(self.state_scale) < 1 or min(self.u_scale) < 1:
             raise InputError("state_scale/u_scale must be positive integers")
         self.calibration = calibration if calibration is not None else legacy.Calibration()
-        if protocol == "edro-legacy":
-            nj = self.calibration.n_joints
-            if (self.n_state, self.n_input) != (2 * nj, nj):
-                raise InputError(
-                    f"edro-legacy with {nj} calibrated joints needs a plant with {2 * nj} "
-                    f"states [q1, q1_dot, ...] and {nj} inputs, got {self.n_state}, "
-                    f"{self.n_input}"
-                )
         self.resync_gap_s = max(0.25, 5 * self.Ts) if resync_gap_s is None else resync_gap_s
         self._seed = seed
         self._initial = None if initial_state is None else np.asarray(initial_state, float)
@@ -250,6 +247,7 @@ class Emulator:
         self._error: BaseException | None = None
         self._link = link
         self._reset_plant()
+        self._device = spec.make_device(self)  # checks the plant against the protocol
 
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing: bytes pass as they are
@@ -279,9 +277,6 @@ class Emulator:
         self._next_tick = 0.0
         self._reset_req: np.ndarray | bool | None = None
         self._parser = ml.FrameParser()
-        self._legacy = legacy.DeviceParser()
-        self._anchor: float | None = None
-        self._last_poll = -1e9
 
     # -- public -----------------------------------------------------------------------
 
@@ -346,10 +341,8 @@ class Emulator:
     def run(self) -> None:
         """Serve in the calling thread until :meth:`stop` (or the disconnect fault)."""
         try:
-            if self.protocol == "mbi-line":
-                self._run_line()
-            else:
-                self._run_legacy()
+            self._t_start = time.perf_counter()
+            self._device.run()
         finally:
             self._done.set()
 
@@ -362,6 +355,56 @@ class Emulator:
     def __repr__(self) -> str:
         mode = "passive" if self.passive else "active"
         return f"Emulator({self.protocol}, {mode}, path={self.path!r})"
+
+    # -- services for a protocol's device side (docs/protocols.md) ---------------------
+
+    def stopping(self, now: float) -> bool:
+        """Whether to stop serving (:meth:`stop`, or the disconnect fault's time)."""
+        return self._should_stop(now)
+
+    def flush(self, now: float) -> None:
+        """Write what is due to the host."""
+        self._flush(now)
+
+    def receive(self, now: float, until: float | None = None) -> bytes:
+        """The host's bytes, waiting until ``until`` (None: a short while) or a due send."""
+        return self._wait(now, until)
+
+    def send(self, data: bytes, now: float, seq: int | None = None) -> None:
+        """Send a state message to the host, through the fault injector (counted, dropped,
+        corrupted or delayed as ``faults`` says; ``seq`` names it in ``fault_log``)."""
+        self._inject(data, seq, now)
+
+    def reply(self, data: bytes, now: float) -> None:
+        """Send a message that is not a state (an answer to a handshake, an error), fault
+        free."""
+        self._queue(data, None, now)
+
+    def command(self, u: np.ndarray, now: float, seq: int = 0) -> None:
+        """A command from the host received at ``now``: the input from then on."""
+        self._cmd = _Cmd(seq, np.asarray(u, dtype=float), now)
+        self._wd_active = False
+        self.counters.commands_received += 1
+
+    def input(self, now: float) -> np.ndarray:
+        """The input over the period ending ``now``: the last command clamped to the limits,
+        zero after the watchdog's time without one (or while replaying demonstrations)."""
+        return self._input(now)[0]
+
+    def advance(self, u: np.ndarray) -> None:
+        """The simulator one period on under ``u`` (a demonstration's next state when
+        replaying)."""
+        self._advance(u)
+
+    def restart(self, *, reset_plant: bool = True) -> None:
+        """A new session: the demonstration replay from its start, or (``reset_plant``) the
+        simulator reset; no input applied."""
+        if self._replay is not None:
+            self._state = self._replay.restart().copy()
+        elif reset_plant:
+            self._reset_plant()
+        self.counters.resets += 1
+        self._u_applied = np.zeros(self.n_input)
 
     # -- common -----------------------------------------------------------------------
 
@@ -528,7 +571,6 @@ class Emulator:
 
     def _run_line(self) -> None:
         pc = time.perf_counter
-        self._t_start = pc()
         while True:
             now = pc()
             if self._should_stop(now):
@@ -659,52 +701,73 @@ class Emulator:
             self.counters.bad_input += 1
             self._queue(ml.error_frame(ml.ERR_BAD_FIELDS, 0), None, time.perf_counter())
 
-    # -- edro-legacy ------------------------------------------------------------------
 
-    def _run_legacy(self) -> None:
-        pc = time.perf_counter
-        self._t_start = pc()
+class MbiLineDevice:
+    """The device side of mbi-line: after HELLO, a state frame every period (the device's
+    clock); U commands, RST resets (the ``mbi-line`` protocol's ``device``)."""
+
+    def __init__(self, emulator: Emulator) -> None:
+        self.emulator = emulator
+
+    def run(self) -> None:
+        self.emulator._run_line()
+
+
+class LegacyDevice:
+    """The device side of the EdRo legacy protocol, host-paced: each poll advances the
+    simulator by the whole periods since the previous one and answers with the sensors; a
+    command is the input from then on; a pause in polling of ``resync_gap_s`` starts a new
+    session (the ``edro-legacy`` protocol's ``device``). Written on the emulator's services
+    only, as a protocol of your own would be."""
+
+    def __init__(self, emulator: Emulator) -> None:
+        cal = emulator.calibration
+        nj = cal.n_joints
+        if (emulator.n_state, emulator.n_input) != (2 * nj, nj):
+            raise InputError(
+                f"edro-legacy with {nj} calibrated joints needs a plant with {2 * nj} "
+                f"states [q1, q1_dot, ...] and {nj} inputs, got {emulator.n_state}, "
+                f"{emulator.n_input}"
+            )
+        self.emulator = emulator
+        self.parser = legacy.DeviceParser()
+        self.anchor: float | None = None
+        self.last_poll = -1e9
+
+    def run(self) -> None:
+        emu, pc = self.emulator, time.perf_counter
         while True:
             now = pc()
-            if self._should_stop(now):
+            if emu.stopping(now):
                 return
-            self._flush(now)
-            data = self._wait(now, None)
+            emu.flush(now)
+            data = emu.receive(now)
             if not data:
                 continue
             now = pc()
-            for ev in self._legacy.feed(data, now):
+            for ev in self.parser.feed(data, now):
                 if isinstance(ev, legacy.Command):
-                    c = self.calibration.joint_commands(legacy.decode_command(ev.data))
-                    u = self.calibration.volts_from_command(c)
-                    self._cmd = _Cmd(0, u, now)
-                    self._wd_active = False
-                    self.counters.commands_received += 1
+                    c = emu.calibration.joint_commands(legacy.decode_command(ev.data))
+                    emu.command(emu.calibration.volts_from_command(c), now)
                 else:
                     self._on_poll(now)
-            self.counters.bad_input = self._legacy.stray_bytes + self._legacy.incomplete
+            emu.counters.bad_input = self.parser.stray_bytes + self.parser.incomplete
 
     def _on_poll(self, now: float) -> None:
-        self.counters.polls += 1
-        if self._anchor is None or now - self._last_poll >= self.resync_gap_s:
-            self._anchor = now  # a new session, or the hand put the rig back
-            if self._replay is not None:
-                self._state = self._replay.restart().copy()
-            elif self.counters.polls > 1:
-                self._reset_plant()
-            self.counters.resets += 1
-            self._u_applied = np.zeros(self.n_input)
+        emu = self.emulator
+        emu.counters.polls += 1
+        if self.anchor is None or now - self.last_poll >= emu.resync_gap_s:
+            self.anchor = now  # a new session, or the hand put the rig back
+            emu.restart(reset_plant=emu.counters.polls > 1)
         else:
-            n = int(round((now - self._anchor) / self.Ts))
+            n = int(round((now - self.anchor) / emu.Ts))
             if n > 0:
-                self._anchor += n * self.Ts
+                self.anchor += n * emu.Ts
                 for _ in range(n):
-                    u, _, _, _ = self._input(now)
-                    self._advance(u)
-        self._last_poll = now
-        q = self._state[0::2]
-        reply = legacy.encode_sensors(self.calibration.raw_from_positions(q))
-        self._inject(reply, None, now)
+                    emu.advance(emu.input(now))
+        self.last_poll = now
+        q = emu.state[0::2]
+        emu.send(legacy.encode_sensors(emu.calibration.raw_from_positions(q)), now)
 
 
 def _make_link(pty_path: str, link: str) -> None:

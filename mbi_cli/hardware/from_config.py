@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from mbi_cli.config import Config
+from mbi_cli.core import protocols
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.hardware.edro_legacy import Calibration
 from mbi_cli.hardware.emulator import Emulator, Faults
@@ -42,7 +43,7 @@ def open_serial_plant(config: Config, spec: str) -> SerialPlant:
     ser = config.serial
     return SerialPlant(
         url, layout(config), protocol=proto,
-        calibration=calibration(config) if proto == "edro-legacy" else None,
+        calibration=calibration(config) if protocols.get(proto).calibrated else None,
         baudrate=ser.baudrate, timeout_s=ser.timeout_s, hello_retries=ser.hello_retries,
         reset=ser.reset, reset_pause_s=ser.reset_pause_s,
     )  # fmt: skip
@@ -62,7 +63,7 @@ def emulator(config: Config, *, link: str | None = None, passive: bool = False,
             make_plant(config), protocol=proto,
             demos=[d.state for d in record_demos(config)] if passive else None,
             faults=faults, watchdog_periods=config.emulator.watchdog_periods,
-            calibration=calibration(config) if proto == "edro-legacy" else None, link=link,
+            calibration=calibration(config) if protocols.get(proto).calibrated else None, link=link,
         )  # fmt: skip
     except OSError as exc:
         raise PlantError(f"emulator: cannot open a pseudo-terminal or link {link}: {exc}") from None

@@ -21,20 +21,23 @@ from typing import Any
 import numpy as np
 import serial
 
-from mbi_cli.errors import DataFormatError, InputError, PlantError
+from mbi_cli.core import protocols
+from mbi_cli.errors import ConfigError, DataFormatError, InputError, PlantError
 from mbi_cli.hardware import edro_legacy as legacy
 from mbi_cli.hardware import mbi_line as ml
 
 __all__ = [
     "PROTOCOLS",
     "Layout",
+    "LinkOptions",
     "SerialPlant",
     "open_port",
     "parse_plant_spec",
     "set_low_latency",
 ]
 
-PROTOCOLS = ("mbi-line", "edro-legacy")
+#: The built-in protocols (others are registered by name: :mod:`mbi_cli.core.protocols`).
+PROTOCOLS = tuple(protocols.BUILTIN)
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -283,7 +286,9 @@ class SerialPlant:
         Names, units, periodicity, Ts and input limits of the state and input. For
         ``edro-legacy`` the state is ``[q1, q1_dot, q2, q2_dot, ...]`` and the input one
         voltage per joint.
-    protocol : {"mbi-line", "edro-legacy"}
+    protocol : str
+        A registered serial protocol (:mod:`mbi_cli.core.protocols`): ``mbi-line``,
+        ``edro-legacy``, or one a plugin registers.
     calibration : Calibration, optional
         edro-legacy only: sensor and actuator mapping (defaults are assumptions).
     baudrate : int
@@ -343,8 +348,10 @@ class SerialPlant:
         late_tolerance: float = 0.1,
         low_latency: bool = True,
     ) -> None:
-        if protocol not in PROTOCOLS:
-            raise InputError(f"protocol must be one of {PROTOCOLS}, got {protocol!r}")
+        try:
+            spec = protocols.get(protocol)
+        except ConfigError as exc:
+            raise InputError(str(exc)) from None
         if reset not in ("rst", "none"):
             raise InputError(f"reset must be 'rst' or 'none', got {reset!r}")
         if int(hello_retries) < 1 or not hello_timeout_s > 0:
@@ -376,25 +383,13 @@ class SerialPlant:
         self.low_latency = set_low_latency(self._port) if low_latency else False
         self._io = _Io(self._port, self.url)
         try:
-            if protocol == "mbi-line":
-                self._link: _MbiLineLink | _LegacyLink = _MbiLineLink(
-                    self,
-                    timeout_s=timeout_s if timeout_s is not None else max(0.2, 10 * self.Ts),
-                    hello_retries=int(hello_retries),
-                    hello_timeout_s=float(hello_timeout_s),
-                    reset_mode=reset,
-                )
-            else:
-                self._link = _LegacyLink(
-                    self,
-                    calibration if calibration is not None else legacy.Calibration(),
-                    timeout_s=timeout_s if timeout_s is not None else max(0.05, self.Ts),
-                    retries=int(hello_retries),
-                    hello_timeout_s=float(hello_timeout_s),
-                    poll_retries=int(poll_retries),
-                    reset_pause_s=float(reset_pause_s),
-                    late_tolerance=float(late_tolerance),
-                )
+            options = LinkOptions(
+                timeout_s=timeout_s, hello_retries=int(hello_retries),
+                hello_timeout_s=float(hello_timeout_s), reset=reset, calibration=calibration,
+                reset_pause_s=float(reset_pause_s), poll_retries=int(poll_retries),
+                late_tolerance=float(late_tolerance),
+            )  # fmt: skip
+            self._link = spec.make_link(self, options)
             self._link.handshake()
         except BaseException:
             self._close_port()
@@ -548,6 +543,62 @@ class SerialPlant:
 
     def __repr__(self) -> str:
         return f"SerialPlant({self.url!r}, protocol={self.protocol!r}, n_state={self.n_state})"
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """The options of a :class:`SerialPlant` that a protocol's host side may read (each
+    protocol takes the ones it has; see :mod:`mbi_cli.core.protocols`).
+
+    Attributes
+    ----------
+    timeout_s : float or None
+        How long to wait for a state before the link counts as dead (None: the protocol's
+        default, a few periods).
+    hello_retries : int; hello_timeout_s : float
+        Handshake attempts and the wait for an answer per attempt, s.
+    reset : {"rst", "none"}
+        Whether ``reset()`` asks the device to reset (where the protocol can).
+    calibration : Calibration or None
+        The EdRo legacy sensor and actuator mapping (``serial.calibration``).
+    reset_pause_s, poll_retries, late_tolerance :
+        Host-paced protocols: the pause at a reset, extra polls after a missing reply, the
+        fraction of Ts a poll may be late before it is a deadline miss.
+    """
+
+    timeout_s: float | None
+    hello_retries: int = 5
+    hello_timeout_s: float = 0.2
+    reset: str = "rst"
+    calibration: Any = None
+    reset_pause_s: float = 0.0
+    poll_retries: int = 2
+    late_tolerance: float = 0.1
+
+
+def mbi_line_link(plant: SerialPlant, o: LinkOptions) -> _MbiLineLink:
+    """The host side of mbi-line (the ``mbi-line`` protocol's ``host``)."""
+    return _MbiLineLink(
+        plant,
+        timeout_s=o.timeout_s if o.timeout_s is not None else max(0.2, 10 * plant.Ts),
+        hello_retries=o.hello_retries,
+        hello_timeout_s=o.hello_timeout_s,
+        reset_mode=o.reset,
+    )
+
+
+def legacy_link(plant: SerialPlant, o: LinkOptions) -> _LegacyLink:
+    """The host side of the EdRo legacy protocol (the ``edro-legacy`` protocol's ``host``)."""
+    return _LegacyLink(
+        plant,
+        o.calibration if o.calibration is not None else legacy.Calibration(),
+        timeout_s=o.timeout_s if o.timeout_s is not None else max(0.05, plant.Ts),
+        retries=o.hello_retries,
+        hello_timeout_s=o.hello_timeout_s,
+        poll_retries=o.poll_retries,
+        reset_pause_s=o.reset_pause_s,
+        late_tolerance=o.late_tolerance,
+    )
 
 
 # -- mbi-line ------------------------------------------------------------------------------
