@@ -47,9 +47,23 @@ def _leftovers(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name.endswith((".tmp", ".probe", ".lock")))
 
 
+#: The signals mbi handles where their disposition is the default one.
+_EXTRA = [getattr(signal, n) for n in ("SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM")]
+
+
+def _default_dispositions() -> None:
+    # the premise of these tests, whoever started the suite: a shell without job control
+    # starts its background jobs with SIGQUIT (and SIGINT) ignored, and an ignored signal is
+    # left alone by mbi (see test_an_ignored_sighup_is_left_alone)
+    for sig in _EXTRA:
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(cmd: list[str], emu, commands: int = 30, **kw) -> subprocess.Popen:
-    """Start ``cmd`` and return once the emulator has received ``commands`` commands from
-    it (the control loop is running)."""
+    """Start ``cmd`` (its signals at their default dispositions unless ``preexec_fn`` says
+    otherwise) and return once the emulator has received ``commands`` commands from it (the
+    control loop is running)."""
+    kw.setdefault("preexec_fn", _default_dispositions)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
     deadline = time.monotonic() + 120  # a bound on a hang, not a timing requirement
     while emu.counters.commands_received < commands:
@@ -109,6 +123,7 @@ def test_sigint_and_sigterm_keep_exit_code_130(reference, tmp_path, emu):
 
 
 def _ignore_sighup() -> None:
+    _default_dispositions()
     signal.signal(signal.SIGHUP, signal.SIG_IGN)  # what nohup does before exec
 
 
