@@ -5,7 +5,7 @@ Run from the repository root::
     python benchmarks/serial_latency.py                 # 60 s per protocol at 33 Hz (~2 min)
     python benchmarks/serial_latency.py --seconds 5     # a quick look
 
-The device emulator runs in a separate process (``python -m mbi_cli.hardware``), as
+The device emulator runs in a separate process (a few lines of its own, see _start_device), as
 a rig would be a separate machine; ``--in-process`` runs it in a thread instead. Per protocol
 the host runs ``--seconds`` of control steps at ``--Ts`` (0.03 s = 33 Hz) with a
 sinusoidal input and ``--compute-ms`` of simulated controller work per step, and reports:
