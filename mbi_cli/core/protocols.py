@@ -7,7 +7,7 @@ used) or given as the objects themselves:
   drives: ``link.handshake()`` at connect, ``link.reset(state) -> (state, info)`` at each
   episode, ``link.step(u) -> (state, info)`` each period and ``link.send_zero()`` at close
   (``plant`` is the SerialPlant: its ``n_state``, ``Ts``, ``periodic``, ``url`` and
-  ``_io``, the port's read/write with the link's errors turned into PlantError;
+  ``io``, the port's read/write with the link's errors turned into PlantError;
   ``options`` a :class:`~mbi_cli.hardware.serial_plant.LinkOptions`). The info of ``step``
   holds ``lost``, ``corrupt``, ``rtt_s``, ``deadline_miss``, ``watchdog``, ``not_learned``.
 - ``device`` ``(emulator) -> device``, optional: the device side that

@@ -498,6 +498,13 @@ class SerialPlant:
         return d
 
     @property
+    def io(self) -> _Io:
+        """The port as a protocol's host side uses it: ``read(timeout, doing)``, ``waiting()``,
+        ``discard_input(doing)``, ``write(data, doing)``; every failure a PlantError naming
+        the port and what was being done."""
+        return self._io
+
+    @property
     def closed(self) -> bool:
         """Whether :meth:`close` ran."""
         return self._closed
