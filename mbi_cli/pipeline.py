@@ -487,15 +487,13 @@ def evaluate(
     if demos is None and demos_path is None:  # the run's own, beside it, checked by checksum
         demos = own_file(run, run_path, "demos", read_demos)
     spec = cfg.plant_spec if cfg is not None else None
-    if spec is not None:
-        result["plant"] = spec.name
-    if spec is not None and spec.metrics is not None:
-        if demos is None and follow_meta and run.meta.get("reference"):
-            demos = _demos_from_reference(run)
-        extra = spec.metrics(run, demos, cfg)
-        if extra is not None:
-            result[spec.metrics_key] = extra
-            steps.merge_plant_success(result, extra, spec.name, spec.summary_keys)
+    find = None
+    if follow_meta and run.meta.get("reference"):  # demos the run's reference was fitted on
+
+        def find() -> DemoSet:
+            return _demos_from_reference(run)
+
+    demos = steps.add_plant_metrics(result, run, demos, cfg, find)
     paths: list[Path] = []
     if plots is not None:
         from mbi_cli.evaluate.plots import plot_run

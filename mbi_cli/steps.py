@@ -21,6 +21,7 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -230,16 +231,33 @@ def evaluate(run: RunLog, demos: DemoSet | None = None) -> dict:
     if not isinstance(run, RunLog):
         raise InputError(f"run: expected a RunLog, got {type(run).__name__}")
     result = evaluate_run(run, criterion_of_run(run))
-    cfg = run.stored_config(())
-    spec = cfg.plant_spec if cfg is not None else None
-    if spec is not None:
-        result["plant"] = spec.name
-        if spec.metrics is not None:
-            extra = spec.metrics(run, demos, cfg)
-            if extra is not None:
-                result[spec.metrics_key] = extra
-                merge_plant_success(result, extra, spec.name, spec.summary_keys)
+    add_plant_metrics(result, run, demos, run.stored_config(()))
     return result
+
+
+def add_plant_metrics(
+    result: dict,
+    run: RunLog,
+    demos: DemoSet | None,
+    config: Config | None,
+    find_demos: Callable[[], DemoSet | None] | None = None,
+) -> DemoSet | None:
+    """Add the plant's own metrics (``PlantSpec.metrics``, e.g. the arm's path errors) and
+    name to an evaluation; ``find_demos`` is asked for the demonstrations when the metrics
+    need them and none were given. Returns the demonstrations used."""
+    spec = config.plant_spec if config is not None else None
+    if spec is None:
+        return demos
+    result["plant"] = spec.name
+    if spec.metrics is None:
+        return demos
+    if demos is None and find_demos is not None:
+        demos = find_demos()
+    extra = spec.metrics(run, demos, config)
+    if extra is not None:
+        result[spec.metrics_key] = extra
+        merge_plant_success(result, extra, spec.name, spec.summary_keys)
+    return demos
 
 
 def merge_plant_success(result: dict, extra: dict, plant: str, shown: tuple[str, ...]) -> None:

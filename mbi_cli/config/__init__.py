@@ -561,6 +561,8 @@ class CalibrationConfig:
 def _protocol_name(value: Any) -> str:
     from mbi_cli.core import protocols
 
+    if value == "auto" or value in protocols.BUILTIN:  # no plugin lookup at each config load
+        return value
     names = ["auto", *protocols.available()]
     if value not in names:
         raise Invalid(f"expected one of {', '.join(names)}, {got(value)}")
