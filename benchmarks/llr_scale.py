@@ -220,7 +220,7 @@ def _today(stepper: ControlStepper, s, prev_s, prev_u):
     u = np.empty(stepper._m)
     info = inv._info
     n = kernels.control_step(
-        ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
+        ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf2, inv._X, inv._Y,
         inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
         inv._next_id, info, stepper._ds, desired, u,
     )  # fmt: skip

@@ -59,7 +59,7 @@ MUTANTS = (
     Mutant(
         "no-wrap",
         "distances without the periodic wrap (plain |x - q| on angles)",
-        "mbi_cli/llr/kernels.py",
+        "mbi_cli/llr/metric.py",
         "o[i] += wj * min(a, pj - a)",
         "o[i] += wj * a",
         ("tests/test_imitation.py", "tests/test_imitation_wrap.py"),
@@ -146,18 +146,10 @@ MUTANTS = (
     ),
     Mutant(
         "lockstep-episode0-state",
-        "lockstep's scan step queries the models at episode 0's state for every episode",
+        "lockstep's step queries the models at episode 0's state for every episode",
         "mbi_cli/imitation/lockstep.py",
         "        s = S[r]\n        st = kernels.control_step(",
         "        s = S[0]\n        st = kernels.control_step(",
-        ("tests/test_lockstep_branches.py",),
-    ),
-    Mutant(
-        "lockstep-index-state0",
-        "lockstep's index step (inverse searched through its k-d tree) reads episode 0's state",
-        "mbi_cli/imitation/lockstep.py",
-        "        s = S[r]\n        st = kdindex.control_step(",
-        "        s = S[0]\n        st = kdindex.control_step(",
         ("tests/test_lockstep_branches.py",),
     ),
     Mutant(

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from mbi_cli.errors import InputError
-from mbi_cli.llr import LLR, ControlStepper, kernels
+from mbi_cli.llr import LLR, ControlStepper, scan
 from mbi_cli.llr import index as kdindex
+from mbi_cli.llr.metric import wrap_inputs
 
 from .llr_oracle import OracleLLR
 
@@ -49,9 +50,9 @@ def _boundary_ties(model: LLR, q: np.ndarray) -> bool:
     if n <= model.k:
         return False
     qw = q.copy()
-    kernels.wrap_inputs(qw, model._period)
+    wrap_inputs(qw, model._period)
     dist = np.empty(n)
-    kernels.distances(model._X, n, model._wp, qw, dist)
+    scan.distances(model._X, n, model._wp, qw, dist)
     dist.sort()
     return bool(dist[model.k - 1] == dist[model.k])
 
@@ -237,6 +238,30 @@ def test_auto_switches_to_the_index_at_its_size_and_not_below():
     assert auto._index is not None and scan._index is None
     _same_memory(scan, auto)
     assert kdindex.auto_threshold(12) > kdindex.auto_threshold(4)  # d considered
+
+
+def test_one_kernel_set_picks_the_search_by_its_state():
+    """The kernels are written once (mbi_cli.llr.search): the index module holds the search
+    only, each kernel is compiled for the states it met, and a state of no known search is a
+    typing error that names the module, not a wrong answer."""
+    from numba.core.errors import TypingError
+
+    from mbi_cli.llr import kernels
+
+    assert not any(hasattr(kdindex, name) for name in (
+        "predict_one", "predict_batch", "learn_one", "query_and_learn", "control_step",
+        "reference_desired", "neighbours"))  # fmt: skip
+    rng = np.random.default_rng(12)
+    per = np.array([True, False])
+    scan, tree = _pair(SMALL, n_inputs=2, n_outputs=1, k=5, periodic=per, n_max=300)
+    _run_stream(scan, tree, _walk(rng, 2, per, 500), rng)
+    kinds = {type(sig[-1]).__name__ for sig in kernels.learn_one.signatures}
+    assert {"Array", "Tuple"} <= kinds
+    with pytest.raises(TypingError, match="no neighbour search"):
+        kernels.predict_one(
+            scan._X, scan._Y, scan._ids, len(scan), scan._wp, scan._hp, np.zeros(2),
+            np.empty(1), np.zeros(3, dtype=np.int64)[0],
+        )  # fmt: skip
 
 
 def test_save_load_and_adopt_rebuild_the_index(tmp_path):

@@ -35,20 +35,20 @@ from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.loop import _Controller, _run_delay, episode_steps, run_episode
 from mbi_cli.imitation.recorder import EpisodeRecorder
 from mbi_cli.llr import LLR, kernels, warm_up
-from mbi_cli.llr import index as kdindex
 
 __all__ = ["FrozenController", "frozen_one_by_one", "imitate_frozen", "plant_seed"]
 
 
 @njit(cache=True)
-def _frozen_step_scan(
-    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, S, active,
-    info, DS, DES, U, GREF, GINV,
+def _frozen_step(
+    Xr, Yr, idsr, nr, wpr, hpr, Sr, Xi, Yi, epsi, idsi, ni, wpi, hpi, Si, S, active, info,
+    DS, DES, U, GREF, GINV,
 ):  # fmt: skip
     """``kernels.control_step`` without learning for each active row of ``S`` (N, d).
 
-    Writes ``DS``, ``DES`` (N, d), ``U`` (N, n_u) and the guard flags ``GREF``, ``GINV``
-    (N,). Returns -1 - r for the first row r that holds NaN or inf, else 0.
+    ``Sr``, ``Si``: the models' search states. Writes ``DS``, ``DES`` (N, d), ``U`` (N, n_u)
+    and the guard flags ``GREF``, ``GINV`` (N,). Returns -1 - r for the first row r that
+    holds NaN or inf, else 0.
     """
     zero_u = np.zeros(Yi.shape[1])
     for r in range(S.shape[0]):
@@ -56,30 +56,8 @@ def _frozen_step_scan(
             continue
         s = S[r]
         st = kernels.control_step(
-            Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, s,
+            Xr, Yr, idsr, nr, wpr, hpr, Sr, Xi, Yi, epsi, idsi, ni, wpi, hpi, Si, s, s,
             zero_u, False, 0, info, DS[r], DES[r], U[r],
-        )  # fmt: skip
-        if st < 0:
-            return -1 - r
-        GREF[r] = info[5] == 1.0
-        GINV[r] = info[4] == 1.0
-    return 0
-
-
-@njit(cache=True)
-def _frozen_step_index(
-    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, S, active, info, DS,
-    DES, U, GREF, GINV, ixi,
-):  # fmt: skip
-    """:func:`_frozen_step_scan` with the inverse model searched through its index."""
-    zero_u = np.zeros(Yi.shape[1])
-    for r in range(S.shape[0]):
-        if not active[r]:
-            continue
-        s = S[r]
-        st = kdindex.control_step(
-            Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, s, s, zero_u,
-            False, 0, info, DS[r], DES[r], U[r], ixi,
         )  # fmt: skip
         if st < 0:
             return -1 - r
@@ -95,19 +73,11 @@ def _batched_model_step(
     ref, inv = reference, inverse
     DS, DES, U, GREF, GINV = out
     info = np.zeros(6)
-    ix = inv._ix()  # the same dispatch as ControlStepper: the reference is scanned either way
-    if ix is None:
-        st = _frozen_step_scan(
-            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, S, active, info, DS,
-            DES, U, GREF, GINV,
-        )  # fmt: skip
-    else:
-        st = _frozen_step_index(
-            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-            inv._eps, inv._ids, inv._n, inv._wp, inv._hp, S, active, info, DS, DES, U, GREF,
-            GINV, ix,
-        )  # fmt: skip
+    st = _frozen_step(
+        ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._search(), inv._X, inv._Y,
+        inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._search(), S, active, info, DS, DES,
+        U, GREF, GINV,
+    )  # fmt: skip
     if st < 0:
         raise InputError(f"episode {-1 - st}: the measured state contains NaN or inf")
 

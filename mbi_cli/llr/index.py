@@ -1,6 +1,7 @@
-"""Exact nearest-neighbour index for large LLR memories, and the LLR kernels that use it.
+"""Exact nearest-neighbour index for large LLR memories: one of the searches of
+:mod:`mbi_cli.llr.search`, used by the one kernel set of :mod:`mbi_cli.llr.kernels`.
 
-The scan of :mod:`mbi_cli.llr.kernels` reads every stored sample twice per control step;
+The scan of :mod:`mbi_cli.llr.scan` reads every stored sample twice per control step;
 past a few ten thousand samples that is the whole cost of the step. This index finds exactly
 the neighbours the scan finds -- the same samples in the same order, ties included -- in time
 that grows slowly with the memory, and it follows Algorithm 2's stream of one insertion and
@@ -33,7 +34,7 @@ per-axis gaps (on a periodic axis, the smaller of the direct and the wrapped gap
 monotone, so the bound never exceeds the computed distance of any point in the box, and a box
 is skipped only when its bound is *strictly* greater than the current k-th distance (a point
 at an equal distance may still win its tie). Candidates are kept sorted by ``(distance, id)``
-as in :func:`mbi_cli.llr.kernels.select`: a total order, so the result does not depend on the
+as in :func:`mbi_cli.llr.scan.select`: a total order, so the result does not depend on the
 order in which the tree and the buffer are visited.
 
 Samples never move between slots except the one just inserted (when the memory is full, it
@@ -69,7 +70,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from mbi_cli.llr import kernels as K
+from mbi_cli.llr import scan
+from mbi_cli.llr.metric import accumulate
 
 # scalar state
 (
@@ -208,7 +210,7 @@ def _heap_push(ix, slot, key, sid) -> None:
 
 
 @njit(cache=True)
-def _heap_pop(ix) -> int:
+def heap_pop(ix) -> int:
     """Remove the top (least key, then least id) and return its slot."""
     st, si, sf = ix[0], ix[7], ix[8]
     hkey, hid, hslot, hpos = sf[HKEY], si[HID], si[HSLOT], si[HPOS]
@@ -225,7 +227,7 @@ def _heap_pop(ix) -> int:
 
 
 @njit(cache=True)
-def _heap_update(ix, slot, key) -> None:
+def heap_update(ix, slot, key) -> None:
     st, si, sf = ix[0], ix[7], ix[8]
     hkey, hid, hslot, hpos = sf[HKEY], si[HID], si[HSLOT], si[HPOS]
     i = hpos[slot]
@@ -556,7 +558,7 @@ def _build_work(X, ids, wp, ix, force) -> None:
 
 
 @njit(cache=True)
-def _maintain(X, ids, n, next_id, wp, ix) -> None:
+def maintain(X, ids, n, next_id, wp, ix) -> None:
     """Once per learning step: start a rebuild when the buffer or the tombstones have grown,
     and advance a running one."""
     st = ix[0]
@@ -584,7 +586,7 @@ def build(X, eps, ids, n, next_id, wp, evict_oldest, ix) -> None:
 
 # ---------------------------------------------------------------------------- updates
 @njit(cache=True)
-def _insert(X, eps, ids, n, slot, wp, evict_oldest, ix) -> None:
+def insert(X, eps, ids, n, slot, wp, evict_oldest, ix) -> None:
     """Index the sample just written to ``slot`` (the memory now holds ``n`` samples)."""
     st, bx, bi, si = ix[0], ix[5], ix[6], ix[7]
     sid = ids[slot]
@@ -604,7 +606,7 @@ def _insert(X, eps, ids, n, slot, wp, evict_oldest, ix) -> None:
 
 
 @njit(cache=True)
-def _remove(ix, slot, sid) -> None:
+def remove(ix, slot, sid) -> None:
     """Drop the sample in ``slot`` (id ``sid``) from the tree or the buffer (not the heap)."""
     st, ti, bx, bi, si = ix[0], ix[2], ix[5], ix[6], ix[7]
     if sid >= st[ST_ASNAP]:  # in the buffer: the last entry takes its place
@@ -627,7 +629,7 @@ def _remove(ix, slot, sid) -> None:
 
 
 @njit(cache=True)
-def _move(ix, src, dst, sid) -> None:
+def move(ix, src, dst, sid) -> None:
     """The sample ``sid`` moved from slot ``src`` to slot ``dst``.
 
     Only a sample inserted in the same step moves, and a build always starts after the step
@@ -651,7 +653,7 @@ def _move(ix, src, dst, sid) -> None:
 def add_samples(X, eps, ids, n0, n1, wp, evict_oldest, ix) -> None:
     """Index the samples written to slots [n0, n1) (``LLR.add``)."""
     for s in range(n0, n1):
-        _insert(X, eps, ids, s + 1, s, wp, evict_oldest, ix)
+        insert(X, eps, ids, s + 1, s, wp, evict_oldest, ix)
 
 
 # ---------------------------------------------------------------------------- search
@@ -699,13 +701,13 @@ def _box_bound(lo, hi, w, per, q, thr) -> float:
 
 @njit(cache=True)
 def _leaf_distances(P, s, e, w, per, q, out) -> None:
-    # as kernels.distances on the leaf's block: the same sums in the same order
+    # as scan.distances on the leaf's block: the same sums in the same order
     m = e - s
     o = out[:m]
     o[:] = 0.0
     b = s * q.shape[0]
     for j in range(q.shape[0]):
-        K._accumulate(P[b + j * m : b + (j + 1) * m], q[j], w[j], per[j], o)
+        accumulate(P[b + j * m : b + (j + 1) * m], q[j], w[j], per[j], o)
 
 
 @njit(cache=True)
@@ -723,7 +725,7 @@ def knn(ix, wp, q, k, nbd, nbi, nbs) -> int:
     # threshold tight before the tree is entered
     if nb > 0:
         dist = sfs[STACK:]
-        K.distances(bx, nb, wp, q, dist)
+        scan.distances(bx, nb, wp, q, dist)
         bslot, bid = bi[BSLOT], bi[BID]
         for r in range(nb):
             di = dist[r]
@@ -783,180 +785,6 @@ def knn(ix, wp, q, k, nbd, nbi, nbs) -> int:
                 sfs[sp] = bn
                 sp += 1
     return cnt
-
-
-# ---------------------------------------------------------------------------- LLR kernels
-@njit(cache=True)
-def _predict_at(X, Y, n, wp, hp, q, out, ix) -> bool:
-    kk_max = min(int(hp[K.HP_K]), n)
-    nbd = np.empty(kk_max)
-    nbi = np.empty(kk_max, dtype=np.int64)
-    nbs = np.empty(kk_max, dtype=np.int64)
-    kk = knn(ix, wp, q, kk_max, nbd, nbi, nbs)
-    ridge, rcond, guard = hp[K.HP_RIDGE], hp[K.HP_RCOND], hp[K.HP_GUARD] != 0.0
-    return K._fit_and_eval(X, Y, wp, q, nbs, kk, ridge, rcond, guard, out)
-
-
-@njit(cache=True)
-def predict_one(X, Y, n, wp, hp, x, out, ix) -> int:
-    """:func:`mbi_cli.llr.kernels.predict_one` through the index."""
-    if not K._all_finite(x):
-        return -K.NON_FINITE
-    q = x.copy()
-    K.wrap_inputs(q, wp[1])
-    return 1 if _predict_at(X, Y, n, wp, hp, q, out, ix) else 0
-
-
-@njit(cache=True)
-def predict_batch(X, Y, n, wp, hp, Q, out, guarded, ix) -> int:
-    """:func:`mbi_cli.llr.kernels.predict_batch` through the index."""
-    if not K._all_finite(Q):
-        return K.NON_FINITE
-    q = np.empty(X.shape[0])
-    for r in range(Q.shape[0]):
-        q[:] = Q[r]
-        K.wrap_inputs(q, wp[1])
-        guarded[r] = _predict_at(X, Y, n, wp, hp, q, out[r], ix)
-    return K.OK
-
-
-@njit(cache=True)
-def neighbours(X, n, wp, k, x, nbs, ix) -> int:
-    """Slots of the k nearest samples to ``x`` (not wrapped yet) into ``nbs``; their number."""
-    q = x.copy()
-    K.wrap_inputs(q, wp[1])
-    kk_max = min(k, n)
-    nbd = np.empty(kk_max)
-    nbi = np.empty(kk_max, dtype=np.int64)
-    return knn(ix, wp, q, kk_max, nbd, nbi, nbs)
-
-
-@njit(cache=True)
-def _learn_at(X, Y, eps, ids, n, wp, hp, xw, y, new_id, info, ix) -> int:
-    """Algorithm 2 at the wrapped input ``xw``, as :func:`mbi_cli.llr.kernels.learn_one`."""
-    k, gamma, adjust = int(hp[K.HP_K]), hp[K.HP_GAMMA], hp[K.HP_ADJUST] != 0.0
-    ridge, rcond = hp[K.HP_RIDGE], hp[K.HP_RCOND]
-    evict_oldest, n_max = hp[K.HP_EVICT_OLDEST] != 0.0, int(hp[K.HP_NMAX])
-    d = X.shape[0]
-    m = Y.shape[1]
-    kk_max = min(k, n)
-    nbd = np.empty(max(kk_max, 1))
-    nbi = np.empty(max(kk_max, 1), dtype=np.int64)
-    nbs = np.empty(max(kk_max, 1), dtype=np.int64)
-    kk = knn(ix, wp, xw, kk_max, nbd, nbi, nbs) if n > 0 else 0
-    eps_new = K.fit_update(X, Y, eps, wp, xw, y, nbs, kk, gamma, adjust, ridge, rcond)
-    if not evict_oldest:
-        for i in range(kk):
-            _heap_update(ix, nbs[i], eps[nbs[i]])
-    for j in range(d):
-        X[j, n] = xw[j]
-    for o in range(m):
-        Y[n, o] = y[o]
-    eps[n] = eps_new
-    ids[n] = new_id
-    n += 1
-    _insert(X, eps, ids, n, n - 1, wp, evict_oldest, ix)
-    info[0] = eps_new
-    info[1] = -1.0
-    info[2] = -1.0
-    info[3] = kk
-    if n_max > 0 and n > n_max:
-        jmin = _heap_pop(ix)  # the least relevant (or oldest), ties to the oldest
-        info[1] = ids[jmin]
-        info[2] = jmin
-        _remove(ix, jmin, ids[jmin])
-        last = n - 1
-        if jmin != last:
-            for j in range(d):
-                X[j, jmin] = X[j, last]
-            for o in range(m):
-                Y[jmin, o] = Y[last, o]
-            eps[jmin] = eps[last]
-            ids[jmin] = ids[last]
-            _move(ix, last, jmin, ids[jmin])
-        n -= 1
-    _maintain(X, ids, n, new_id + 1, wp, ix)
-    return n
-
-
-@njit(cache=True)
-def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, ix) -> int:
-    """:func:`mbi_cli.llr.kernels.learn_one` through the index (which it keeps up to date)."""
-    if not (K._all_finite(x) and K._all_finite(y)):
-        return -1
-    xw = x.copy()
-    K.wrap_inputs(xw, wp[1])
-    return _learn_at(X, Y, eps, ids, n, wp, hp, xw, y, new_id, info, ix)
-
-
-@njit(cache=True)
-def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, out, ix) -> int:
-    """:func:`mbi_cli.llr.kernels.query_and_learn` through the index."""
-    if not (K._all_finite(q) and K._all_finite(x) and K._all_finite(y)):
-        return -1
-    qw = q.copy()
-    K.wrap_inputs(qw, wp[1])
-    xw = x.copy()
-    K.wrap_inputs(xw, wp[1])
-    moved = _predict_at(X, Y, n, wp, hp, qw, out, ix)
-    n = _learn_at(X, Y, eps, ids, n, wp, hp, xw, y, new_id, info, ix)
-    info[4] = 1.0 if moved else 0.0
-    return n
-
-
-@njit(cache=True)
-def _reference_at(Xr, Yr, nr, wpr, hpr, s, ds_out, ixr) -> bool:
-    """The reference model's state change at ``s`` into ``ds_out`` through its index, as
-    :func:`mbi_cli.llr.kernels._reference_desired`; returns guard activity."""
-    sw = s.copy()
-    K.wrap_inputs(sw, wpr[1])
-    kk_max = min(int(hpr[K.HP_K]), nr)
-    nbd = np.empty(kk_max)
-    nbi = np.empty(kk_max, dtype=np.int64)
-    nbs = np.empty(kk_max, dtype=np.int64)
-    kk = knn(ixr, wpr, sw, kk_max, nbd, nbi, nbs)
-    return K.reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nbs, kk, ds_out)
-
-
-@njit(cache=True)
-def reference_desired(Xr, Yr, nr, wpr, hpr, s, ds_out, des_out, ixr) -> int:
-    """:func:`mbi_cli.llr.kernels.reference_desired` through the reference model's index."""
-    if not K._all_finite(s):
-        return -1
-    moved = _reference_at(Xr, Yr, nr, wpr, hpr, s, ds_out, ixr)
-    for j in range(s.shape[0]):
-        des_out[j] = K._wrap_value(s[j] + ds_out[j], wpr[1, j])
-    return 1 if moved else 0
-
-
-@njit(cache=True)
-def control_step(
-    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, s, prev_s, prev_u,
-    learn, new_id, info, ds_out, des_out, u_out, ixi,
-):  # fmt: skip
-    """:func:`mbi_cli.llr.kernels.control_step` with the inverse model searched through its
-    index ``ixi`` (the reference, small in every use so far, is scanned)."""
-    d = s.shape[0]
-    if not (K._all_finite(s) and K._all_finite(prev_s) and K._all_finite(prev_u)):
-        return -1
-    g_ref = K._reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
-    info[5] = 1.0 if g_ref else 0.0
-    di = Xi.shape[0]
-    q = np.empty(di)
-    x = np.empty(di)
-    for j in range(d):
-        p = wpi[1, j]
-        q[j] = s[j]
-        q[d + j] = ds_out[j]
-        x[j] = prev_s[j]
-        x[d + j] = K._wrap_value(s[j] - prev_s[j], p)
-        des_out[j] = K._wrap_value(s[j] + ds_out[j], p)
-    if learn:
-        return query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id, info,
-                               u_out, ixi)  # fmt: skip
-    st = predict_one(Xi, Yi, ni, wpi, hpi, q, u_out, ixi)
-    info[4] = 1.0 if st == 1 else 0.0
-    return ni
 
 
 def auto_threshold(d: int) -> int:

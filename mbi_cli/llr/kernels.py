@@ -1,4 +1,10 @@
-"""Numba kernels of LLR (Algorithms 1 and 2) over a preallocated slot memory.
+"""The LLR kernels (Algorithms 1, 2 and a control step of 3) over a preallocated slot memory.
+
+One set of kernels for every memory: where they need neighbours, or must tell the memory's
+search that a sample came, went or moved, they call :mod:`mbi_cli.llr.search` with the
+memory's *search state* ``S`` -- the scan's distance scratch or the exact index -- and numba
+compiles each kernel once per kind of search it is called with. Both searches find the same
+neighbours, so the results are the same bit for bit either way.
 
 Memory layout, shared by every kernel:
 
@@ -12,11 +18,8 @@ Memory layout, shared by every kernel:
   slot, so the in-use part stays contiguous.
 
 ``wp`` ``(2, d_in)`` holds the metric weights (row 0) and the periods (row 1: 2*pi for
-periodic dimensions, 0 for the others). All kernels are compiled with ``cache=True`` so a
-second process starts warm.
-
-These kernels scan the whole memory; :mod:`mbi_cli.llr.index` finds the same neighbours in
-large memories through an exact index, and shares the local fit and learning step with them.
+periodic dimensions, 0 for the others); see :mod:`mbi_cli.llr.metric`. All kernels are
+compiled with ``cache=True`` so a second process starts warm.
 """
 
 from __future__ import annotations
@@ -24,8 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-TWO_PI = 2.0 * np.pi
-_BLOCK = 2048  # samples per distance block: the block's distances stay in L1/L2 across dims
+from mbi_cli.llr import search
+from mbi_cli.llr.metric import wrap_inputs, wrap_value, wrapdiff
 
 # Layout of the hyperparameter vector ``hp`` the public kernels take (fewer arguments make
 # each call from Python cheaper: the dispatcher types every argument).
@@ -52,135 +55,6 @@ def pack_hyperparameters(
 # Status codes returned by kernels that validate their input.
 OK = 0
 NON_FINITE = 1
-
-
-@njit(cache=True)
-def _wrapdiff(a: float, b: float, period: float) -> float:
-    """a - b, wrapped into [-period/2, period/2) when period > 0 (a, b already wrapped)."""
-    d = a - b
-    if period > 0.0:
-        half = 0.5 * period
-        if d >= half:
-            d -= period
-        elif d < -half:
-            d += period
-    return d
-
-
-@njit(cache=True)
-def _wrap_value(v: float, period: float) -> float:
-    """v wrapped into [-period/2, period/2) when period > 0."""
-    if period > 0.0:
-        v = v - period * np.floor(v / period + 0.5)
-        if v >= 0.5 * period:
-            v -= period
-    return v
-
-
-@njit(cache=True)
-def wrap_inputs(x: np.ndarray, period: np.ndarray) -> None:
-    """Wrap the periodic entries of ``x`` ``(d_in,)`` into [-pi, pi), in place."""
-    for j in range(x.shape[0]):
-        x[j] = _wrap_value(x[j], period[j])
-
-
-@njit(cache=True)
-def distances(X, n, wp, q, out) -> None:
-    """Weighted, wrapped L1 distance of every stored sample to ``q``.
-
-    Parameters
-    ----------
-    X : (d_in, capacity) float64
-    n : int, samples in use
-    wp : (2, d_in) float64, metric weights (row 0) and periods (row 1, 0 = not periodic)
-    q : (d_in,) float64, periodic entries wrapped
-    out : (>= n,) float64, out
-    """
-    d = X.shape[0]
-    for start in range(0, n, _BLOCK):
-        stop = min(start + _BLOCK, n)
-        o = out[start:stop]
-        o[:] = 0.0
-        for j in range(d):
-            _accumulate(X[j, start:stop], q[j], wp[0, j], wp[1, j], o)
-
-
-@njit(cache=True)
-def distances2(X, n, wp, q1, q2, out1, out2) -> None:
-    """:func:`distances` to two points in one pass over memory (query + learning step)."""
-    d = X.shape[0]
-    for start in range(0, n, _BLOCK):
-        stop = min(start + _BLOCK, n)
-        o1 = out1[start:stop]
-        o2 = out2[start:stop]
-        o1[:] = 0.0
-        o2[:] = 0.0
-        for j in range(d):
-            row = X[j, start:stop]
-            _accumulate(row, q1[j], wp[0, j], wp[1, j], o1)
-            _accumulate(row, q2[j], wp[0, j], wp[1, j], o2)
-
-
-@njit(cache=True, inline="always")
-def _accumulate(row, qj, wj, pj, o) -> None:
-    # separate loops so that each one vectorises
-    if pj > 0.0:
-        for i in range(row.shape[0]):
-            a = abs(row[i] - qj)
-            o[i] += wj * min(a, pj - a)
-    else:
-        for i in range(row.shape[0]):
-            o[i] += wj * abs(row[i] - qj)
-
-
-@njit(cache=True)
-def select(dist, ids, n, k, nb_idx, nb_dist) -> int:
-    """The k smallest of ``dist[:n]``, nearest first; equal distances: the older sample first.
-
-    Parameters
-    ----------
-    dist : (>= n,) float64
-    ids : (capacity,) int64
-    nb_idx : (>= k,) int64, out: slots of the neighbours
-    nb_dist : (>= k,) float64, out: their distances
-
-    Returns
-    -------
-    int
-        Number of neighbours found, ``min(k, n)``.
-    """
-    cnt = 0
-    thr = np.inf
-    for s in range(n):
-        di = dist[s]
-        if di > thr:
-            continue
-        if cnt == k:
-            if di == thr and ids[s] > ids[nb_idx[k - 1]]:
-                continue
-            pos = k - 1
-        else:
-            pos = cnt
-            cnt += 1
-        # insertion into the sorted list, (distance, id) ascending
-        while pos > 0 and (
-            nb_dist[pos - 1] > di or (nb_dist[pos - 1] == di and ids[nb_idx[pos - 1]] > ids[s])
-        ):
-            nb_dist[pos] = nb_dist[pos - 1]
-            nb_idx[pos] = nb_idx[pos - 1]
-            pos -= 1
-        nb_dist[pos] = di
-        nb_idx[pos] = s
-        if cnt == k:
-            thr = nb_dist[k - 1]
-    return cnt
-
-
-@njit(cache=True)
-def knn(X, ids, n, wp, q, k, nb_idx, nb_dist, buf) -> int:
-    """Find the k nearest samples to ``q`` (``buf`` (>= n,) is scratch). See :func:`select`."""
-    distances(X, n, wp, q, buf)
-    return select(buf, ids, n, k, nb_idx, nb_dist)
 
 
 @njit(cache=True)
@@ -215,7 +89,7 @@ def local_fit(X, Y, wp, q, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B) -> None:
         qj = q[j]
         acc = 0.0
         for i in range(kk):
-            z = wj * _wrapdiff(X[j, nb_idx[i]], qj, pj)
+            z = wj * wrapdiff(X[j, nb_idx[i]], qj, pj)
             Zt[j, i] = z
             acc += z
         zbar[j] = acc * inv
@@ -296,25 +170,6 @@ def local_fit(X, Y, wp, q, nb_idx, kk, ridge, rcond, Zt, ybar, zbar, B) -> None:
 
 
 @njit(cache=True)
-def _min_value(a, n) -> float:
-    """min(a[:n]) with four independent accumulators (exact; no fastmath, which would flush
-    the tiny relevances of well-fitted samples to zero)."""
-    m0 = m1 = m2 = m3 = np.inf
-    i = 0
-    while i + 4 <= n:
-        v0, v1, v2, v3 = a[i], a[i + 1], a[i + 2], a[i + 3]
-        m0 = v0 if v0 < m0 else m0
-        m1 = v1 if v1 < m1 else m1
-        m2 = v2 if v2 < m2 else m2
-        m3 = v3 if v3 < m3 else m3
-        i += 4
-    while i < n:
-        m0 = a[i] if a[i] < m0 else m0
-        i += 1
-    return min(min(m0, m1), min(m2, m3))
-
-
-@njit(cache=True)
 def _eval_at(zpoint, zbar, ybar, B, out) -> None:
     """out = ybar + (zpoint - zbar) @ B."""
     d = B.shape[0]
@@ -324,16 +179,6 @@ def _eval_at(zpoint, zbar, ybar, B, out) -> None:
         for j in range(d):
             v += (zpoint[j] - zbar[j]) * B[j, o]
         out[o] = v
-
-
-@njit(cache=True)
-def _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out) -> bool:
-    """Algorithm 1 at one wrapped query; returns whether the guard moved the query."""
-    kk_max = min(k, n)
-    nb_idx = np.empty(kk_max, dtype=np.int64)
-    nb_dist = np.empty(kk_max)
-    kk = knn(X, ids, n, wp, q, kk_max, nb_idx, nb_dist, buf)
-    return _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, rcond, guard, out)
 
 
 @njit(cache=True)
@@ -375,45 +220,10 @@ def _all_finite(a) -> bool:
 
 
 @njit(cache=True)
-def predict_one(X, Y, ids, n, wp, hp, x, buf, out) -> int:
-    """Algorithm 1 for one query ``x`` ``(d_in,)`` into ``out`` ``(d_out,)``.
-
-    ``hp``: see :func:`pack_hyperparameters`. With the guard on, the local model is evaluated
-    at the query clamped, per dimension, to the bounding
-    box of its neighbours (query-centred coordinates). Returns ``NON_FINITE`` (-1) when x holds
-    NaN or inf, else 1 when the guard moved the query and 0 when not.
-    """
-    if not _all_finite(x):
-        return -NON_FINITE
-    q = x.copy()
-    wrap_inputs(q, wp[1])
-    k, ridge, rcond, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_RCOND], hp[HP_GUARD] != 0.0
-    return 1 if _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out) else 0
-
-
-@njit(cache=True)
-def predict_batch(X, Y, ids, n, wp, hp, Q, buf, out, guarded) -> int:
-    """Algorithm 1 for each row of ``Q`` ``(n_q, d_in)``.
-
-    Writes ``out`` ``(n_q, d_out)`` and ``guarded`` ``(n_q,)`` (see :func:`predict_one`).
-    Returns ``OK``, or ``NON_FINITE`` when a query holds NaN or inf (nothing predicted).
-    """
-    if not _all_finite(Q):
-        return NON_FINITE
-    k, ridge, rcond, guard = int(hp[HP_K]), hp[HP_RIDGE], hp[HP_RCOND], hp[HP_GUARD] != 0.0
-    q = np.empty(X.shape[0])
-    for r in range(Q.shape[0]):
-        q[:] = Q[r]
-        wrap_inputs(q, wp[1])
-        guarded[r] = _predict_wrapped(X, Y, ids, n, wp, q, k, ridge, rcond, guard, buf, out[r])
-    return OK
-
-
-@njit(cache=True)
 def fit_update(X, Y, eps, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond) -> float:
     """Steps 1, 2 and 4-7 of Algorithm 2 given the ``kk`` neighbours of the (wrapped) new
     input x: the local fit, the new sample's relevance (returned), and the neighbours'
-    relevance update and adjustment (in ``eps`` and ``Y``). Shared by the scan and the index.
+    relevance update and adjustment (in ``eps`` and ``Y``), whichever search found them.
     """
     d = X.shape[0]
     m = Y.shape[1]
@@ -447,14 +257,71 @@ def fit_update(X, Y, eps, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond) -> 
 
 
 @njit(cache=True)
+def _predict_wrapped(X, Y, ids, n, wp, hp, q, out, S) -> bool:
+    """Algorithm 1 at one wrapped query; returns whether the guard moved the query."""
+    kk_max = min(int(hp[HP_K]), n)
+    nb_idx = np.empty(kk_max, dtype=np.int64)
+    nb_dist = np.empty(kk_max)
+    kk = search.find(S, X, ids, n, wp, q, kk_max, nb_dist, nb_idx)
+    ridge, rcond, guard = hp[HP_RIDGE], hp[HP_RCOND], hp[HP_GUARD] != 0.0
+    return _fit_and_eval(X, Y, wp, q, nb_idx, kk, ridge, rcond, guard, out)
+
+
+@njit(cache=True)
+def predict_one(X, Y, ids, n, wp, hp, x, out, S) -> int:
+    """Algorithm 1 for one query ``x`` ``(d_in,)`` into ``out`` ``(d_out,)``.
+
+    ``hp``: see :func:`pack_hyperparameters`; ``S``: the search state (module docstring).
+    With the guard on, the local model is evaluated at the query clamped, per dimension, to
+    the bounding box of its neighbours (query-centred coordinates). Returns ``-NON_FINITE``
+    when x holds NaN or inf, else 1 when the guard moved the query and 0 when not.
+    """
+    if not _all_finite(x):
+        return -NON_FINITE
+    q = x.copy()
+    wrap_inputs(q, wp[1])
+    return 1 if _predict_wrapped(X, Y, ids, n, wp, hp, q, out, S) else 0
+
+
+@njit(cache=True)
+def predict_batch(X, Y, ids, n, wp, hp, Q, out, guarded, S) -> int:
+    """Algorithm 1 for each row of ``Q`` ``(n_q, d_in)``.
+
+    Writes ``out`` ``(n_q, d_out)`` and ``guarded`` ``(n_q,)`` (see :func:`predict_one`).
+    Returns ``OK``, or ``NON_FINITE`` when a query holds NaN or inf (nothing predicted).
+    """
+    if not _all_finite(Q):
+        return NON_FINITE
+    q = np.empty(X.shape[0])
+    for r in range(Q.shape[0]):
+        q[:] = Q[r]
+        wrap_inputs(q, wp[1])
+        guarded[r] = _predict_wrapped(X, Y, ids, n, wp, hp, q, out[r], S)
+    return OK
+
+
+@njit(cache=True)
+def neighbours(X, ids, n, wp, k, x, nbs, S) -> int:
+    """Slots of the k nearest samples to ``x`` ``(d_in,)`` (not wrapped yet) into ``nbs``
+    ``(>= k,)``, nearest first; returns their number, ``min(k, n)``."""
+    q = x.copy()
+    wrap_inputs(q, wp[1])
+    kk_max = min(k, n)
+    nbd = np.empty(kk_max)
+    return search.find(S, X, ids, n, wp, q, kk_max, nbd, nbs)
+
+
+@njit(cache=True)
 def _learn_with(
     X, Y, eps, ids, n, n_max, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond,
-    evict_oldest, new_id, info,
+    evict_oldest, new_id, info, S,
 ):  # fmt: skip
     """Steps 1-8 of Algorithm 2 given the neighbours of the (wrapped) new input x."""
     d = X.shape[0]
     m = Y.shape[1]
     eps_new = fit_update(X, Y, eps, wp, x, y, nb_idx, kk, gamma, adjust, ridge, rcond)
+    if not evict_oldest:  # oldest first: the relevances do not order the eviction
+        search.relevance_changed(S, nb_idx, kk, eps)
     # insert
     for j in range(d):
         X[j, n] = x[j]
@@ -463,24 +330,16 @@ def _learn_with(
     eps[n] = eps_new
     ids[n] = new_id
     n += 1
+    search.inserted(S, X, eps, ids, n, n - 1, wp, evict_oldest)
     info[0] = eps_new
     info[1] = -1.0
     info[2] = -1.0
     info[3] = kk
     if n_max > 0 and n > n_max:
-        jmin = 0
-        if evict_oldest:
-            for s in range(1, n):
-                if ids[s] < ids[jmin]:
-                    jmin = s
-        else:
-            emin = _min_value(eps, n)
-            jmin = -1
-            for s in range(n):  # the least relevant; equal relevance: the oldest
-                if eps[s] == emin and (jmin < 0 or ids[s] < ids[jmin]):
-                    jmin = s
+        jmin = search.least(S, eps, ids, n, evict_oldest)
         info[1] = ids[jmin]
         info[2] = jmin
+        search.removed(S, jmin, ids[jmin])
         last = n - 1
         if jmin != last:
             for j in range(d):
@@ -489,12 +348,14 @@ def _learn_with(
                 Y[jmin, o] = Y[last, o]
             eps[jmin] = eps[last]
             ids[jmin] = ids[last]
+            search.moved(S, last, jmin, ids[jmin])
         n -= 1
+    search.stepped(S, X, ids, n, new_id + 1, wp)
     return n
 
 
 @njit(cache=True)
-def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
+def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, S):
     """Algorithm 2 (LLR_Learn) for one new sample ``(x, y)``.
 
     1. find the k nearest neighbours of x and fit the local model;
@@ -514,7 +375,7 @@ def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
     ----------
     x : (d_in,) float64 (not modified), y : (d_out,) float64
     info : (4,) float64, out: [eps_new, evicted id (-1 if none), evicted slot, n neighbours]
-    buf : (>= n,) float64, scratch
+    S : the search state (module docstring)
 
     Returns
     -------
@@ -531,16 +392,17 @@ def learn_one(X, Y, eps, ids, n, wp, hp, x, y, new_id, info, buf):
     kk_max = min(k, n)
     nb_idx = np.empty(max(kk_max, 1), dtype=np.int64)
     nb_dist = np.empty(max(kk_max, 1))
-    kk = knn(X, ids, n, wp, xw, kk_max, nb_idx, nb_dist, buf) if n > 0 else 0
+    kk = search.find(S, X, ids, n, wp, xw, kk_max, nb_dist, nb_idx) if n > 0 else 0
     return _learn_with(
         X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, rcond,
-        evict_oldest, new_id, info,
+        evict_oldest, new_id, info, S,
     )  # fmt: skip
 
 
 @njit(cache=True)
-def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out):
-    """Predict at ``q`` then learn ``(x, y)``, with one pass over memory for both searches.
+def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, out, S):
+    """Predict at ``q`` then learn ``(x, y)``, both neighbour searches on the memory as it
+    was (on a scan, one pass over memory for both).
 
     Exactly :func:`predict_one` followed by :func:`learn_one` (the prediction sees the memory
     before the learning step changes it), as one control step of Algorithm 3 needs them.
@@ -549,8 +411,8 @@ def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out)
     ----------
     q : (d_in,) query; x : (d_in,), y : (d_out,) the new sample
     info : (5,) out: as in :func:`learn_one`, plus ``info[4]`` = 1.0 when the guard moved q
-    buf2 : (2, >= n) scratch
     out : (d_out,) out: the prediction at q
+    S : the search state (module docstring)
 
     Returns
     -------
@@ -567,22 +429,20 @@ def query_and_learn(X, Y, eps, ids, n, wp, hp, q, x, y, new_id, info, buf2, out)
     xw = x.copy()
     wrap_inputs(xw, wp[1])
     kk_max = min(k, n)
-    nb_idx = np.empty(kk_max, dtype=np.int64)
-    nb_dist = np.empty(kk_max)
-    distances2(X, n, wp, qw, xw, buf2[0], buf2[1])
-    kk = select(buf2[0], ids, n, kk_max, nb_idx, nb_dist)
-    moved = _fit_and_eval(X, Y, wp, qw, nb_idx, kk, ridge, rcond, guard, out)
-    kk = select(buf2[1], ids, n, kk_max, nb_idx, nb_dist)
+    nb_idx = np.empty((2, kk_max), dtype=np.int64)
+    nb_dist = np.empty((2, kk_max))
+    kq, kx = search.find2(S, X, ids, n, wp, qw, xw, kk_max, nb_dist, nb_idx)
+    moved = _fit_and_eval(X, Y, wp, qw, nb_idx[0], kq, ridge, rcond, guard, out)
     n = _learn_with(
-        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx, kk, gamma, adjust, ridge, rcond,
-        evict_oldest, new_id, info,
+        X, Y, eps, ids, n, n_max, wp, xw, y, nb_idx[1], kx, gamma, adjust, ridge, rcond,
+        evict_oldest, new_id, info, S,
     )  # fmt: skip
     info[4] = 1.0 if moved else 0.0
     return n
 
 
 @njit(cache=True)
-def _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out) -> bool:
+def _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, s, ds_out, Sr) -> bool:
     """The reference model's state change at ``s`` into ``ds_out``; returns guard activity.
 
     With the guard on, besides the query clamp of :func:`predict_one`, the desired next
@@ -593,17 +453,10 @@ def _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out) -> bool:
     """
     sw = s.copy()
     wrap_inputs(sw, wpr[1])
-    kr = int(hpr[HP_K])
-    kk_max = min(kr, nr)
+    kk_max = min(int(hpr[HP_K]), nr)
     nb_idx = np.empty(kk_max, dtype=np.int64)
     nb_dist = np.empty(kk_max)
-    kk = knn(Xr, idsr, nr, wpr, sw, kk_max, nb_idx, nb_dist, bufr)
-    return reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out)
-
-
-@njit(cache=True)
-def reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out) -> bool:
-    """:func:`_reference_desired` given the ``kk`` neighbours of the wrapped state ``sw``."""
+    kk = search.find(Sr, Xr, idsr, nr, wpr, sw, kk_max, nb_dist, nb_idx)
     d = sw.shape[0]
     ridger, rcondr, guardr = hpr[HP_RIDGE], hpr[HP_RCOND], hpr[HP_GUARD] != 0
     moved = _fit_and_eval(Xr, Yr, wpr, sw, nb_idx, kk, ridger, rcondr, guardr, ds_out)
@@ -613,7 +466,7 @@ def reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out) -> bool:
             hi = -np.inf
             for i in range(kk):
                 sn = nb_idx[i]
-                rel = _wrap_value(Xr[j, sn] + Yr[sn, j] - sw[j], wpr[1, j])
+                rel = wrap_value(Xr[j, sn] + Yr[sn, j] - sw[j], wpr[1, j])
                 lo = min(lo, rel)
                 hi = max(hi, rel)
             if ds_out[j] < lo:
@@ -626,21 +479,21 @@ def reference_from_neighbours(Xr, Yr, wpr, hpr, sw, nb_idx, kk, ds_out) -> bool:
 
 
 @njit(cache=True)
-def reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out, des_out) -> int:
+def reference_desired(Xr, Yr, idsr, nr, wpr, hpr, s, ds_out, des_out, Sr) -> int:
     """The reference model's state change ``ds_out`` and desired next state ``des_out``
     (``wrap(s + ds)``) at ``s`` (see :func:`_reference_desired`); returns -1 for a
     non-finite ``s``, 1 when the guard was active, else 0."""
     if not _all_finite(s):
         return -1
-    moved = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
+    moved = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, s, ds_out, Sr)
     for j in range(s.shape[0]):
-        des_out[j] = _wrap_value(s[j] + ds_out[j], wpr[1, j])
+        des_out[j] = wrap_value(s[j] + ds_out[j], wpr[1, j])
     return 1 if moved else 0
 
 
 @njit(cache=True)
 def control_step(
-    Xr, Yr, idsr, nr, wpr, hpr, bufr, Xi, Yi, epsi, idsi, ni, wpi, hpi, buf2, s, prev_s,
+    Xr, Yr, idsr, nr, wpr, hpr, Sr, Xi, Yi, epsi, idsi, ni, wpi, hpi, Si, s, prev_s,
     prev_u, learn, new_id, info, ds_out, des_out, u_out,
 ):  # fmt: skip
     """One control step's model work (Algorithm 3, steps 3, 5 and 8) in one call.
@@ -648,9 +501,10 @@ def control_step(
     ``ds_out = R(s)`` (the reference model's state change), ``des_out = wrap(s + ds)`` (the
     desired next state), then ``u_out = P^-1([s, ds])``,
     and, if ``learn``, the inverse model learns ``([prev_s, wrap(s - prev_s)], prev_u)`` —
-    exactly :func:`predict_one` on the reference followed by :func:`query_and_learn` (or
-    :func:`predict_one` when not learning) on the inverse model. The state change of periodic
-    dimensions is wrapped with the inverse model's periods of its first ``d`` inputs.
+    exactly :func:`reference_desired` on the reference followed by :func:`query_and_learn`
+    (or :func:`predict_one` when not learning) on the inverse model. ``Sr``, ``Si``: the two
+    models' search states. The state change of periodic dimensions is wrapped with the
+    inverse model's periods of its first ``d`` inputs.
 
     Returns the inverse model's new sample count, or -1 when an input holds NaN or inf.
     ``info`` (6,): as in :func:`query_and_learn`, plus ``info[5]`` = 1.0 when the reference
@@ -659,7 +513,7 @@ def control_step(
     d = s.shape[0]
     if not (_all_finite(s) and _all_finite(prev_s) and _all_finite(prev_u)):
         return -1
-    g_ref = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, bufr, s, ds_out)
+    g_ref = _reference_desired(Xr, Yr, idsr, nr, wpr, hpr, s, ds_out, Sr)
     info[5] = 1.0 if g_ref else 0.0
     di = Xi.shape[0]
     q = np.empty(di)
@@ -669,11 +523,11 @@ def control_step(
         q[j] = s[j]
         q[d + j] = ds_out[j]
         x[j] = prev_s[j]
-        x[d + j] = _wrap_value(s[j] - prev_s[j], p)
-        des_out[j] = _wrap_value(s[j] + ds_out[j], p)
+        x[d + j] = wrap_value(s[j] - prev_s[j], p)
+        des_out[j] = wrap_value(s[j] + ds_out[j], p)
     if learn:
         return query_and_learn(Xi, Yi, epsi, idsi, ni, wpi, hpi, q, x, prev_u, new_id, info,
-                               buf2, u_out)  # fmt: skip
-    st = predict_one(Xi, Yi, idsi, ni, wpi, hpi, q, buf2[0], u_out)
+                               u_out, Si)  # fmt: skip
+    st = predict_one(Xi, Yi, idsi, ni, wpi, hpi, q, u_out, Si)
     info[4] = 1.0 if st == 1 else 0.0
     return ni

@@ -12,6 +12,7 @@ import numpy as np
 from mbi_cli.errors import DataFormatError, InputError, NotFittedError
 from mbi_cli.llr import index as kdindex
 from mbi_cli.llr import kernels
+from mbi_cli.llr.metric import TWO_PI, wrap_inputs
 from mbi_cli.storage.hdf5 import (
     annotate,
     atomic_h5,
@@ -179,7 +180,7 @@ class LLR:
         self.ridge = float(ridge)
         self.input_names = self._names(input_names, self.n_inputs, "input_names", "x")
         self.output_names = self._names(output_names, self.n_outputs, "output_names", "y")
-        self._period = np.where(self.periodic, kernels.TWO_PI, 0.0)
+        self._period = np.where(self.periodic, TWO_PI, 0.0)
         self._wp = np.stack([self.weights, self._period])
         self._hp = kernels.pack_hyperparameters(
             self.k, self.gamma, self.adjust, self.ridge, self.guard, replace == "oldest",
@@ -211,7 +212,6 @@ class LLR:
         self.meta: dict[str, int | float | str | bool] = {}
         self._info = np.zeros(6)
         self._nb_idx = np.empty(self.k, dtype=np.int64)
-        self._nb_dist = np.empty(self.k)
 
     # ------------------------------------------------------------------ memory
     @staticmethod
@@ -228,10 +228,19 @@ class LLR:
         self._Y = np.zeros((cap, self.n_outputs))
         self._eps = np.zeros(cap)
         self._ids = np.zeros(cap, dtype=np.int64)
-        self._buf2 = np.empty((2, cap))  # distance scratch of the kernels
-        self._buf1 = self._buf2[0]  # kept as a view: making one per call costs time
+        self._buf2 = np.empty((2, cap))  # the scan's search state: its distance scratch
         self._index = None  # sized for the old arrays: rebuilt on its next use
         self._index_store = None
+
+    def _search(self):
+        """The search state the kernels take (:mod:`mbi_cli.llr.search`): the index once the
+        memory has reached its size (built now if due), else the scan's scratch."""
+        ix = self._index
+        if ix is not None:
+            return ix
+        if self._n >= self._index_at:
+            return self._ix()
+        return self._buf2
 
     def _ix(self) -> tuple | None:
         """The index to search (built now if the memory has reached its size), or None."""
@@ -331,7 +340,7 @@ class LLR:
         self._grow(self._n + m + 1)
         Xw = X.copy()
         for row in Xw:
-            kernels.wrap_inputs(row, self._period)
+            wrap_inputs(row, self._period)
         sl = slice(self._n, self._n + m)
         self._X[:, sl] = Xw.T
         self._Y[sl] = Y
@@ -366,20 +375,12 @@ class LLR:
         if self._n == 0:
             raise NotFittedError("LLR.predict: the memory is empty (add or learn samples first)")
         arr = np.asarray(x, dtype=float)
-        ix = self._index
-        if ix is None and self._n >= self._index_at:  # inline: the scan's calls stay cheap
-            ix = self._ix()
+        S = self._search()
         if arr.ndim == 1 and arr.shape[0] == self.n_inputs:
             out = np.empty(self.n_outputs)
-            if ix is None:
-                status = kernels.predict_one(
-                    self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, self._buf1,
-                    out,
-                )  # fmt: skip
-            else:
-                status = kdindex.predict_one(
-                    self._X, self._Y, self._n, self._wp, self._hp, arr, out, ix
-                )
+            status = kernels.predict_one(
+                self._X, self._Y, self._ids, self._n, self._wp, self._hp, arr, out, S
+            )
             if status < 0:
                 raise InputError("x: contains NaN or inf")
             return out, status == 1
@@ -390,15 +391,9 @@ class LLR:
         Q = np.ascontiguousarray(arr)
         out = np.empty((Q.shape[0], self.n_outputs))
         guarded = np.empty(Q.shape[0], dtype=np.bool_)
-        if ix is None:
-            status = kernels.predict_batch(
-                self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, self._buf1, out,
-                guarded,
-            )  # fmt: skip
-        else:
-            status = kdindex.predict_batch(
-                self._X, self._Y, self._n, self._wp, self._hp, Q, out, guarded, ix
-            )
+        status = kernels.predict_batch(
+            self._X, self._Y, self._ids, self._n, self._wp, self._hp, Q, out, guarded, S
+        )
         if status != kernels.OK:
             raise InputError("x: contains NaN or inf")
         return out, guarded
@@ -431,19 +426,10 @@ class LLR:
             ``n_neighbours`` used by the local fit.
         """
         xa, ya = self._check_sample(x, y)
-        ix = self._index
-        if ix is None and self._n >= self._index_at:
-            ix = self._ix()
-        if ix is None:
-            n = kernels.learn_one(
-                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
-                self._next_id, self._info, self._buf1,
-            )  # fmt: skip
-        else:
-            n = kdindex.learn_one(
-                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
-                self._next_id, self._info, ix,
-            )  # fmt: skip
+        n = kernels.learn_one(
+            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, xa, ya,
+            self._next_id, self._info, self._search(),
+        )  # fmt: skip
         if n < 0:
             self._raise_non_finite(x=xa, y=ya)
         return self._after_learn(n)
@@ -473,19 +459,10 @@ class LLR:
             raise InputError(f"q: expected shape ({self.n_inputs},), got {np.shape(q)}")
         xa, ya = self._check_sample(x, y)
         out = np.empty(self.n_outputs)
-        ix = self._index
-        if ix is None and self._n >= self._index_at:
-            ix = self._ix()
-        if ix is None:
-            n = kernels.query_and_learn(
-                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa,
-                ya, self._next_id, self._info, self._buf2, out,
-            )  # fmt: skip
-        else:
-            n = kdindex.query_and_learn(
-                self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa,
-                ya, self._next_id, self._info, out, ix,
-            )  # fmt: skip
+        n = kernels.query_and_learn(
+            self._X, self._Y, self._eps, self._ids, self._n, self._wp, self._hp, qa, xa, ya,
+            self._next_id, self._info, out, self._search(),
+        )  # fmt: skip
         if n < 0:
             self._raise_non_finite(q=qa, x=xa, y=ya)
         vals = self._info.tolist()
@@ -549,15 +526,9 @@ class LLR:
         xa = self._check_rows(x, "x", self.n_inputs)[0].copy()
         if self._n == 0:
             raise NotFittedError("LLR.neighbours: the memory is empty")
-        ix = self._ix()
-        if ix is not None:
-            kk = kdindex.neighbours(self._X, self._n, self._wp, self.k, xa, self._nb_idx, ix)
-            return self._ids[self._nb_idx[:kk]].copy()
-        kernels.wrap_inputs(xa, self._period)
-        kk = kernels.knn(
-            self._X, self._ids, self._n, self._wp, xa, min(self.k, self._n), self._nb_idx,
-            self._nb_dist, self._buf1,
-        )  # fmt: skip
+        kk = kernels.neighbours(
+            self._X, self._ids, self._n, self._wp, self.k, xa, self._nb_idx, self._search()
+        )
         return self._ids[self._nb_idx[:kk]].copy()
 
     # ------------------------------------------------------------------ files
@@ -779,19 +750,10 @@ def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:
     if sa.shape != (d,) or reference.n_outputs != d:
         raise InputError(f"s: expected shape ({d},) for a {d} -> {d} reference, got {sa.shape}")
     ds, desired = np.empty(d), np.empty(d)
-    ix = reference._index
-    if ix is None and reference._n >= reference._index_at:
-        ix = reference._ix()
-    if ix is None:
-        st = kernels.reference_desired(
-            reference._X, reference._Y, reference._ids, reference._n, reference._wp,
-            reference._hp, reference._buf1, sa, ds, desired,
-        )  # fmt: skip
-    else:
-        st = kdindex.reference_desired(
-            reference._X, reference._Y, reference._n, reference._wp, reference._hp, sa, ds,
-            desired, ix,
-        )  # fmt: skip
+    r = reference
+    st = kernels.reference_desired(
+        r._X, r._Y, r._ids, r._n, r._wp, r._hp, sa, ds, desired, r._search()
+    )
     if st < 0:
         raise InputError("s: contains NaN or inf")
     return ds, desired, st == 1
@@ -830,7 +792,6 @@ def _warm_index() -> None:
     if _index_warm:
         return
     _index_warm = True  # first: the models below would call this again
-    ref = LLR(2, 2, k=2, periodic=[True, False]).add(np.eye(2), np.eye(2))
     inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index="kdtree")
     for i in range(4):
         inv.learn(np.full(4, float(i)), [float(i)])
@@ -838,12 +799,31 @@ def _warm_index() -> None:
     inv.predict(np.zeros((2, 4)))
     inv.neighbours(np.zeros(4))
     inv.query_and_learn(np.zeros(4), np.ones(4), [0.0])
-    step = ControlStepper(ref, inv)
-    step(np.zeros(2), np.ones(2), np.zeros(1))
-    step(np.zeros(2), None, None)
+    _warm_step(False, True)
     big_ref = LLR(2, 2, k=2, periodic=[True, False], index="kdtree").add(np.eye(2), np.eye(2))
     reference_step(big_ref, np.zeros(2))
     big_ref.add(np.zeros((1, 2)), np.zeros((1, 2)))  # into the built index
+
+
+_steps_warm: set[tuple[bool, bool]] = set()  # (reference indexed, inverse indexed) compiled
+
+
+def _warm_step(ref_index: bool, inv_index: bool) -> None:
+    """Compile (or load) the fused control step for a reference and an inverse model searched
+    through their index (True) or scanned (False), once per process and pair of kinds: each
+    pair is its own compiled kernel (:mod:`mbi_cli.llr.search`)."""
+    key = (bool(ref_index), bool(inv_index))
+    if key in _steps_warm:
+        return
+    _steps_warm.add(key)  # first: the stepper below would call this again
+    kind = {True: "kdtree", False: "scan"}
+    ref = LLR(2, 2, k=2, periodic=[True, False], index=kind[key[0]]).add(np.eye(2), np.eye(2))
+    inv = LLR(4, 1, k=2, n_max=3, periodic=[True, False, False, False], index=kind[key[1]])
+    for i in range(4):
+        inv.learn(np.full(4, float(i)), [float(i)])
+    step = ControlStepper(ref, inv)
+    step(np.zeros(2), np.ones(2), np.zeros(1))
+    step(np.zeros(2), None, None)
 
 
 class ControlStepper:
@@ -856,8 +836,8 @@ class ControlStepper:
     previous transition), only faster: both searches share one pass over the inverse memory,
     and the models are bound once, so a call handles few arguments. The inverse model must
     have a bounded memory (``n_max``) and neither model may be replaced while stepping.
-    A model that uses its index (see ``LLR(index=...)``) is searched through it; when neither
-    can, the step is today's scan, with no extra cost.
+    Each model is searched through its index once it uses one (see ``LLR(index=...)``), else
+    scanned: one compiled kernel either way (:mod:`mbi_cli.llr.search`).
 
     Parameters
     ----------
@@ -890,6 +870,13 @@ class ControlStepper:
         if not self._scan_only:  # indexes that are due are built now, not in a step
             reference._ix()
             inverse._ix()
+            # and the kernels of the kinds of search this stepper can meet compiled now: the
+            # inverse switches to its index when its memory reaches the switch size
+            ref_kind = reference._index is not None
+            if inverse._index is None:
+                _warm_step(ref_kind, False)
+            if inverse._index is not None or inverse._index_at <= inverse.n_max:
+                _warm_step(ref_kind, True)
 
     def __call__(self, s: np.ndarray, prev_s: np.ndarray | None, prev_u):
         """``(desired (d,), u (n_u,) unclipped, reference_guarded, inverse_guarded)``.
@@ -917,40 +904,18 @@ class ControlStepper:
         desired = np.empty(self._d)
         u = np.empty(self._m)
         info = inv._info
-        if self._scan_only or (ref._ix() is None) & (inv._ix() is None):  # & builds both
-            n = kernels.control_step(
-                ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, inv._buf2, s, prev_s, ua, learn,
-                inv._next_id, info, self._ds, desired, u,
-            )  # fmt: skip
-        elif ref._index is None:  # the usual large case: a small reference, a large inverse
-            n = kdindex.control_step(
-                ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, ref._buf1, inv._X, inv._Y,
-                inv._eps, inv._ids, inv._n, inv._wp, inv._hp, s, prev_s, ua, learn,
-                inv._next_id, info, self._ds, desired, u, inv._index,
-            )  # fmt: skip
-        else:  # a large reference: the separate calls this step is defined to equal
-            return self._through_calls(s, prev_s, ua, learn)
+        if self._scan_only:
+            Sr, Si = ref._buf2, inv._buf2
+        else:  # each model's index once it has reached its size (built now if due)
+            Sr, Si = ref._search(), inv._search()
+        n = kernels.control_step(
+            ref._X, ref._Y, ref._ids, ref._n, ref._wp, ref._hp, Sr, inv._X, inv._Y, inv._eps,
+            inv._ids, inv._n, inv._wp, inv._hp, Si, s, prev_s, ua, learn, inv._next_id, info,
+            self._ds, desired, u,
+        )  # fmt: skip
         if n < 0:
             LLR._raise_non_finite(s=s, prev_s=prev_s, prev_u=ua)
         if learn:
             inv._n = n
             inv._next_id += 1
         return desired, u, info[5] == 1.0, info[4] == 1.0
-
-    def _through_calls(self, s, prev_s, ua, learn):
-        """``reference_step`` then the inverse's own query (and learning), wrapping as the
-        fused kernel does (with the inverse model's periods of its first d inputs)."""
-        ref, inv, d = self.reference, self.inverse, self._d
-        period = inv._period[:d]
-        ds, _, g_ref = reference_step(ref, s)
-        desired = s + ds
-        kernels.wrap_inputs(desired, period)
-        q = np.concatenate([s, ds])
-        if learn:
-            change = s - prev_s
-            kernels.wrap_inputs(change, period)
-            u, g_inv, _ = inv.query_and_learn(q, np.concatenate([prev_s, change]), ua)
-        else:
-            u, g_inv = inv.predict_with_info(q)
-        return desired, u, bool(g_ref), bool(g_inv)
