@@ -62,7 +62,7 @@ MUTANTS = (
         "mbi_cli/llr/metric.py",
         "o[i] += wj * min(a, pj - a)",
         "o[i] += wj * a",
-        ("tests/test_imitation.py", "tests/test_imitation_wrap.py"),
+        ("tests/imitation/test_imitation.py", "tests/imitation/test_imitation_wrap.py"),
     ),
     Mutant(
         "learn-last-from-s",
@@ -70,7 +70,7 @@ MUTANTS = (
         "mbi_cli/imitation/loop.py",
         "x = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])",
         "x = np.concatenate([s, _wrapped(s - prev_s, self.periodic)])",
-        ("tests/test_imitation.py", "tests/test_loop_samples.py"),
+        ("tests/imitation/test_imitation.py", "tests/imitation/test_loop_samples.py"),
     ),
     Mutant(
         "gamma-swap",
@@ -78,7 +78,7 @@ MUTANTS = (
         "mbi_cli/llr/kernels.py",
         "eps[s] = gamma * eps[s] + (1.0 - gamma) * r2",
         "eps[s] = (1.0 - gamma) * eps[s] + gamma * r2",
-        ("tests/test_llr_relevance.py", "tests/test_llr.py"),
+        ("tests/llr/test_llr_relevance.py", "tests/llr/test_llr.py"),
     ),
     Mutant(
         "pd-d-on-reference",
@@ -86,7 +86,7 @@ MUTANTS = (
         "mbi_cli/imitation/tracking.py",
         "desired[self.vel] - s[self.vel]",
         "desired[self.vel]",
-        ("tests/test_tracking.py",),
+        ("tests/imitation/test_tracking.py",),
     ),
     Mutant(
         "back-emf-k-over-r",
@@ -94,7 +94,7 @@ MUTANTS = (
         "mbi_cli/plants/pendulum/sim.py",
         "return self.b + self.K * self.K / self.R",
         "return self.b + self.K / self.R",
-        ("tests/test_pendulum_plant.py",),
+        ("tests/plants/test_pendulum_plant.py",),
     ),
     Mutant(
         "gain-k2-over-r",
@@ -102,7 +102,7 @@ MUTANTS = (
         "mbi_cli/plants/pendulum/sim.py",
         "return self.K / self.R",
         "return self.K * self.K / self.R",
-        ("tests/test_pendulum_plant.py",),
+        ("tests/plants/test_pendulum_plant.py",),
     ),
     Mutant(
         "no-passive-flag",
@@ -110,7 +110,7 @@ MUTANTS = (
         "mbi_cli/hardware/serial_plant.py",
         '            "passive": bool(sf.flags & ml.FLAG_PASSIVE),\n',
         "",
-        ("tests/test_hw_recording.py",),
+        ("tests/hardware/test_hw_recording.py",),
     ),
     Mutant(
         "rest-keep-extra",
@@ -118,7 +118,7 @@ MUTANTS = (
         "mbi_cli/imitation/preprocess.py",
         "mask[start + keep : stop] = False",
         "mask[start + keep + 1 : stop] = False",
-        ("tests/test_preprocess_rests.py",),
+        ("tests/imitation/test_preprocess_rests.py",),
     ),
     Mutant(
         "rest-min-plus-one",
@@ -126,7 +126,7 @@ MUTANTS = (
         "mbi_cli/imitation/preprocess.py",
         "if stop - start >= _REST_RUN:",
         "if stop - start > _REST_RUN:",
-        ("tests/test_preprocess_rests.py",),
+        ("tests/imitation/test_preprocess_rests.py",),
     ),
     Mutant(
         "rest-min-minus-one",
@@ -134,7 +134,7 @@ MUTANTS = (
         "mbi_cli/imitation/preprocess.py",
         "if stop - start >= _REST_RUN:",
         "if stop - start >= _REST_RUN - 1:",
-        ("tests/test_preprocess_rests.py",),
+        ("tests/imitation/test_preprocess_rests.py",),
     ),
     Mutant(
         "sweep-no-teacher-seed",
@@ -142,7 +142,7 @@ MUTANTS = (
         "mbi_cli/sweep/__init__.py",
         'seed_keys = ["run.seed"] + (["teacher.seed"] if hasattr(base.teacher, "seed") else [])',
         'seed_keys = ["run.seed"]',
-        ("tests/test_sweep_seeds.py",),
+        ("tests/sweep/test_sweep_seeds.py",),
     ),
     Mutant(
         "lockstep-episode0-state",
@@ -150,7 +150,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         "        s = S[r]\n        st = kernels.control_step(",
         "        s = S[0]\n        st = kernels.control_step(",
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-ignore-done",
@@ -158,7 +158,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         'if info.get("done", False) and done[k] < n_steps:',
         "if False:",
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-done-at-end",
@@ -166,7 +166,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         'if info.get("done", False) and done[k] < n_steps:',
         'if info.get("done", False) and done[k] <= n_steps:',
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-one-noise-seed",
@@ -174,7 +174,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         "    for k, plant in enumerate(plants):\n        plant.reset(seed=plant_seed(seed, k))",
         "    for k, plant in enumerate(plants):\n        plant.reset(seed=plant_seed(seed, 0))",
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-error-uninterrupted",
@@ -182,7 +182,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         "interrupted[k], active[k] = True, False",
         "active[k] = False",
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-error-goes-on",
@@ -190,7 +190,7 @@ MUTANTS = (
         "mbi_cli/imitation/lockstep.py",
         "interrupted[k], active[k] = True, False",
         "interrupted[k] = True",
-        ("tests/test_lockstep_branches.py",),
+        ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "no-free-space-check",
@@ -198,7 +198,7 @@ MUTANTS = (
         "mbi_cli/storage/outputs.py",
         "if free is not None and free < len(data) + _SPARE_BYTES:",
         "if False:",
-        ("tests/test_outputs_space.py",),
+        ("tests/storage/test_outputs_space.py",),
     ),
 )
 

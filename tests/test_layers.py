@@ -18,7 +18,8 @@ import pytest
 
 from mbi_cli.core import registry
 
-ROOT = Path(__file__).resolve().parent.parent
+from .paths import ROOT
+
 PYPROJECT = ROOT / "pyproject.toml"
 
 

@@ -16,7 +16,9 @@ import pytest
 from mbi_cli.io.demos import packaged_demos, read_demos
 from mbi_cli.io.runs import read_run
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "library.md"
+from .paths import ROOT
+
+DOC = ROOT / "docs" / "library.md"
 
 
 def _blocks() -> list[str]:

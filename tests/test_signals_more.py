@@ -16,23 +16,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mbi_cli import pipeline
 from mbi_cli.config import load_config
 from mbi_cli.hardware.from_config import emulator
 from mbi_cli.io.runs import read_run
 from mbi_cli.llr import LLR
 
-ROOT = Path(__file__).resolve().parents[1]
+from .paths import ROOT
+
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
 DEMOS = ROOT / "data" / "pendulum" / "demos.h5"
 MBI = [sys.executable, "-c", "from mbi_cli.launch import main; main()"]
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("signals") / "ref.h5"
-    pipeline.fit_reference(DEMOS, load_config(CONFIG), out)
-    return out
 
 
 @pytest.fixture

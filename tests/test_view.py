@@ -17,11 +17,11 @@ from mbi_cli.io.demos import read_demos
 from mbi_cli.io.runs import RunLog, read_run, write_run
 
 from .inproc import run_mbi
+from .paths import ROOT
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs" / "pendulum.yaml")
 
 
