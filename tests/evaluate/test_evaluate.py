@@ -108,7 +108,7 @@ def test_success_and_time_to_upright_exactly():
 
 
 def test_starting_upright_and_too_short_episodes():
-    # upright from s_0 on learned nothing: no success (tests/evaluate/test_verdict_started_in_band.py)
+    # upright from s_0 on learned nothing: no success (evaluate/test_verdict_started_in_band.py)
     assert upright_analysis(_episode(np.zeros(31)), TS, 0) == (False, None)
     # 0.5 s upright is not a 1.0 s hold
     assert upright_analysis(_episode(np.r_[3.0, np.zeros(5)]), TS, 0) == (False, None)
