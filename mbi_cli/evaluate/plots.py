@@ -158,7 +158,7 @@ def plot_phase_plane(
         handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="start of episode"))
     if reference is not None and run.n_state == 2 and reference.n_inputs == 2:
         _draw_field(ax, run, reference, xd, yd)
-        handles.append(Line2D([], [], color="tab:cyan", lw=1.2, label=r"reference $R(s)-s$"))
+        handles.append(Line2D([], [], color="tab:cyan", lw=1.2, label="reference R(s) − s"))
     crit = criterion_of_run(run) if isinstance(criterion, str) else criterion
     goal = _goal_box(crit, xd, yd)
     if goal is not None:  # where success requires the state to stay, on x, y or both
@@ -290,8 +290,9 @@ def plot_episode(
             ax.set_yticks(*_PI_TICKS)
         else:
             tr, r, tw, w = t_next, reached, t_next, want
-        ax.plot(tw, w, color="tab:orange", lw=1.6, ls="--", label=r"desired $R(s_t)$")
-        ax.plot(tr, r, color="tab:blue", lw=1.2, label=r"reached $s_{t+1}$")
+        # plain Unicode labels, not mathtext: parsing "$R(s_t)$" cost a run ~0.1 s of CPU
+        ax.plot(tw, w, color="tab:orange", lw=1.6, ls="--", label="desired R(sₜ)")
+        ax.plot(tr, r, color="tab:blue", lw=1.2, label="reached sₜ₊₁")
         if j in bands:
             ax.axhspan(*bands[j], color="tab:green", alpha=0.12, lw=0, label="success band")
             if m["time_to_success_s"] is not None:

@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import f as f_dist
 
 from mbi_cli.config import Config
 from mbi_cli.errors import InputError
@@ -177,6 +176,10 @@ def estimate_delay(
     dof = len(Z) - full.shape[1]
     delay, best = 0, int(np.argmin(unexplained))
     if dof > 0:
+        # the F distribution's survival function (scipy.stats.f.sf is this function); here,
+        # not at the top: scipy.stats alone cost a run ~0.4 s of CPU to import
+        from scipy.special import fdtrc
+
         s_full = max(float(ssr(full).sum()), 1e-12)
         for j in range(1, n_lags):
             s_r = float(ssr(np.hstack([F, U[:, j:, :].reshape(len(U), -1)])).sum())
@@ -184,7 +187,7 @@ def estimate_delay(
             stat = ((s_r - s_full) / q) / (s_full / dof)
             # lag j - 1 acts: its loss is significant, or it explains most alone (with few
             # transitions the test is weak: 12 under noise gave p = 0.003 for a clear lag)
-            if f_dist.sf(stat, q, dof) < SIGNIFICANCE or best == j - 1:
+            if fdtrc(q, dof, stat) < SIGNIFICANCE or best == j - 1:
                 break
             delay = j
     else:
