@@ -48,7 +48,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.optimize
 from numba import njit
 
 from mbi_cli.core.angles import wrap_angle, wrapped_diff
@@ -350,6 +349,8 @@ def _ml(
 ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
     """Maximum-likelihood ``(sigma (r,), s_a)`` of one chain, alternated with the
     Student-t reweighting; returns them with the final weights ``lam`` and ``log`` params."""
+    import scipy.optimize  # here: a run that needs no noise estimate does not import it
+
     T, r = z.shape
     floors = np.array([_noise_floor(z[:, j]) for j in range(r)])
     spreads = np.ptp(z, axis=0) + 1e-9
@@ -743,7 +744,7 @@ def _pairs(velocity_of) -> dict | None:
 
 def still_starts(
     model, demos: Sequence[Demo], weights: Sequence[float], periodic: np.ndarray, *,
-    rel_tol: float = 0.01, starts: Sequence[int] | None = None,
+    rel_tol: float = 0.01, starts: Sequence[int] | None = None, horizon: int = 20,
 ) -> list[tuple[int, float]]:  # fmt: skip
     """Demonstrations whose start state the reference model would (almost) hold still.
 
@@ -751,7 +752,11 @@ def still_starts(
     inverse model asks for no motion and imitation never leaves it. The field at each
     demo's start is compared, in the reference metric (weighted L1), with the demos' own
     typical step: the mean weighted L1 norm of their state changes (the mean, not the
-    median: demonstrations often rest half the time, which puts the median near 0).
+    median: demonstrations often rest half the time, which puts the median near 0). A start
+    whose field is ~0 but gets going -- a start at rest that the demonstrations accelerate
+    from, e.g. a car at the bottom of its valley -- is not one: the field is followed for
+    ``horizon`` steps (``s <- s + R(s)``), and the start counts only if all those steps
+    together stay below ``rel_tol`` times ``horizon`` typical steps.
 
     Parameters
     ----------
@@ -782,4 +787,16 @@ def still_starts(
         return [(i, 0.0) for i in which]
     field_ = np.abs(np.atleast_2d(model.predict(np.array([demos[i].state[0] for i in which]))))
     ratio = field_ @ w / typical
-    return [(i, float(r)) for i, r in zip(which, ratio, strict=True) if r < rel_tol]
+    still = []
+    for i, r in zip(which, ratio, strict=True):
+        if not r < rel_tol:
+            continue
+        s = np.array(demos[i].state[0], dtype=float)
+        moved = 0.0
+        for _ in range(horizon):
+            ds = model.predict(s)
+            moved += float(np.abs(ds) @ w)
+            s = np.where(periodic, wrap_angle(s + ds), s + ds)
+        if moved < rel_tol * typical * horizon:
+            still.append((i, float(r)))
+    return still

@@ -80,6 +80,11 @@ Teachers (``teacher.kind``), acting on the true simulator (they are the hand):
 - ``pendulum_swing_up``: Pendulum-v1 (the classic-control ``PendulumEnv``): energy pumping at
   the torque limit from the environment's g, m, l, then the LQR above within
   ``switch_angle`` of upright. Demos alternate the sense of the first push.
+- ``pump``: full input along the motion, ``u = u_max sign(velocity)`` with ``velocity`` the
+  state ``teacher.velocity`` names (default: the last state): it pumps energy into any
+  oscillating system whose input pushes that state -- the textbook way up
+  MountainCarContinuous-v0's hill. At rest it pushes the way demos alternate. No model,
+  no LQR.
 """
 
 from __future__ import annotations
@@ -112,6 +117,7 @@ from mbi_cli.schema import (
     optional,
     section,
     setting,
+    text,
 )
 
 if TYPE_CHECKING:
@@ -319,7 +325,7 @@ class GymTeacherConfig(TeacherConfig):
     ----------
     duration_s, seed : see :class:`~mbi_cli.config.TeacherConfig`
         ``seed`` seeds the start offsets and the environment's resets.
-    kind : {"lqr", "pendulum_swing_up"}
+    kind : {"lqr", "pendulum_swing_up", "pump"}
         See the module docstring.
     n_demos : int
         Number of demonstrations.
@@ -339,9 +345,11 @@ class GymTeacherConfig(TeacherConfig):
     energy_gain : float
         pendulum_swing_up: torque per unit of energy error ((rad/s)^2), before clipping to
         the limits (large: bang-bang pumping until the upright energy is reached).
+    velocity : str or None
+        pump: the state whose sign sets the push (None: the last state).
     """
 
-    kind: str = setting("lqr", choice("lqr", "pendulum_swing_up"))
+    kind: str = setting("lqr", choice("lqr", "pendulum_swing_up", "pump"))
     n_demos: int = setting(10, integer(1, 10_000))
     start: GymTeacherStartConfig = section(GymTeacherStartConfig)
     target: tuple[float, ...] | None = setting(
@@ -356,6 +364,7 @@ class GymTeacherConfig(TeacherConfig):
     fd_step: float = setting(1e-3, number(1e-9, 1.0))
     switch_angle: float = setting(0.5, number(0.0, math.pi, lo_open=True))
     energy_gain: float = setting(10.0, number(0.0, lo_open=True))
+    velocity: str | None = setting(None, optional(text, "the last state"))
 
 
 # -- the environment -------------------------------------------------------------------------
@@ -981,6 +990,11 @@ def _validate_teacher(config: Config, ctx: Context, info: EnvInfo) -> None:
             f"pendulum_swing_up drives the classic-control pendulum (Pendulum-v1: g, m, l, "
             f"max_torque and a 2-entry state), which {info.env_id} is not; use lqr",
         )
+    if t.velocity is not None and t.velocity not in sys_.state_names:
+        raise ctx.error(
+            ("teacher", "velocity"),
+            f"{t.velocity!r} is not a state; expected one of {list(sys_.state_names)}",
+        )
     samples = t.n_demos * (t.duration_s / sys_.Ts + 1)
     if samples > MAX_TOTAL_STEPS:
         raise ctx.error(
@@ -1091,7 +1105,9 @@ def record_demos(config: Config) -> list[Demo]:
         q = np.ones(n) if t.q is None else np.asarray(t.q, dtype=float)
         r = np.ones(m) if t.r is None else np.asarray(t.r, dtype=float)
         plant.reset(seed=t.seed)
-        K = lqr_gain(plant, target, q, r, step=t.fd_step)
+        # the pump needs no model (and its task, a hill climb, has no equilibrium to linearise)
+        K = None if t.kind == "pump" else lqr_gain(plant, target, q, r, step=t.fd_step)
+        vel = n - 1 if t.velocity is None else sys_.state_names.index(t.velocity)
         rng = np.random.default_rng(t.seed)
         starts = _starts(config, rng)
         n_steps = int(math.floor(t.duration_s / sys_.Ts + 1e-9))
@@ -1106,11 +1122,16 @@ def record_demos(config: Config) -> list[Demo]:
                 swing.reset(1 if i % 2 else -1)
             states, done = [s], False
             true = [_true_pendulum(plant)] if swing is not None else []
+            first = 1.0 if i % 2 == 0 else -1.0
             for _ in range(n_steps):
                 if done:
                     break
-                dev = wrapped_diff(s, target, plant.periodic)
-                u = np.clip(-K @ dev, plant.u_low, plant.u_high)
+                if K is None:  # pump: all along the motion (at rest: this demo's first push)
+                    push = np.sign(s[vel]) if s[vel] != 0.0 else first
+                    u = np.where(push > 0, plant.u_high, plant.u_low)
+                else:
+                    dev = wrapped_diff(s, target, plant.periodic)
+                    u = np.clip(-K @ dev, plant.u_low, plant.u_high)
                 if swing is not None and abs(true[-1][0]) >= t.switch_angle:
                     u = np.array([swing(*true[-1])])
                 s, info = plant.step(u)
