@@ -75,3 +75,42 @@ def test_the_pump_teacher_pushes_along_the_motion_and_names_a_real_state():
         assert d.state[-1, 0] >= 0.45 and np.ptp(d.state[:, 0]) > 1.0 and np.any(v < 0)
     with pytest.raises(ConfigError, match=r"teacher.velocity: 'speed' is not a state"):
         config_from_yaml_text(CAR.read_text(), "car.yaml", ["teacher.velocity=speed"])
+
+
+POLICY = '''
+def act(obs):
+    """Full throttle along the car's velocity: obs is the env's own [position, velocity]."""
+    return [1.0 if obs[1] >= 0 else -1.0]
+
+
+def broken(obs):
+    return [float("nan")]
+'''
+
+
+def test_a_policy_of_your_own_is_replayed_as_the_teacher(capsys, tmp_path):
+    """teacher.kind policy runs a function on the environment's observations: the pump's
+    rule written as a policy records the pump's first demonstration state for state, and
+    the run from its demonstrations reaches the flag."""
+    (tmp_path / "expert.py").write_text(POLICY)
+    policy = f"teacher.policy={tmp_path / 'expert.py'}:act"
+    cfg = load_config(str(CAR), ["teacher.kind=policy", policy, "teacher.n_demos=3"])
+    pump = load_config(str(CAR), ["teacher.n_demos=3"])
+    mine, theirs = record_demos(cfg), record_demos(pump)
+    # demo 0 starts at rest and the pump's first push there is +1, as the policy's
+    np.testing.assert_array_equal(mine[0].state, theirs[0].state)
+    assert all(d.state[-1, 0] >= 0.45 for d in mine)
+    s = _run(capsys, CAR, tmp_path / "run", "--set", "teacher.kind=policy", "--set", policy)
+    assert s["success_rate"] == 1.0
+    bad = [
+        ("teacher.policy=null", "teacher.policy: required for kind policy"),
+        ("teacher.policy=expert", "expected 'file.py:function'"),
+        (f"teacher.policy={tmp_path / 'none.py'}:act", "no such Python file"),
+        (f"teacher.policy={tmp_path / 'expert.py'}:missing", "has no function 'missing'"),
+        (f"teacher.policy={tmp_path / 'expert.py'}:broken", "expected 1 finite action"),
+    ]
+    for override, message in bad:
+        code, _, err = run_mbi(capsys, "record", "-c", CAR, "--set", "teacher.kind=policy",
+                               "--set", override, "-o", tmp_path / "d.h5")  # fmt: skip
+        assert code != 0 and message in err, (override, err)
+        assert not (tmp_path / "d.h5").exists()

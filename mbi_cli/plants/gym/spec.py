@@ -85,6 +85,11 @@ Teachers (``teacher.kind``), acting on the true simulator (they are the hand):
   oscillating system whose input pushes that state -- the textbook way up
   MountainCarContinuous-v0's hill. At rest it pushes the way demos alternate. No model,
   no LQR.
+- ``policy``: a policy you have, replayed: ``teacher.policy`` names a function
+  ``"file.py:name"`` (a path, relative to the current directory) or ``"package.module:name"``
+  that takes the environment's own observation (as a trained RL policy does, e.g.
+  ``lambda obs: model.predict(obs, deterministic=True)[0]`` of Stable-Baselines3) and
+  returns the action (n_input values, clipped to the limits).
 """
 
 from __future__ import annotations
@@ -325,7 +330,7 @@ class GymTeacherConfig(TeacherConfig):
     ----------
     duration_s, seed : see :class:`~mbi_cli.config.TeacherConfig`
         ``seed`` seeds the start offsets and the environment's resets.
-    kind : {"lqr", "pendulum_swing_up", "pump"}
+    kind : {"lqr", "pendulum_swing_up", "pump", "policy"}
         See the module docstring.
     n_demos : int
         Number of demonstrations.
@@ -347,9 +352,12 @@ class GymTeacherConfig(TeacherConfig):
         the limits (large: bang-bang pumping until the upright energy is reached).
     velocity : str or None
         pump: the state whose sign sets the push (None: the last state).
+    policy : str or None
+        policy: ``"file.py:function"`` or ``"package.module:function"``, observation ->
+        action (required for that kind).
     """
 
-    kind: str = setting("lqr", choice("lqr", "pendulum_swing_up", "pump"))
+    kind: str = setting("lqr", choice("lqr", "pendulum_swing_up", "pump", "policy"))
     n_demos: int = setting(10, integer(1, 10_000))
     start: GymTeacherStartConfig = section(GymTeacherStartConfig)
     target: tuple[float, ...] | None = setting(
@@ -365,6 +373,7 @@ class GymTeacherConfig(TeacherConfig):
     switch_angle: float = setting(0.5, number(0.0, math.pi, lo_open=True))
     energy_gain: float = setting(10.0, number(0.0, lo_open=True))
     velocity: str | None = setting(None, optional(text, "the last state"))
+    policy: str | None = setting(None, optional(text, "none"))
 
 
 # -- the environment -------------------------------------------------------------------------
@@ -705,6 +714,8 @@ class GymPlant:
         self._started = False
         self._done = False
         self.last_info: dict[str, Any] = {}
+        #: the environment's own latest observation (what a policy of its own takes)
+        self.last_obs: Any = None
 
     def state_of(self, obs: Any) -> np.ndarray:
         """The state of an observation, shape (n_state,), periodic states in [-pi, pi).
@@ -748,7 +759,7 @@ class GymPlant:
         except Exception as exc:  # noqa: BLE001 - third-party code: say what failed
             raise PlantError(f"{self.env_id}: reset failed: {type(exc).__name__}: {exc}") from None
         self._started, self._done = True, False
-        self.last_info = dict(info)
+        self.last_info, self.last_obs = dict(info), obs
         return self.state_of(obs), {}
 
     def step(self, u: np.ndarray | float) -> tuple[np.ndarray, dict[str, Any]]:
@@ -769,7 +780,7 @@ class GymPlant:
         except Exception as exc:  # noqa: BLE001 - third-party code: say what failed
             raise PlantError(f"{self.env_id}: step failed: {type(exc).__name__}: {exc}") from None
         self._done = bool(terminated or truncated)
-        self.last_info = {**info, "reward": float(reward)}
+        self.last_info, self.last_obs = {**info, "reward": float(reward)}, obs
         return self.state_of(obs), {
             "saturated": bool(np.any(uc != u)),
             "terminated": bool(terminated),
@@ -990,6 +1001,16 @@ def _validate_teacher(config: Config, ctx: Context, info: EnvInfo) -> None:
             f"pendulum_swing_up drives the classic-control pendulum (Pendulum-v1: g, m, l, "
             f"max_torque and a 2-entry state), which {info.env_id} is not; use lqr",
         )
+    if t.kind == "policy" and t.policy is None:
+        raise ctx.error(
+            ("teacher", "policy"),
+            "required for kind policy: 'file.py:function' or 'package.module:function'",
+        )
+    if t.policy is not None and not re.fullmatch(r".+:[A-Za-z_]\w*", t.policy.strip()):
+        raise ctx.error(
+            ("teacher", "policy"),
+            f"expected 'file.py:function' or 'package.module:function', got {t.policy!r}",
+        )
     if t.velocity is not None and t.velocity not in sys_.state_names:
         raise ctx.error(
             ("teacher", "velocity"),
@@ -1105,8 +1126,10 @@ def record_demos(config: Config) -> list[Demo]:
         q = np.ones(n) if t.q is None else np.asarray(t.q, dtype=float)
         r = np.ones(m) if t.r is None else np.asarray(t.r, dtype=float)
         plant.reset(seed=t.seed)
-        # the pump needs no model (and its task, a hill climb, has no equilibrium to linearise)
-        K = None if t.kind == "pump" else lqr_gain(plant, target, q, r, step=t.fd_step)
+        # the pump and a policy need no model (a hill climb has no equilibrium to linearise)
+        model_free = t.kind in ("pump", "policy")
+        K = None if model_free else lqr_gain(plant, target, q, r, step=t.fd_step)
+        policy = load_policy(t.policy) if t.kind == "policy" else None
         vel = n - 1 if t.velocity is None else sys_.state_names.index(t.velocity)
         rng = np.random.default_rng(t.seed)
         starts = _starts(config, rng)
@@ -1126,7 +1149,9 @@ def record_demos(config: Config) -> list[Demo]:
             for _ in range(n_steps):
                 if done:
                     break
-                if K is None:  # pump: all along the motion (at rest: this demo's first push)
+                if policy is not None:
+                    u = _policy_action(policy, plant, t.policy)
+                elif K is None:  # pump: all along the motion (at rest: this demo's first push)
                     push = np.sign(s[vel]) if s[vel] != 0.0 else first
                     u = np.where(push > 0, plant.u_high, plant.u_low)
                 else:
@@ -1154,6 +1179,63 @@ def record_demos(config: Config) -> list[Demo]:
         return demos
     finally:
         plant.close()
+
+
+def load_policy(target: str) -> Any:
+    """The function ``"file.py:name"`` (a path) or ``"package.module:name"`` names.
+
+    Raises
+    ------
+    ConfigError
+        No such file, module or function, or importing it failed (``teacher.policy: ...``).
+    """
+    import importlib
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    where, _, name = target.strip().rpartition(":")
+    try:
+        if where.endswith(".py") or "/" in where or "\\" in where:
+            path = Path(where).expanduser()
+            if not path.is_file():
+                raise ConfigError(f"teacher.policy {target!r}: no such Python file {where}")
+            key = "mbi_policy_" + "".join(c if c.isalnum() else "_" for c in path.stem)
+            spec = importlib.util.spec_from_file_location(key, path)
+            if spec is None or spec.loader is None:
+                raise ConfigError(f"teacher.policy {target!r}: {where} cannot be imported")
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[key] = module
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(where)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the user's own code: one line naming it
+        raise ConfigError(
+            f"teacher.policy {target!r}: importing {where} failed: {type(exc).__name__}: {exc}"
+        ) from None
+    fn = getattr(module, name, None)
+    if not callable(fn):
+        raise ConfigError(f"teacher.policy {target!r}: {where} has no function {name!r}")
+    return fn
+
+
+def _policy_action(policy: Any, plant: GymPlant, target: str) -> np.ndarray:
+    """The policy's action at the environment's latest observation, checked."""
+    try:
+        u = policy(plant.last_obs)
+    except Exception as exc:  # noqa: BLE001 - the user's own code: one line naming it
+        raise PlantError(
+            f"teacher.policy {target!r} failed on an observation: {type(exc).__name__}: {exc}"
+        ) from None
+    u = np.asarray(u, dtype=float).reshape(-1)
+    if u.shape != (plant.n_input,) or not np.all(np.isfinite(u)):
+        raise PlantError(
+            f"teacher.policy {target!r}: expected {plant.n_input} finite action values, got "
+            f"{u.tolist()}"
+        )
+    return u
 
 
 def _true_pendulum(plant: GymPlant) -> tuple[float, float]:
