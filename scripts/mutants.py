@@ -155,17 +155,17 @@ MUTANTS = (
     Mutant(
         "lockstep-ignore-done",
         "lockstep ignores a plant's info['done']: the episode runs on to the full length",
-        "mbi_cli/imitation/lockstep.py",
-        'if info.get("done", False) and done[k] < n_steps:',
+        "mbi_cli/imitation/recorder.py",
+        'if info.get("done", False) and self.done < self.n_steps:',
         "if False:",
         ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
         "lockstep-done-at-end",
         "lockstep marks plant_done also when the plant says done on the episode's last step",
-        "mbi_cli/imitation/lockstep.py",
-        'if info.get("done", False) and done[k] < n_steps:',
-        'if info.get("done", False) and done[k] <= n_steps:',
+        "mbi_cli/imitation/recorder.py",
+        'if info.get("done", False) and self.done < self.n_steps:',
+        'if info.get("done", False) and self.done <= self.n_steps:',
         ("tests/imitation/test_lockstep_branches.py",),
     ),
     Mutant(
