@@ -7,7 +7,8 @@ whether any test failed ("caught") or all passed ("survived"). The real tree is 
 every edit is made in the copy, which is deleted at the end, also on Ctrl-C. A run of the
 unmutated copy comes first; when it fails, "caught" would mean nothing and the script stops.
 
-Run from the repository root (not part of the default test run; about a minute on 2 cores)::
+Run from the repository root (not part of the default test run; a few minutes on 2 cores:
+a mutant of a file with numba kernels clears the copy's numba cache and compiles anew)::
 
     python scripts/mutants.py                      # all mutants, the current tests
     python scripts/mutants.py --tests-from d98c8a8 # the same mutants against the tests of
@@ -66,10 +67,10 @@ MUTANTS = (
     ),
     Mutant(
         "learn-last-from-s",
-        "_Controller.learn_last learns [s, wrap(s - prev_s)] instead of [prev_s, ...]",
+        "_Controller._learn_pair learns [s, wrap(s - prev_s)] instead of [prev_s, ...]",
         "mbi_cli/imitation/loop.py",
-        "x = np.concatenate([prev_s, _wrapped(s - prev_s, self.periodic)])",
-        "x = np.concatenate([s, _wrapped(s - prev_s, self.periodic)])",
+        "self.inverse.learn(np.concatenate([y0, ds]), u)",
+        "self.inverse.learn(np.concatenate([y1, ds]), u)",
         ("tests/imitation/test_imitation.py", "tests/imitation/test_loop_samples.py"),
     ),
     Mutant(
@@ -225,6 +226,12 @@ def _apply(root: Path, m: Mutant) -> str | None:
     if n != 1:
         return f"the text to replace occurs {n} times in {m.path}"
     f.write_text(text.replace(m.old, m.new))
+    if "@njit" in text:
+        # numba's cache checks only a kernel's own file: a kernel that inlines code from the
+        # mutated file (kernels.py and scan.py inline metric.py) would load its cached,
+        # unmutated machine code, and the mutant would "survive" untested
+        for cached in root.rglob("*.nb[ic]"):
+            cached.unlink()
     return None
 
 
