@@ -218,6 +218,41 @@ PLUGINS_ENV = "MBI_PLUGINS"
 _plugins_loaded: set[str] = set()
 
 
+def import_target(text: str, prefix: str) -> Any:
+    """Import a Python file (``text`` ends in ``.py`` or holds a path separator; it is made
+    the module ``prefix + its stem``) or a module by name, and return the module.
+
+    Raises
+    ------
+    InputError
+        Its message is the reason alone, for the caller to prefix with what named it: "no
+        such Python file", "not a Python file Python can import", "importing it failed:
+        <error>".
+    """
+    path = Path(text).expanduser()
+    if not (text.endswith(".py") or os.sep in text or "/" in text):
+        try:
+            return importlib.import_module(text)
+        except Exception as exc:  # noqa: BLE001 - the user's own code: one line naming it
+            raise InputError(f"importing it failed: {type(exc).__name__}: {exc}") from None
+    if not path.is_file():
+        raise InputError("no such Python file")
+    name = prefix + "".join(c if c.isalnum() else "_" for c in path.stem)
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise InputError("not a Python file Python can import")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses and pickling look their module up
+    try:
+        spec.loader.exec_module(module)
+    except BaseException as exc:
+        sys.modules.pop(name, None)
+        if not isinstance(exc, Exception):
+            raise
+        raise InputError(f"importing it failed: {type(exc).__name__}: {exc}") from None
+    return module
+
+
 def load_plugin(target: str | os.PathLike) -> str:
     """Import a plugin that registers plants: a Python file (``rail.py``) or a module name
     (``mypkg.myrobot``). Each target is imported once per process. Returns how
@@ -231,34 +266,14 @@ def load_plugin(target: str | os.PathLike) -> str:
     text = os.fspath(target).strip()
     if not text:
         raise InputError("--plugin: expected a Python file or a module name, got nothing")
-    path = Path(text).expanduser()
     is_file = text.endswith(".py") or os.sep in text
-    key = str(path.resolve()) if is_file else text
+    key = str(Path(text).expanduser().resolve()) if is_file else text
     if key in _plugins_loaded:
         return key
     try:
-        if is_file:
-            if not path.is_file():
-                raise InputError(f"--plugin {text}: no such Python file")
-            name = "mbi_plugin_" + "".join(c if c.isalnum() else "_" for c in path.stem)
-            spec = importlib.util.spec_from_file_location(name, path)
-            if spec is None or spec.loader is None:
-                raise InputError(f"--plugin {text}: not a Python file Python can import")
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module  # dataclasses and pickling look their module up
-            try:
-                spec.loader.exec_module(module)
-            except BaseException:
-                sys.modules.pop(name, None)
-                raise
-        else:
-            importlib.import_module(text)
-    except InputError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - the plugin's own code: one line naming it
-        raise InputError(
-            f"--plugin {text}: importing it failed: {type(exc).__name__}: {exc}"
-        ) from None
+        import_target(text, "mbi_plugin_")
+    except InputError as exc:
+        raise InputError(f"--plugin {text}: {exc}") from None
     _plugins_loaded.add(key)
     return key
 

@@ -105,7 +105,7 @@ import numpy as np
 
 from mbi_cli.config import TeacherConfig
 from mbi_cli.core.angles import wrap_angle, wrapped_diff
-from mbi_cli.core.registry import PlantSpec, register
+from mbi_cli.core.registry import PlantSpec, import_target, register
 from mbi_cli.errors import ConfigError, InputError, PlantError
 from mbi_cli.plants.swing_up import EnergyPump
 from mbi_cli.schema import (
@@ -1189,32 +1189,11 @@ def load_policy(target: str) -> Any:
     ConfigError
         No such file, module or function, or importing it failed (``teacher.policy: ...``).
     """
-    import importlib
-    import importlib.util
-    import sys
-    from pathlib import Path
-
     where, _, name = target.strip().rpartition(":")
     try:
-        if where.endswith(".py") or "/" in where or "\\" in where:
-            path = Path(where).expanduser()
-            if not path.is_file():
-                raise ConfigError(f"teacher.policy {target!r}: no such Python file {where}")
-            key = "mbi_policy_" + "".join(c if c.isalnum() else "_" for c in path.stem)
-            spec = importlib.util.spec_from_file_location(key, path)
-            if spec is None or spec.loader is None:
-                raise ConfigError(f"teacher.policy {target!r}: {where} cannot be imported")
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[key] = module
-            spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(where)
-    except ConfigError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - the user's own code: one line naming it
-        raise ConfigError(
-            f"teacher.policy {target!r}: importing {where} failed: {type(exc).__name__}: {exc}"
-        ) from None
+        module = import_target(where, "mbi_policy_")
+    except InputError as exc:
+        raise ConfigError(f"teacher.policy {target!r}: {where}: {exc}") from None
     fn = getattr(module, name, None)
     if not callable(fn):
         raise ConfigError(f"teacher.policy {target!r}: {where} has no function {name!r}")
