@@ -654,11 +654,15 @@ def import_demos_file(
 def export_demos_file(
     demos_path: PathLike, out: PathLike, *, fmt: str | None = None, overwrite: bool = True
 ) -> Path:
-    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads), or as a
-    LeRobot dataset folder (``fmt="lerobot"``, or an ``out`` without a suffix);
+    """Write a demonstrations file as CSV or NPZ (the layouts ``mbi import`` reads), as a
+    LeRobot dataset folder (``fmt="lerobot"``, or an ``out`` without a suffix), or as a Minari
+    dataset (``fmt="minari"``, or an ``out`` of the form ``minari:ID``; a folder otherwise);
     ``overwrite=False`` refuses an ``out`` that exists (the command line's default)."""
     from mbi_cli.io.importers import export_demos
+    from mbi_cli.io.importers.minari_dataset import PREFIX, export_minari
 
+    if fmt == "minari" or (fmt is None and os.fspath(out).startswith(PREFIX)):
+        return export_minari(read_demos(demos_path), out, overwrite=overwrite)
     if fmt == "lerobot" or (fmt is None and not Path(out).suffix):  # a dataset folder
         from mbi_cli.io.importers.lerobot_dataset import export_lerobot
 

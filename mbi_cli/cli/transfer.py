@@ -63,19 +63,21 @@ def export_demos(
         ...,
         "--out",
         "-o",
-        help="File to write: .csv or .npz, or a folder (no suffix) for a LeRobot dataset (a "
-        "sweep table: .csv, .parquet).",
+        help="File to write: .csv or .npz, a folder (no suffix) for a LeRobot dataset, "
+        "minari:ID for a Minari dataset in Minari's data path (or a folder with --format "
+        "minari); a sweep table: .csv, .parquet.",
     ),
     fmt: str = typer.Option(
-        None, "--format", help="csv, npz, lerobot or parquet (default: from the suffix)."
+        None, "--format", help="csv, npz, lerobot, minari or parquet (default: from the name)."
     ),
     table: str = typer.Option(
         "runs", "--table", help="sweep.h5: runs (one row per run) or summary (per grid point)."
     ),
     force: bool = ForceOpt,
 ) -> None:
-    """Write demonstrations as CSV, NPZ or a LeRobot dataset, as 'mbi import' reads them; or
-    the table of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a spreadsheet."""
+    """Write demonstrations as CSV, NPZ, a LeRobot or a Minari dataset, as 'mbi import' reads
+    them; or the table of a sweep (sweep.h5) as CSV or Parquet, for pandas.read_csv, R, a
+    spreadsheet."""
     from mbi_cli import pipeline
     from mbi_cli.sweep.tables import export_table, is_sweep_file
 

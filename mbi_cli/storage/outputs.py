@@ -38,6 +38,7 @@ import contextlib
 import errno
 import fcntl
 import os
+import shutil
 import stat
 import tempfile
 import time
@@ -454,6 +455,78 @@ def check_folder(path: str | os.PathLike, what: str = "output folder") -> Path:
     except OSError as exc:
         raise OutputError(f"{p}: cannot write the {what}: {_why(exc)}") from None
     return p
+
+
+def replace_folder(
+    path: str | os.PathLike,
+    build: Callable[[Path], None],
+    what: str,
+    *,
+    overwrite: bool,
+    replaceable: Callable[[Path], bool],
+    kind: str,
+) -> Path:
+    """Write a folder output (a dataset) whole: built beside ``path``, then renamed into place.
+
+    Parameters
+    ----------
+    path : the folder to write
+    build : writes the new folder's content into the (new, empty) folder it is given
+    what : the output's name in messages, e.g. ``"exported LeRobot dataset"``
+    overwrite : False refuses an existing ``path`` (the command line's default)
+    replaceable : whether an existing ``path`` is one of these outputs (anything else, e.g. a
+        user's other folder or a symlink, is never replaced)
+    kind : what ``replaceable`` recognises, for the message, e.g. ``"a LeRobot dataset
+        (meta/info.json)"``
+
+    Returns
+    -------
+    Path
+        ``path``, now holding what ``build`` wrote; on any failure the previous folder is
+        unchanged and nothing of the new one is left.
+
+    Raises
+    ------
+    OutputError
+        ``path`` exists and may not be replaced, or it cannot be written.
+    """
+    target = Path(path)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"{target}: cannot make its folder for the {what} ({_why(exc)})"
+        ) from None
+    with lock_output(target, what):
+        if target.exists() or target.is_symlink():
+            if not overwrite:
+                raise OutputError(
+                    f"{target} ({what}): exists already; choose another path, or replace it "
+                    "with --force (overwrite=True in the library)"
+                )
+            if target.is_symlink() or not replaceable(target):
+                raise OutputError(
+                    f"{target}: exists and is not {kind}; mbi replaces only that, never "
+                    "another folder or file"
+                )
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            tmp.mkdir(parents=True)
+            build(tmp)
+            with signals.held():
+                if target.exists():
+                    old = target.with_name(f".{target.name}.{os.getpid()}.old")
+                    os.replace(target, old)
+                    os.replace(tmp, target)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    os.replace(tmp, target)
+        except OSError as exc:
+            raise OutputError(f"{target}: cannot write the {what} ({_why(exc)})") from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return target
 
 
 # -- space up front, rescue at the end --------------------------------------------------------

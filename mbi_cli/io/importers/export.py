@@ -53,8 +53,9 @@ def export_demos(demo_set: DemoSet, path: str | os.PathLike, *, fmt: str | None 
     kind = fmt if fmt is not None else _EXPORTS.get(Path(path).suffix.lower())
     if kind not in ("csv", "npz"):
         raise InputError(
-            f"{path}: exports are .csv or .npz files; give one of those suffixes (or "
-            "--format csv|npz)"
+            f"{path}: exports are .csv or .npz files, a folder for a LeRobot dataset or "
+            "minari:ID for a Minari dataset; give one of those (or --format "
+            "csv|npz|lerobot|minari)"
         )
     if kind == "csv":
         buf = io.StringIO()

@@ -228,44 +228,21 @@ def export_lerobot(demo_set: DemoSet, folder: str | os.PathLike, *, overwrite: b
     InputError
         An empty set, or pyarrow is missing.
     """
-    import shutil
-
-    from mbi_cli.errors import OutputError
-    from mbi_cli.storage.outputs import lock_output
+    from mbi_cli.storage.outputs import replace_folder
 
     pq = _pyarrow()
     import pyarrow as pa
 
     if not demo_set.demos:
         raise InputError(f"{folder}: expected a DemoSet with at least one demonstration")
-    target = Path(folder)
-    with lock_output(target, "exported LeRobot dataset"):
-        if target.exists() or target.is_symlink():
-            if not overwrite:
-                raise OutputError(
-                    f"{target} (exported LeRobot dataset): exists already; choose another "
-                    "path, or replace it with --force (overwrite=True in the library)"
-                )
-            if target.is_symlink() or not is_lerobot_dataset(target):
-                raise OutputError(
-                    f"{target}: exists and is not a LeRobot dataset folder; mbi replaces only "
-                    "a dataset (meta/info.json), never another folder or file"
-                )
-        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        try:
-            _write_dataset(tmp, demo_set, pa, pq)
-            if target.exists():
-                old = target.with_name(f".{target.name}.{os.getpid()}.old")
-                os.replace(target, old)
-                os.replace(tmp, target)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, target)
-        except OSError as exc:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise OutputError(f"{target}: cannot write the dataset ({exc})") from None
-    return target
+    return replace_folder(
+        folder,
+        lambda tmp: _write_dataset(tmp, demo_set, pa, pq),
+        "exported LeRobot dataset",
+        overwrite=overwrite,
+        replaceable=is_lerobot_dataset,
+        kind="a LeRobot dataset folder (meta/info.json)",
+    )
 
 
 def _write_dataset(folder: Path, demo_set: DemoSet, pa: Any, pq: Any) -> None:
