@@ -23,9 +23,9 @@ DOC = ROOT / "docs" / "library.md"
 
 def _blocks() -> list[str]:
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 5, (
-        "docs/library.md should hold the plant example, the check of its plant, an import "
-        "format, a metric and a serial protocol"
+    assert len(blocks) == 6, (
+        "docs/library.md should hold the plant example, the check of its plant, a teacher "
+        "section, an import format, a metric and a serial protocol"
     )
     return blocks
 
@@ -51,6 +51,49 @@ def test_the_example_runs_and_imitates_and_its_plant_passes_the_check(tmp_path):
     assert (tmp_path / "runs" / "rail" / "run.h5").is_file()
 
 
+def test_the_teacher_section_example_is_validated_like_every_key(tmp_path):
+    registration = _example().split("cfg = config_from_yaml_text")[0]
+    code = (
+        registration
+        + _blocks()[2]
+        + """
+from mbi_cli.core.registry import get
+from mbi_cli.errors import ConfigError
+register(dataclasses.replace(get("rail"), teacher_section=RailTeacher), replace=True)
+cfg = config_from_yaml_text("{plant: {type: rail}, teacher: {n_demos: 3, seed: 1}}")
+print(cfg.teacher.n_demos, cfg.teacher.seed, cfg.teacher.duration_s)
+try:
+    config_from_yaml_text("{plant: {type: rail}, teacher: {n_demos: 0}}")
+except ConfigError as exc:
+    print(exc)
+"""
+    )
+    r = subprocess.run([sys.executable, "-c", "import dataclasses\n" + code], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    values, refusal = r.stdout.strip().splitlines()[-2:]
+    assert values == "3 1 2.0"
+    assert "teacher.n_demos" in refusal
+
+
+def _table_fields(heading: str) -> list[str]:
+    """The first column of the table after ``heading`` in docs/library.md."""
+    text = DOC.read_text().split(heading, 1)[1]
+    rows = re.findall(r"^\| `(\w+)` \|", text.split("\n\n**", 1)[0], flags=re.M)
+    assert rows, heading
+    return rows
+
+
+def test_the_api_tables_list_every_field_of_demo_and_plant_spec():
+    import dataclasses
+
+    from mbi_cli.core.demo import Demo
+    from mbi_cli.core.registry import PlantSpec
+
+    assert _table_fields("**`Demo(") == [f.name for f in dataclasses.fields(Demo)]
+    assert _table_fields("**`PlantSpec(") == [f.name for f in dataclasses.fields(PlantSpec)]
+
+
 def _mbi(cwd: Path, *argv: str) -> subprocess.CompletedProcess:
     """``mbi ARGV`` in a process of its own: the plugin's registration stays in it."""
     code = "from mbi_cli.launch import main; main()"
@@ -59,7 +102,7 @@ def _mbi(cwd: Path, *argv: str) -> subprocess.CompletedProcess:
 
 
 def test_the_import_format_example_reads_a_log_back_exactly(tmp_path):
-    (tmp_path / "jsonl_format.py").write_text(_blocks()[2])
+    (tmp_path / "jsonl_format.py").write_text(_blocks()[3])
     demo = read_demos(packaged_demos()["pendulum"]).demos[0]
     with open(tmp_path / "log.jsonl", "w") as f:  # a logger's own clock: starts at 12.5 s
         for t, (alpha, alpha_dot) in zip(demo.t.tolist(), demo.state.tolist(), strict=True):
@@ -77,7 +120,7 @@ def test_the_import_format_example_reads_a_log_back_exactly(tmp_path):
 
 @pytest.mark.slow
 def test_the_metric_example_is_in_the_evaluation_and_the_sweep(tmp_path):
-    (tmp_path / "effort.py").write_text(_blocks()[3])
+    (tmp_path / "effort.py").write_text(_blocks()[4])
     r = _mbi(tmp_path, "--plugin", "effort.py", "run", "-c", "pendulum", "-n", "2", "--seed",
              "4", "-o", "out")  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -103,7 +146,7 @@ def test_the_metric_example_is_in_the_evaluation_and_the_sweep(tmp_path):
 
 
 def test_the_protocol_example_serves_the_simulator_exactly_over_a_pty(tmp_path):
-    (tmp_path / "ascii_protocol.py").write_text(_blocks()[4])
+    (tmp_path / "ascii_protocol.py").write_text(_blocks()[5])
     # host and device in one process of their own, over a real pseudo-terminal: the states
     # that come back are the simulator's, stepped directly from the same start, bit for bit
     check = """
