@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import warnings
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -232,23 +233,44 @@ def _progress_imitate(cfg, episodes: int | None):
     return progress, on_step
 
 
+_COMPILING = "compiling the LLR kernels (first run only, 10-30 s) ..."
+
+
+def _kernels_cold(stage: str) -> bool:
+    """Whether numba's on-disk cache lacks a kernel that ``stage`` (``fit`` or ``control``)
+    compiles first: then the stage spends its first 10-30 s compiling, and should say so."""
+    from mbi_cli.llr import kernels
+
+    needed = {  # what every config's stage compiles (e.g. not the noise filter: mode off)
+        "fit": (kernels.predict_batch,),
+        "control": (kernels.control_step, kernels.query_and_learn),
+    }[stage]
+    for kernel in needed:
+        try:  # numba's own cache locator: NUMBA_CACHE_DIR, beside the source, or user-wide
+            index = Path(kernel._cache._cache_file._index_path)
+        except AttributeError:  # a numba without that layout: say nothing rather than guess
+            return False
+        if not index.is_file():
+            return True
+    return False
+
+
+def _compiling_status(stage: str) -> Any:
+    """A status line while a stage compiles its kernels (a cold cache), else nothing; for
+    ``with``, or ``.start()`` / ``.stop()`` across a stage's callbacks."""
+    if _kernels_cold(stage):
+        return console.status(_COMPILING)
+    return contextlib.nullcontext()
+
+
 def _compile_kernels_visibly() -> None:
-    """Compile (or load) the LLR kernels now, with a status line when their on-disk cache
-    is empty: a first run spends its 10-30 s there, and should say so."""
-    import os
-
+    """Compile (or load) the control kernels now, with a status line when their on-disk
+    cache is empty."""
     from mbi_cli import signals
-    from mbi_cli.llr import kernels, warm_up
+    from mbi_cli.llr import warm_up
 
-    root = os.environ.get("NUMBA_CACHE_DIR")  # numba mirrors the source tree below it
-    cache = Path(root) if root else Path(kernels.__file__).parent / "__pycache__"
-    cold = not any(cache.rglob("kernels*.nbi")) if cache.is_dir() else True
-    with signals.no_raise():
-        if cold:
-            with console.status("compiling the LLR kernels (first run only, 10-30 s) ..."):
-                warm_up()
-        else:
-            warm_up()
+    with signals.no_raise(), _compiling_status("control"):
+        warm_up()
 
 
 def _plural(n: int, word: str) -> str:

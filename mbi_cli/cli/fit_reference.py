@@ -11,6 +11,7 @@ from mbi_cli.cli.common import (
     ConfigOpt,
     ForceOpt,
     SetOpt,
+    _compiling_status,
     _config,
     _fmt_map,
     _loo_text,
@@ -42,7 +43,8 @@ def fit_reference(
     from mbi_cli.io.demos import resolve_demos_path
 
     cfg = _config(config, overrides)
-    rep = pipeline.fit_reference(resolve_demos_path(demos), cfg, out, overwrite=force)
+    with _compiling_status("fit"):
+        rep = pipeline.fit_reference(resolve_demos_path(demos), cfg, out, overwrite=force)
     console.print(
         f"[green]wrote[/] {out}: {rep.n_samples} samples from "
         f"{_plural(rep.n_demos, 'demonstration')}"

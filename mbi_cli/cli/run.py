@@ -17,6 +17,7 @@ from mbi_cli.cli.common import (
     ViewOpt,
     _closing_view,
     _compile_kernels_visibly,
+    _compiling_status,
     _config,
     _config_either,
     _interrupted_exit_code,
@@ -64,10 +65,20 @@ def run_cmd(
 
     live = _open_view(cfg, view, force, name=f"run {out.name}")
 
+    fitting: list = []  # the fit stage's status line (a cold kernel cache), until the next
+
+    def end_status() -> None:
+        while fitting:
+            fitting.pop().__exit__(None, None, None)
+
     def on_stage(name: str) -> None:
+        end_status()
         if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
+        if name == "fit-reference":
+            fitting.append(_compiling_status("fit"))
+            fitting[-1].__enter__()
         if name == "fit-reference" and live is not None:  # the demonstrations just recorded
             from mbi_cli.io.demos import read_demos
 
@@ -85,6 +96,7 @@ def run_cmd(
                 plant_spec=plant, overwrite=force,
             )  # fmt: skip
         finally:
+            end_status()
             progress.stop()
     rep = outcome.reference_report
     console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
