@@ -43,7 +43,7 @@ def test_mbi_run_end_to_end_and_evaluate_json(tmp_path):
         assert (tmp_path / f"{name}.h5").stat().st_size > 0
     for png in ("phase_plane.png", "episode_000.png", "learning_curve.png"):
         assert (tmp_path / "plots" / png).stat().st_size > 10_000
-    assert "episodes successful" in res.output
+    assert "episodes successful" in " ".join(res.output.split())
 
     res = runner.invoke(app, ["evaluate", str(tmp_path / "run.h5"), "--json"])
     assert res.exit_code == 0, res.output
@@ -55,7 +55,8 @@ def test_mbi_run_end_to_end_and_evaluate_json(tmp_path):
     assert summary["tracking_rmse"]["alpha"] < 0.1
 
     res = runner.invoke(app, ["inspect", str(tmp_path / "inverse.h5"), "--config"])
-    assert res.exit_code == 0 and "inverse file" in res.output and "n_max" in res.output
+    flat = " ".join(res.output.split())  # rich wraps at 80 columns, where the path ends
+    assert res.exit_code == 0 and "inverse file" in flat and "n_max" in flat
 
 
 def test_the_four_commands_one_by_one_and_reuse_of_the_inverse_model(tmp_path, capsys):
