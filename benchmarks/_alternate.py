@@ -159,10 +159,12 @@ def stepper(parts: Sequence[Any], run: Callable[[Any], Any]) -> Callable[[], Any
     return lambda: run(next(it))
 
 
-def fresh_process(cmd: Sequence[str], numba_cache: str, **kw: Any) -> str:
-    """Run ``cmd`` in a fresh process with ``NUMBA_CACHE_DIR=numba_cache``; its stdout (exit
-    with its stderr when it fails)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=numba_cache)
+def fresh_process(
+    cmd: Sequence[str], numba_cache: str, env_extra: dict[str, str] | None = None, **kw: Any
+) -> str:
+    """Run ``cmd`` in a fresh process with ``NUMBA_CACHE_DIR=numba_cache`` (and
+    ``env_extra``); its stdout (exit with its stderr when it fails)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=numba_cache, **(env_extra or {}))
     r = subprocess.run(list(cmd), env=env, capture_output=True, text=True, **kw)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")

@@ -4,6 +4,7 @@ Run from anywhere (about a minute with the defaults on 2 free cores)::
 
     python benchmarks/run_phases.py              # 3 warm runs of the pendulum config
     python benchmarks/run_phases.py --repeats 5 --config edro
+    python benchmarks/run_phases.py --baseline ../old   # alternated with another checkout
 
 Each round is a fresh process with a numba cache filled by an untimed run first (as a user's
 second run), which does what ``mbi run -c CONFIG`` does through the library, timing the CPU
@@ -54,36 +55,70 @@ print(json.dumps(t))
 """
 
 
+def _table(title: str, rounds: list[dict[str, float]]) -> alt.Spread:
+    totals = [sum(v for k, v in r.items() if not k.startswith(" ")) for r in rounds]
+    total = alt.spread(totals)
+    print(title)
+    print(f"{'phase':<28}{'CPU s':>24}{'share':>8}")
+    for name in rounds[0]:
+        s = alt.spread(r[name] for r in rounds)
+        print(f"{name:<28}{s.median:>10.3f} [{s.lo:.3f}-{s.hi:.3f}]{s.median / total.median:>8.1%}")
+    print(f"{'total':<28}{total.median:>10.3f} [{total.lo:.3f}-{total.hi:.3f}]{1:>8.1%}")
+    return total
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="pendulum", help="config name or file (default pendulum)")
     ap.add_argument("--repeats", type=int, default=3, help="rounds (default 3)")
+    ap.add_argument(
+        "--baseline",
+        help="a checkout of another version (e.g. a git worktree): its rounds alternate with "
+        "this tree's (A B, B A, ...), each with its own numba cache, and every phase gets its "
+        "ratio this / baseline, round by round",
+    )
     a = ap.parse_args()
     from mbi_cli.config import resolve_config_path
 
     config = str(resolve_config_path(a.config))
+    here = str(Path(__file__).resolve().parents[1])
+    trees = {"this tree": here} if a.baseline is None else {
+        "baseline": str(Path(a.baseline).resolve()), "this tree": here}  # fmt: skip
     print(alt.machine("start"))
-    rounds: list[dict[str, float]] = []
+    rounds: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
     with tempfile.TemporaryDirectory() as tmp:
-        cache = f"{tmp}/numba-cache"
 
-        def one(i: int) -> dict[str, float]:
-            cmd = [sys.executable, "-c", _CHILD, config, f"{tmp}/run{i}"]
-            return json.loads(alt.fresh_process(cmd, cache).strip().splitlines()[-1])
+        def one(name: str, i: int) -> dict[str, float]:
+            cmd = [sys.executable, "-c", _CHILD, config, f"{tmp}/{len(rounds[name])}-{i}"]
+            env = {"PYTHONPATH": trees[name], "PYTHONSAFEPATH": "1"}
+            cache = f"{tmp}/numba-cache-{list(trees).index(name)}"
+            return json.loads(alt.fresh_process(cmd, cache, env_extra=env).strip().splitlines()[-1])
 
-        one(-1)  # untimed: fills the numba cache and the file caches
-        rounds = [one(i) for i in range(a.repeats)]
+        for name in trees:
+            one(name, -1)  # untimed: fills its numba cache and the file caches
+        for r, names in enumerate(alt.order(list(trees), a.repeats)):
+            for name in names:
+                rounds[name].append(one(name, r))
     print(alt.machine("end"))
-    names = list(rounds[0])
-    totals = [sum(v for k, v in r.items() if not k.startswith(" ")) for r in rounds]
-    total = alt.spread(totals)
-    print(f"warm run of {a.config} through the library, CPU s: median [min-max] over "
-          f"{a.repeats} rounds")  # fmt: skip
-    print(f"{'phase':<28}{'CPU s':>24}{'share':>8}")
-    for name in names:
-        s = alt.spread(r[name] for r in rounds)
-        print(f"{name:<28}{s.median:>10.3f} [{s.lo:.3f}-{s.hi:.3f}]{s.median / total.median:>8.1%}")
-    print(f"{'total':<28}{total.median:>10.3f} [{total.lo:.3f}-{total.hi:.3f}]{1:>8.1%}")
+    totals = {}
+    for name, rs in rounds.items():
+        where = "" if len(trees) == 1 else f" ({name}: {trees[name]})"
+        totals[name] = _table(
+            f"warm run of {a.config} through the library{where}, CPU s: median [min-max] "
+            f"over {a.repeats} rounds", rs
+        )  # fmt: skip
+    if len(trees) == 2:
+        print("this tree / baseline, round by round: median [min-max]")
+        new, old = rounds["this tree"], rounds["baseline"]
+        for phase in [*new[0], "total"]:
+
+            def pick(r: dict[str, float], phase: str = phase) -> float:
+                if phase == "total":
+                    return sum(v for k, v in r.items() if not k.startswith(" "))
+                return r[phase]
+
+            q = alt.spread(alt.ratios([pick(r) for r in new], [pick(r) for r in old]))
+            print(f"{phase:<28}{q.median:>10.2f} [{q.lo:.2f}-{q.hi:.2f}]")
 
 
 if __name__ == "__main__":

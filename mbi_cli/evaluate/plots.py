@@ -72,12 +72,62 @@ def _break_wraps(x: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def save_figure(fig: Figure, path: Path, dpi: int = _DPI) -> Path:
-    """Write ``fig`` as a PNG atomically (a failure leaves the previous plot, and says so)."""
+    """Write ``fig`` as a PNG atomically (a failure leaves the previous plot, and says so).
+
+    zlib level 1: a tenth larger files than matplotlib's 6, and the encoding a third faster.
+    """
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format="png")
+    fig.savefig(buf, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
     write_atomic(path, buf.getvalue(), "plot")
     return Path(path)
+
+
+# Fixed margins, in inches, instead of matplotlib's constrained layout: that layout measures
+# every text by drawing the figure once more (about a third of a plot's CPU, profiled). The
+# left margin is measured from the y tick labels themselves (the only text whose width
+# depends on the data); the rest is the same for every plot. 10 pt text.
+_CHAR_IN = 0.09  # the width of one tick label character (DejaVu Sans digits), in
+_LINE_IN = 0.2  # the height of one line of text, in
+
+
+def _tick_chars(ax) -> int:
+    """The longest y tick label of ``ax`` within its limits, in characters."""
+    lo, hi = sorted(ax.get_ylim())
+    labels = []
+    y = ax.yaxis
+    for locs, formatter in ((y.get_majorticklocs(), y.get_major_formatter()),
+                            (y.get_minorticklocs(), y.get_minor_formatter())):  # fmt: skip
+        shown = [v for v in locs if lo <= v <= hi]
+        labels += formatter.format_ticks(shown) if shown else []
+    return max((len(text.strip("$")) for text in labels), default=1)
+
+
+def _fixed_layout(fig: Figure, axes, *, title_lines: int = 0, below_lines: int = 1,
+                  right_in: float = 0.25, gap_in: float = 0.15) -> None:  # fmt: skip
+    """Margins for ``axes`` (stacked, one column; x labels on the last only): room for the
+    y tick labels and label on the left, ``title_lines`` above, ``below_lines`` below
+    (the x tick labels and label are one), ``gap_in`` between panels."""
+    w, h = fig.get_size_inches()
+    left = 0.3 + _LINE_IN + _CHAR_IN * max(_tick_chars(ax) for ax in axes)
+    top = 0.12 + _LINE_IN * title_lines
+    bottom = 0.22 + _LINE_IN * (below_lines + 1)
+    panel = (h - top - bottom - gap_in * (len(axes) - 1)) / len(axes)
+    fig.subplots_adjust(left=left / w, right=1 - right_in / w, top=1 - top / h,
+                        bottom=bottom / h, hspace=gap_in / panel)  # fmt: skip
+
+
+def _plain_log_labels(ax) -> None:
+    """Log-scale tick labels as plain numbers (0.01, 0.1, 1), not mathtext powers of ten:
+    parsing those is a tenth of a learning curve's CPU."""
+    from matplotlib.ticker import LogFormatter
+
+    class Plain(LogFormatter):  # the log scale's choice of labelled ticks, as 0.002, 0.01
+        def _num_to_string(self, x, vmin, vmax):
+            return f"{x:g}"
+
+    ax.yaxis.set_major_formatter(Plain())
+    ax.yaxis.set_minor_formatter(Plain(labelOnlyBase=False))
 
 
 def _phase_dims(run: RunLog) -> tuple[int, int]:
@@ -123,7 +173,7 @@ def plot_phase_plane(
     """
     path = Path(path)
     xd, yd = _phase_dims(run)
-    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
+    fig = Figure(figsize=(7.5, 5.5))
     ax = fig.add_subplot()
     handles: list = []
     if demos is not None:
@@ -152,7 +202,7 @@ def plot_phase_plane(
         sm = ScalarMappable(
             norm=Normalize(run.episodes[0].index, run.episodes[-1].index), cmap=cmap
         )
-        fig.colorbar(sm, ax=ax, label="imitated trajectory: episode")
+        fig.colorbar(sm, ax=ax, label="imitated trajectory: episode", fraction=0.08, pad=0.02)
         handles.append(Line2D([], [], color=cmap(0.7), lw=1.5, label="imitated (colour = episode)"))
     if n:
         handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="start of episode"))
@@ -185,8 +235,12 @@ def plot_phase_plane(
     ax.grid(True, alpha=0.3)
     # below the axes: never over a trajectory, and no search for the emptiest corner
     # (loc="best" scored every plotted point: 0.9 s of a warm mbi run's 7.4 s, profiled)
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
-              ncols=min(4, max(len(handles), 1)), fontsize="small", frameon=False)  # fmt: skip
+    ncols = min(4, max(len(handles), 1))
+    rows = -(-len(handles) // ncols)
+    _fixed_layout(fig, [ax], title_lines=1.5, below_lines=1.5 + 1.1 * rows)
+    below = 0.55 / (ax.get_position().height * fig.get_size_inches()[1])  # under the x label
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -below), ncols=ncols,
+              fontsize="small", frameon=False)  # fmt: skip
     return save_figure(fig, path)
 
 
@@ -275,7 +329,7 @@ def plot_episode(
     m = episode_metrics(ep, run, crit)
     bands = {} if crit is None else {j: (lo, hi) for j, lo, hi in crit.bands}
 
-    fig = Figure(figsize=(8.5, 2.3 * (d + n_u) + 0.6), layout="constrained")
+    fig = Figure(figsize=(8.5, 2.3 * (d + n_u) + 0.6))
     axes = fig.subplots(d + n_u, 1, sharex=True, squeeze=False)[:, 0]
     boot = (flags & BOOTSTRAP) != 0
     for j in range(d):
@@ -363,13 +417,14 @@ def plot_episode(
     )
     controller = run.meta.get("controller")
     who = f" ({controller} controller)" if isinstance(controller, str) else ""
-    fig.suptitle(
+    title = (
         f"Episode {ep.index}{who}{verdict}"
         + (" (interrupted)" if ep.interrupted else "")
         # many states make a long line: wrapped, so the title is never clipped
-        + ("\n" + textwrap.fill(f"tracking RMSE: {rmse}", 95) if rmse else ""),
-        fontsize="medium",
+        + ("\n" + textwrap.fill(f"tracking RMSE: {rmse}", 95) if rmse else "")
     )
+    fig.suptitle(title, fontsize="medium", y=1 - 0.08 / fig.get_size_inches()[1], va="top")
+    _fixed_layout(fig, axes, title_lines=title.count("\n") + 1.3)
     return save_figure(fig, path)
 
 
@@ -399,7 +454,7 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
     d = run.n_state
     n_panels = d + max(1, len(judged_by))
     marker = "o" if len(rows) <= 60 else None
-    fig = Figure(figsize=(8.0, 2.2 * n_panels + 0.6), layout="constrained")
+    fig = Figure(figsize=(8.0, 2.2 * n_panels + 0.6))
     axes = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
     for j, name in enumerate(run.state_names):
         ax = axes[j]
@@ -409,6 +464,7 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
         ax.plot(idx, v, marker=marker, ms=3, lw=1.2, color="tab:blue")
         if np.any(v > 0):
             ax.set_yscale("log")
+            _plain_log_labels(ax)
         ax.set_ylabel(_label(f"RMSE {name}", run.units[j]))
         ax.grid(True, which="both", alpha=0.3)
     judged = np.array([r["success"] is not None for r in rows], dtype=bool)
@@ -424,9 +480,11 @@ def plot_learning_curve(run: RunLog, path: str | os.PathLike, result: dict | Non
         rate += f" of the {s['n_judged']} judged"
     by = s.get("success_by") if s["success_rate"] is not None and not crit else None
     by = "\n" + textwrap.fill(f"success: {by}", 90) if by else ""  # a plant's criterion
-    fig.suptitle(f"Learning curve: {len(rows)} episodes{rate}{by}", fontsize="medium")
+    title = f"Learning curve: {len(rows)} episodes{rate}{by}"
+    fig.suptitle(title, fontsize="medium", y=1 - 0.08 / fig.get_size_inches()[1], va="top")
     if len(rows) and idx.max() - idx.min() < 20:
         axes[-1].set_xticks(idx)
+    _fixed_layout(fig, axes, title_lines=title.count("\n") + 1.3)
     return save_figure(fig, path)
 
 
@@ -495,6 +553,7 @@ def _judged_panel(ax, q: dict, rows: list[dict], idx, judged, ok, legend: bool) 
     finite = v[np.isfinite(v)]
     if finite.size and finite.min() > 0 and finite.max() > 30 * finite.min():
         ax.set_yscale("log")  # a first episode metres off must not flatten the rest
+        _plain_log_labels(ax)
     if lo is not None or hi is not None:
         bottom, top = ax.get_ylim()  # an open side of the band reaches the axis' edge
         ax.axhspan(
