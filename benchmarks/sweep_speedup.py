@@ -10,11 +10,14 @@ Both sides run the same 8 runs (the pendulum config, seeds 0-7, ``run.episodes``
 (a 2-episode sweep with its number of workers, which fills the numba cache and loads the
 imports and the file caches), then the two sides alternate over ``--repeats`` rounds
 (1 2, 2 1, 1 2, ...; see ``benchmarks/_alternate.py``). The wall time is the whole
-:func:`sweep` call: planning, starting the worker processes (spawn, imports, loading the numba
-cache), the runs, and writing the table. With ``r`` seconds per run and ``S`` seconds of
-start-up, the ratio is ``(S + 8r) / (S + 4r)``, so 1.8 needs runs at least as long as the
-start-up: S ~ 2 s (spawning a worker, imports, loading the numba cache) and r ~ 0.15 s + 9 ms
-per episode of CPU, hence 300 episodes (r ~ 3 s) by default; 60 episodes give about 1.5x.
+:func:`sweep` call: planning, starting the worker processes (forked from Python's fork server,
+which loaded the imports and kernels once: :mod:`mbi_cli.sweep.preload`), the runs, and
+writing the table. With ``r`` seconds per run and ``S`` seconds of
+start-up, the ratio is ``(S + 8r) / (S + 4r)``, so 1.8 needs runs long against the start-up
+and two cores that each run a worker at full speed: a worker forked from the fork server
+starts in milliseconds (S was ~2 s with 'spawn': a fresh interpreter, imports, numba's cache),
+but on a 2-vCPU machine runs side by side are slower than alone (the 'sum of run s' column
+shows it); 300 episodes by default.
 
 Prints the results table of one 2-worker sweep, then per side the median and range (min-max
 over the rounds) of the wall time and of the CPU time (workers included: the pool's workers
@@ -127,13 +130,15 @@ def main() -> None:
         title=escape(f"sweep time (whole call), median [min-max] over {args.repeats} rounds"),
         title_justify="left",
     )
-    for col in ("workers", "wall s", "CPU s", "cores used", "sum of run s"):
+    for col in ("workers", "wall s", "sum of run s"):
         timing.add_column(col, justify="right")
     for w, samples in res.items():
-        cells = (alt.walls(samples), alt.cpus(samples), [s.cpu / s.wall for s in samples],
-                 [np.sum(s.value["wall_s"]) for s in samples])  # fmt: skip
+        cells = (alt.walls(samples), [np.sum(s.value["wall_s"]) for s in samples])
         timing.add_row(str(w), *(escape(f"{alt.spread(c):.2f}") for c in cells))
     console.print(timing)
+    # the workers are forked by Python's fork server (mbi_cli.sweep.preload), not by this
+    # process: their CPU time is not in this process's rusage, so only wall times are shown
+    console.print("workers forked by the fork server: CPU time not counted here (wall only)")
     console.print(verdict(alt.ratios(alt.walls(res[1]), alt.walls(res[2])), bound, cores))
     tables = [s.value for s in itertools.chain(*res.values())]
     console.print(f"same table in every sweep: {all(_same(tables[0], x) for x in tables[1:])}")

@@ -17,11 +17,14 @@ with the config of its grid point and seed:
 - **Resuming.** A run whose ``evaluation.json`` exists, says ``status: ok`` and holds the same
   config (YAML text) as the run would now have is skipped; any other is run again from the
   start (a partial one, a failed one, or one whose config changed, e.g. after editing CONFIG).
-- **Engines.** ``local`` (default): a process pool on this machine ('spawn' start method; each
-  worker runs numba and BLAS single-threaded, and loads the kernels from numba's on-disk cache,
-  so they are compiled once). ``dask``: the same runs as tasks on a Dask cluster (the optional
-  extra ``pip install 'mbi-cli[cluster]'``); ``scheduler=ADDRESS`` uses a running one, whose
-  workers must see ``OUT`` at the same path (a shared file system), else a ``LocalCluster``
+- **Engines.** ``local`` (default): a process pool on this machine, each worker forked from
+  Python's fork server, which has loaded the imports and the kernels once
+  (:mod:`mbi_cli.sweep.preload`; 'spawn' where there is no fork server: each worker then loads
+  them itself, from numba's on-disk cache); every worker runs numba and BLAS single-threaded
+  with the sweep's environment and folder. ``dask``: the same runs as tasks on a Dask
+  cluster (the optional extra ``pip install 'mbi-cli[cluster]'``); ``scheduler=ADDRESS`` uses
+  a running one, whose workers must see ``OUT`` at the same path (a shared file system), else
+  a ``LocalCluster``
   of ``workers`` processes is started for the sweep. Both give the same table.
 - **Interruption.** SIGINT/SIGTERM cancel the runs not started, terminate the running ones
   (their folders are redone on resume), write the table of the finished runs and return with
@@ -417,15 +420,26 @@ def _limit_threads() -> None:
     os.environ.update(_THREAD_ENV)
 
 
-def _init_worker(parent: int | None = None) -> None:
-    """Initializer of a local worker process; ``parent``: the sweep's pid (it dies with it)."""
+def _init_worker(
+    parent: int | None = None, env: dict[str, str] | None = None, cwd: str | None = None
+) -> None:
+    """Initializer of a local worker process; ``parent``: the pid it dies with (the sweep,
+    or the fork server the sweep's death ends); ``env``, ``cwd``: the sweep's environment
+    and folder now (a worker forked from the fork server has the server's, from its start)."""
     import signal
 
+    if env is not None:
+        os.environ.clear()
+        os.environ.update(env)
+    if cwd is not None:
+        os.chdir(cwd)
     _limit_threads()
     # a terminal's Ctrl-C reaches the whole process group: the sweep (the parent) decides,
     # and stops its workers itself
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent is not None:
+        # forked by the fork server, the worker's parent is the server, which lives on
+        # while its workers do (they hold its pipe): the sweep's own pid is watched
         die_with_parent(parent)
 
 
@@ -434,7 +448,7 @@ def _init_worker(parent: int | None = None) -> None:
 _WATCH_S = 0.2
 _ORPHAN_GRACE_S = 600.0  # a log of thousands of episodes takes tens of s to save under load
 
-_parent_pid: list[int] = []  # the sweep process of this worker (empty: not a worker)
+_parent_pid: list = []  # the sweep's pid, and whether it is this worker's parent (or empty)
 _in_run: list[str] = []  # the run this worker is executing (empty: waiting for one)
 
 
@@ -443,35 +457,50 @@ def die_with_parent(parent: int, *, pdeathsig: bool = True) -> None:
 
     The run in progress is stopped as SIGTERM stops it (the imitation loop at its next step,
     files saved), then the process ends (:func:`os._exit`) within ``_ORPHAN_GRACE_S``; a
-    run that starts afterwards ends the process at once (:func:`_execute`). Linux delivers
-    SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``, ``pdeathsig``); a daemon thread
-    watching :func:`os.getppid` does the same everywhere (also when the parent died before
-    this call).
+    run that starts afterwards ends the process at once (:func:`_execute`). When ``parent``
+    is this process's parent, Linux delivers SIGTERM as it dies (``prctl(PR_SET_PDEATHSIG)``,
+    ``pdeathsig``); a daemon thread watching it does the same everywhere (also when it died
+    before this call): :func:`os.getppid` for the parent, the pid itself (``os.kill(pid, 0)``)
+    for another process, such as the sweep of a worker that the fork server forked.
     """
     import signal
     import sys
     import threading
 
-    _parent_pid[:] = [int(parent)]
-    if pdeathsig and sys.platform.startswith("linux"):
+    was_parent = os.getppid() == int(parent)
+    _parent_pid[:] = [int(parent), was_parent]
+    if pdeathsig and was_parent and sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             import ctypes
 
             pr_set_pdeathsig = 1
             ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
     threading.Thread(
-        target=_watch_parent, args=(int(parent),), daemon=True, name="mbi-watch-sweep"
+        target=_watch_parent, args=(int(parent), was_parent), daemon=True, name="mbi-watch-sweep"
     ).start()
 
 
+def _gone(pid: int, was_parent: bool) -> bool:
+    """Whether the process ``pid`` (this one's parent when ``was_parent``) has ended."""
+    if was_parent:
+        return os.getppid() != pid
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # exists, but not ours to signal
+        return False
+    return False
+
+
 def _orphaned() -> bool:
-    return bool(_parent_pid) and os.getppid() != _parent_pid[0]
+    return bool(_parent_pid) and _gone(*_parent_pid)
 
 
-def _watch_parent(parent: int) -> None:
+def _watch_parent(parent: int, was_parent: bool) -> None:
     import signal
 
-    while os.getppid() == parent:
+    while not _gone(parent, was_parent):
         time.sleep(_WATCH_S)
     # the sweep is gone: nobody takes this worker's results. Stop the run as SIGTERM does
     # (a rig gets zero volts), then end, whatever the run does
@@ -605,10 +634,19 @@ def _run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], 
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    # 'spawn': a forked child would inherit numba's and the parent's threads half-way
-    ctx = multiprocessing.get_context("spawn")
+    # never a fork of this process: a child would inherit numba's and our threads half-way.
+    # The fork server (where there is one) is a clean process that has loaded the imports
+    # and kernels (mbi_cli.sweep.preload) and forks each worker; it ends when this process
+    # does, and its workers with it (parent 0: the worker's own parent). Else 'spawn'.
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["mbi_cli.sweep.preload"])
+        initargs = (os.getpid(), dict(os.environ), os.getcwd())
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        initargs = (os.getpid(), None, None)
     pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=initargs
     )
     try:
         with _children_ignore_sigint():  # the pool starts its workers here

@@ -40,6 +40,16 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _descendants(pid: int) -> list[int]:
+    """Pids below ``pid``: the sweep's workers are its fork server's children."""
+    found, todo = [], [pid]
+    while todo:
+        kids = _children(todo.pop())
+        found += kids
+        todo += kids
+    return found
+
+
 def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of ``pid`` (0 once it has ended)."""
     try:
@@ -95,8 +105,9 @@ def test_sigkill_of_the_sweep_takes_its_workers_along(tmp_path):
             assert p.poll() is None, err_path.read_text()[-3000:]
             assert time.monotonic() < deadline, "the runs never reached imitation"
             time.sleep(0.1)
-        workers = _children(p.pid)
-        assert len(workers) >= 2, workers  # the 2 workers (and the resource tracker)
+        workers = _descendants(p.pid)
+        # the 2 workers (and the resource tracker; the fork server whose children they are)
+        assert len(workers) >= 2, workers
         # into the imitation loop (3000 episodes: it lasts minutes): two workers have spent 4 s
         # of CPU since the references were written (loading, warm-up: well under 1 s); CPU
         # time, not a sleep, so that a loaded machine only makes the wait longer
