@@ -292,9 +292,11 @@ def predict_batch(X, Y, ids, n, wp, hp, Q, out, guarded, S) -> int:
     """
     if not _all_finite(Q):
         return NON_FINITE
-    q = np.empty(X.shape[0])
+    d = X.shape[0]
+    q = np.empty(d)
     for r in range(Q.shape[0]):
-        q[:] = Q[r]
+        for j in range(d):  # not q[:] = Q[r]: its shape check's message costs 3 s to compile
+            q[j] = Q[r, j]
         wrap_inputs(q, wp[1])
         guarded[r] = _predict_wrapped(X, Y, ids, n, wp, hp, q, out[r], S)
     return OK
