@@ -28,6 +28,7 @@ EFFECTS = [
         "the same noise, inverse.state_filter [1.0, 0.3]",
         ["plant.sensor.noise_std=[0.02,0.5]", "inverse.state_filter=[1.0,0.3]"],
     ),
+    ("differenced velocity (exact angle)", ["plant.sensor.velocity=difference"]),
     (
         "encoder 1024 + differenced velocity",
         ["plant.sensor.encoder_counts=1024", "plant.sensor.velocity=difference"],

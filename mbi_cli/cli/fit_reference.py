@@ -80,6 +80,13 @@ def _conditioning_lines(rep, cfg, most: int = 20) -> list[str]:
         lines.append(f"  ... {len(table) - most} more")
     if len(table) > 1:
         lines.append("  median: " + ", ".join(f"{v:.3g}" for v in np.median(table, axis=0)))
+    diffed = sorted({j for d in c.demos for j in d.differenced})
+    for j in diffed:
+        n = sum(j in d.differenced for d in c.demos)
+        lines.append(
+            f"  {names[j]}: a difference of an exact position ({n} of {len(c.demos)} "
+            "demos): kept as recorded"
+        )
     dropped = sum(d.rest_dropped for d in c.demos)
     if dropped:
         lines.append(

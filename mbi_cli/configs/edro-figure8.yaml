@@ -130,9 +130,9 @@ reference:                          # reference model R: LLR over demonstrated (
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)
-    mode: off                       # the teacher's states are exact (sensor model off): nothing
-                                    # to condition (its auto mode moves these velocities by up
-                                    # to 0.25 rad/s on the lobes, and half the runs then fail)
+    mode: auto                      # the default: the teacher's states are exact and each
+                                    # velocity a difference of its angle, which auto finds and
+                                    # keeps as recorded (the reference is the one off gives)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 40                             # nearest neighbours (paper)

@@ -102,9 +102,9 @@ reference:                          # reference model R: LLR over demonstrated (
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)
-    mode: off                       # the teacher's states are exact (sensor model off): nothing
-                                    # to condition (auto moves these differenced velocities by
-                                    # up to 0.06 rad/s and changes the obstacle experiment)
+    mode: auto                      # the default: the teacher's states are exact and each
+                                    # velocity a difference of its angle, which auto finds and
+                                    # keeps as recorded (the reference is the one off gives)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 40                             # nearest neighbours (paper)

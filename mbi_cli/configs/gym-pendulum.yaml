@@ -56,11 +56,9 @@ reference:                          # reference model R: LLR over demonstrated (
   ridge: 1.0e-12                    # numerics only
   rcond: 1.0e-6                     # numerics only
   preprocess:
-    mode: off                       # the demos are exact simulator states: nothing to condition;
-                                    # and Pendulum-v1's semi-implicit Euler makes theta_dot the
-                                    # velocity at the end of each step, which a kinematic smoother
-                                    # takes for 0.14-0.25 rad/s of noise (measured with mode auto:
-                                    # 2/10 learning episodes succeed instead of 10/10)
+    mode: auto                      # the default: theta_dot is Pendulum-v1's semi-implicit Euler
+                                    # step, a difference of theta, which auto finds and keeps as
+                                    # recorded (a smoothed one cost 8 of 10 learning episodes)
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 15                             # nearest neighbours (the paper's)

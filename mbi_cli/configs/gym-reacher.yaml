@@ -63,7 +63,7 @@ reference:                          # reference model R: LLR over demonstrated (
   ridge: 1.0e-12                    # numerics only
   rcond: 1.0e-6                     # numerics only
   preprocess:
-    mode: off                       # the demos are exact simulator states: nothing to condition
+    mode: auto                      # the default: the demos are exact, auto finds no noise
 
 inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+1 - s_t] -> u_t)
   k: 15                             # nearest neighbours (the paper's)

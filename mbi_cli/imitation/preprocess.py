@@ -27,8 +27,8 @@ In ``mode: auto`` ``s_p``, ``s_v`` and ``s_a`` of every chain of every demonstra
 maximum-likelihood estimates (the Kalman filter's innovations likelihood, maximised over
 their logarithms, alternated with the reweighting): the noise estimate is a by-product. A
 first fit that grants exact samples the within-period curvature of a real motion decides
-whether there is noise at all; a chain without is left bit for bit as recorded (see
-:func:`fit_chain`). In ``mode: explicit`` the settings are the config's ``noise_std`` and
+whether there is noise at all; a chain without is left bit for bit as recorded, and so is a
+chain whose velocity is a finite difference of its exact position (see :func:`fit_chain`). In ``mode: explicit`` the settings are the config's ``noise_std`` and
 ``accel_std``.
 
 Where a noisy demonstration rests (every velocity within 2 noise std of 0 for 5 samples or
@@ -326,11 +326,16 @@ class ChainFit:
         Std of the acceleration per period (before the per-step scales), position unit/s^2.
     estimated : bool
         True when maximum likelihood chose them (``mode: auto``).
+    differenced : bool
+        The velocity is, to rounding, a finite difference of the position (a simulator's or
+        an environment's own, e.g. MuJoCo's or Pendulum-v1's integration step): with an
+        exact position it carries no noise of its own, and the chain is left as recorded.
     """
 
     noise_std: tuple[float, ...]
     accel_std: float
     estimated: bool
+    differenced: bool = False
 
 
 def _step_scale(x: np.ndarray) -> float:
@@ -392,6 +397,58 @@ def _shown(sigma: np.ndarray, z: np.ndarray) -> tuple[float, ...]:
     return tuple(0.0 if s <= t else float(s) for s, t in zip(sigma, tiny, strict=True))
 
 
+#: A velocity within this share of the position's RMS step rate of a finite difference of the
+#: position (backward, forward or central) is that difference: float64 differencing gives
+#: ~1e-13, a float32 observation (Gymnasium's) ~1e-5; a measured velocity's noise, or a
+#: differenced encoder's quantisation, is orders of magnitude more (measured: 2e-2 and more).
+_DIFFERENCED_TOL = 1e-4
+
+
+#: The roughness (:func:`_rough`) below which a differenced chain's position counts as exact:
+#: exact samples of the shipped simulators' motions measured at most 0.017 (the arm's
+#: figure-eight; Pendulum-v1's bang-bang swing-up 0.010), Gaussian noise of 2.3 % of a step
+#: 0.023 and of 7 % 0.066. Noise on a position is the first thing a differenced velocity
+#: amplifies, so the first fit cannot tell it from the differencing's lag; this can.
+_ROUGH_NONE = 0.05
+
+
+def _rough(p: np.ndarray) -> float:
+    """Noise of a position relative to its median step, from its third differences: white
+    noise of std s gives a median |third difference| of ~3 s (0.6745 sqrt(20)); a motion's
+    own third differences are its jerk times Ts^3, small but where its acceleration jumps
+    (few samples: the median ignores them)."""
+    d3 = np.abs(np.diff(p, n=3))
+    return float(np.median(d3)) / 3.0 / _step_scale(p) if len(d3) else 0.0
+
+
+def _on_a_lattice(p: np.ndarray) -> bool:
+    """Whether every step of ``p`` is a whole multiple of one quantum (a quantised position,
+    e.g. an encoder's counts; the quantum a whole fraction, up to 1/10, of the smallest
+    step): its noise is the quantisation, which stays conditioned."""
+    steps = np.abs(np.diff(p))
+    steps = steps[steps > 1e-12 * max(float(np.max(np.abs(p))), 1.0)]
+    if len(steps) < 3:
+        return False
+    for k in range(1, 11):
+        ratio = steps * (k / steps.min())
+        if np.max(np.abs(ratio - np.round(ratio))) < 1e-6:
+            return True
+    return False
+
+
+def _differenced(z: np.ndarray, Ts: float) -> bool:
+    """Whether the velocity ``z[:, 1]`` is a finite difference of the position ``z[:, 0]``."""
+    p, v = z[:, 0], z[:, 1]
+    d = np.diff(p) / Ts
+    tol = _DIFFERENCED_TOL * max(float(np.sqrt(np.mean(d**2))), 1e-12)
+    central = (p[2:] - p[:-2]) / (2 * Ts)
+    return bool(
+        np.max(np.abs(v[1:] - d)) <= tol
+        or np.max(np.abs(v[:-1] - d)) <= tol
+        or np.max(np.abs(v[1:-1] - central)) <= tol
+    )
+
+
 def fit_chain(z: np.ndarray, Ts: float) -> tuple[ChainFit, np.ndarray]:
     """Estimate the noise of one chain and smooth it (``mode: auto``).
 
@@ -402,6 +459,17 @@ def fit_chain(z: np.ndarray, Ts: float) -> tuple[ChainFit, np.ndarray]:
     velocities tied by the kinematics, gives the reported noise and the smoothed states:
     that tie is what makes the smoothed velocity consistent with the smoothed position,
     e.g. it also removes the half-period lag of a velocity differenced from an encoder.
+    A velocity that *is* a finite difference of the position (:func:`_differenced`) differs
+    from the model's instantaneous velocity by the differencing itself, which the first fit
+    calls noise (of the velocity, or at another optimum of the position); where the
+    position is exact (not quantised, and smooth by its third differences: :func:`_rough`),
+    such a chain is exact (left as recorded, ``differenced``): the plant reports the same
+    differenced velocity while it is imitated, and a smoothed one would not match it.
+    Measured: the arm's three configs and Pendulum-v1 (teacher seeds 0, 3, 7) then fit the
+    reference ``mode: off`` gives, bit for bit (smoothed, the figure-eight failed half its
+    runs and Pendulum-v1 passed 2 of 10 learning episodes); the pendulum with
+    ``plant.sensor.velocity: difference`` (seeds 50-54, held out) swings up in its first
+    episode 5/5 instead of 4/5 and passes 0.980 of 200 random starts instead of 0.997.
 
     Parameters
     ----------
@@ -418,8 +486,12 @@ def fit_chain(z: np.ndarray, Ts: float) -> tuple[ChainFit, np.ndarray]:
     z = np.ascontiguousarray(z, dtype=float)
     T, r = z.shape
     sigma, s_a, _, theta = _ml(z, Ts, _slack(z, Ts))
-    if not any(_shown(sigma, z)):
+    shown = _shown(sigma, z)
+    if not any(shown):
         return ChainFit((0.0,) * r, s_a, True), z.copy()
+    exact_position = not _on_a_lattice(z[:, 0]) and _rough(z[:, 0]) <= _ROUGH_NONE
+    if r == 2 and T >= 3 and exact_position and _differenced(z, Ts):
+        return ChainFit((0.0,) * r, s_a, True, differenced=True), z.copy()
     tight = np.zeros(T)
     sigma, s_a, lam, _ = _ml(z, Ts, tight, theta)
     _, xs = _run(z, Ts, sigma, s_a, lam, tight, True)
@@ -474,12 +546,16 @@ class DemoConditioning:
         RMS of (conditioned - raw) per dimension (angles wrapped), state units.
     rest_dropped : int
         Samples left out because the demonstration rested there (see :func:`rest_mask`).
+    differenced : tuple of int
+        The velocity dimensions found to be a finite difference of their exact position
+        (left as recorded; :class:`ChainFit`).
     """
 
     noise_std: np.ndarray
     accel_std: np.ndarray
     change_rms: np.ndarray
     rest_dropped: int = 0
+    differenced: tuple[int, ...] = ()
 
 
 @dataclass
@@ -522,6 +598,7 @@ class ConditioningReport:
                     "accel_std": dict(zip(names, d.accel_std.tolist(), strict=True)),
                     "change_rms": dict(zip(names, d.change_rms.tolist(), strict=True)),
                     "rest_dropped": d.rest_dropped,
+                    "differenced": [names[j] for j in d.differenced],
                 }
                 for d in self.demos
             ],
@@ -566,6 +643,7 @@ def condition_states(
     sig = np.zeros(d)
     acc = np.zeros(d)
     periodic = np.zeros(d, dtype=bool)
+    differenced: list[int] = []
     for ch in chains:
         dims = list(ch.dims)
         periodic[ch.position] = ch.periodic
@@ -590,8 +668,10 @@ def condition_states(
         out[:, dims] = zs
         sig[dims] = fit.noise_std
         acc[dims] = fit.accel_std
+        if fit.differenced:
+            differenced.append(dims[1])
     change = np.sqrt(np.mean(wrapped_diff(out, state, periodic) ** 2, axis=0))
-    return out, DemoConditioning(sig, acc, change)
+    return out, DemoConditioning(sig, acc, change, differenced=tuple(differenced))
 
 
 def condition_demos(demos: Sequence[Demo], config: Config) -> tuple[list[Demo], ConditioningReport]:

@@ -26,7 +26,7 @@ PENDULUM = """\
 system: {state_names: [theta, theta_dot], periodic: [true, false]}
 plant: {type: gymnasium, env_id: Pendulum-v1, observation: {theta: {atan2: [1, 0]}, theta_dot: {column: 2}}}
 teacher: {kind: pendulum_swing_up, duration_s: 5.0, start: {state: [3.14159, 0.0], spread: [0.2, 0.3]}, q: [1.0, 0.1], r: [0.1]}
-reference: {k: 10, weights: [1.0, 0.3], preprocess: {mode: off}}
+reference: {k: 10, weights: [1.0, 0.3]}
 inverse: {weights: [1.0, 0.3, 1.0, 0.3]}
 episode: {duration_s: 8.0, initial: {kind: state, state: [-3.14159, 0.0]}}
 success: {kind: bands, bands: {theta: [-0.1, 0.1]}, hold_s: 1.0}
