@@ -28,8 +28,8 @@ maximum-likelihood estimates (the Kalman filter's innovations likelihood, maximi
 their logarithms, alternated with the reweighting): the noise estimate is a by-product. A
 first fit that grants exact samples the within-period curvature of a real motion decides
 whether there is noise at all; a chain without is left bit for bit as recorded, and so is a
-chain whose velocity is a finite difference of its exact position (see :func:`fit_chain`). In ``mode: explicit`` the settings are the config's ``noise_std`` and
-``accel_std``.
+chain whose velocity is a finite difference of its exact position (see :func:`fit_chain`).
+In ``mode: explicit`` the settings are the config's ``noise_std`` and ``accel_std``.
 
 Where a noisy demonstration rests (every velocity within 2 noise std of 0 for 5 samples or
 more), only the first ``reference.preprocess.rest_keep`` samples of the rest are kept
