@@ -453,8 +453,10 @@ def evaluate(
     overrides: Iterable[str] = (),
     episodes: Iterable[int] | str | None = None,
     reference_path: PathLike | None = None,
+    on_plots: Callable[[], None] | None = None,
 ) -> tuple[dict, list[Path]]:
-    """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs.
+    """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs
+    (``on_plots()`` is called when the metrics are done and the plots begin).
 
     The files a run log names (``meta.demos``, ``meta.reference``) are opened only with
     ``follow_meta=True``: a run file is input like any other, and the paths inside it must not
@@ -496,6 +498,8 @@ def evaluate(
     demos = steps.add_plant_metrics(result, run, demos, cfg, find)
     paths: list[Path] = []
     if plots is not None:
+        if on_plots is not None:
+            on_plots()
         from mbi_cli.evaluate.plots import plot_run
 
         folder = check_folder(plots, "plots folder")
@@ -606,8 +610,10 @@ def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> 
     )  # fmt: skip
     stage("evaluate")
     evaluation, plots = evaluate(
-        paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"]
-    )
+        paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"],
+        on_plots=lambda: stage("plots"),
+    )  # fmt: skip
+    stage("write evaluation.json")
     write_evaluation(out / EVALUATION_NAME, evaluation)
     return RunAllOutcome(
         paths["demos"], paths["reference"], paths["inverse"], paths["run"], rep, imi,

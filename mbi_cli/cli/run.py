@@ -71,8 +71,13 @@ def run_cmd(
         while fitting:
             fitting.pop().__exit__(None, None, None)
 
+    phases = _Phases()
+
     def on_stage(name: str) -> None:
+        phases.begin("kernels loaded" if name == "imitate" else name)
         end_status()
+        if name in ("plots", "write evaluation.json"):  # within evaluate: timed, not shown
+            return
         if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
@@ -85,6 +90,7 @@ def run_cmd(
             live.log_demos(read_demos(out / "demos.h5"))
         if name == "imitate":
             _compile_kernels_visibly()
+            phases.begin("imitate")
 
     progress, on_step = _progress_imitate(cfg, episodes)
     if live is not None:
@@ -98,6 +104,7 @@ def run_cmd(
         finally:
             end_status()
             progress.stop()
+    phases.begin("summary on screen")
     rep = outcome.reference_report
     console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
     console.print(summary_table(outcome.evaluation))
@@ -109,8 +116,36 @@ def run_cmd(
         console.print(f"plot: {p}")
     for warning in [*rep.warnings, *outcome.imitation.warnings]:
         err_console.print(f"[yellow]warning[/]: {escape(warning)}")
+    phases.write()
     if outcome.imitation.result.interrupted:
         raise typer.Exit(_interrupted_exit_code())
+
+
+class _Phases:
+    """CPU seconds of each stage of this run, written as JSON to the file ``$MBI_PHASES``
+    names, when it is set (``benchmarks/cli_times.py``: where a warm run's time goes)."""
+
+    def __init__(self) -> None:
+        import os
+
+        self.path = os.environ.get("MBI_PHASES")
+        self.cpu: dict[str, float] = {}
+        self.name, self.t0 = "start-up and imports", 0.0  # process_time counts from the start
+
+    def begin(self, name: str) -> None:
+        if self.path:
+            import time
+
+            now = time.process_time()
+            self.cpu[self.name] = self.cpu.get(self.name, 0.0) + now - self.t0
+            self.name, self.t0 = name, now
+
+    def write(self) -> None:
+        if self.path:
+            import json
+
+            self.begin("")
+            Path(self.path).write_text(json.dumps(self.cpu, indent=1) + "\n")
 
 
 def _new_run_folder(root: Path) -> Path:
