@@ -453,10 +453,10 @@ def evaluate(
     overrides: Iterable[str] = (),
     episodes: Iterable[int] | str | None = None,
     reference_path: PathLike | None = None,
-    on_plots: Callable[[], None] | None = None,
+    on_plots: Callable[[dict], None] | None = None,
 ) -> tuple[dict, list[Path]]:
     """Metrics of a run log (see ``mbi_cli.evaluate.metrics``) and, with ``plots``, PNGs
-    (``on_plots()`` is called when the metrics are done and the plots begin).
+    (``on_plots(metrics)`` is called when the metrics are done and the plots begin).
 
     The files a run log names (``meta.demos``, ``meta.reference``) are opened only with
     ``follow_meta=True``: a run file is input like any other, and the paths inside it must not
@@ -499,7 +499,7 @@ def evaluate(
     paths: list[Path] = []
     if plots is not None:
         if on_plots is not None:
-            on_plots()
+            on_plots(result)
         from mbi_cli.evaluate.plots import plot_run
 
         folder = check_folder(plots, "plots folder")
@@ -582,11 +582,14 @@ def run_all(
     seed: int | None = None,
     plant_spec: str | Plant | None = None,
     overwrite: bool = True,
+    on_evaluation: Callable[[ReferenceReport, dict], None] | None = None,
 ) -> RunAllOutcome:
     """record -> fit-reference -> imitate -> evaluate, all files in ``out_dir``.
 
     ``episodes``, ``seed``, ``plant_spec``: as for :func:`imitate_files` (the demonstrations
     come from the simulated teacher). ``overwrite=False`` refuses a folder that holds results.
+    ``on_evaluation(reference_report, evaluation)`` is called once the metrics are known,
+    before the plots are drawn (a summary can be shown while they are).
     """
     out = check_folder(out_dir, "run folder")
     stage = on_stage or (lambda s: None)
@@ -595,10 +598,14 @@ def run_all(
     outputs = {f"{k} file": p for k, p in paths.items()}
     outputs["evaluation"] = out / EVALUATION_NAME
     with claim_outputs(outputs, overwrite=overwrite):  # all of them, before starting
-        return _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec)
+        return _run_all(
+            config, out, paths, stage, on_step, episodes, seed, plant_spec, on_evaluation
+        )
 
 
-def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> RunAllOutcome:
+def _run_all(
+    config, out, paths, stage, on_step, episodes, seed, plant_spec, on_evaluation=None
+) -> RunAllOutcome:
     stage("record")
     record(config, paths["demos"])
     stage("fit-reference")
@@ -611,7 +618,7 @@ def _run_all(config, out, paths, stage, on_step, episodes, seed, plant_spec) -> 
     stage("evaluate")
     evaluation, plots = evaluate(
         paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"],
-        on_plots=lambda: stage("plots"),
+        on_plots=lambda result: (on_evaluation and on_evaluation(rep, result), stage("plots")),
     )  # fmt: skip
     stage("write evaluation.json")
     write_evaluation(out / EVALUATION_NAME, evaluation)

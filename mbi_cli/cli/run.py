@@ -92,6 +92,17 @@ def run_cmd(
             _compile_kernels_visibly()
             phases.begin("imitate")
 
+    shown: list[bool] = []
+
+    def on_evaluation(rep, evaluation: dict) -> None:  # on screen while the plots are drawn
+        phases.begin("summary on screen")
+        console.print(
+            f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}"
+        )
+        console.print(summary_table(evaluation))
+        _print_plant_table(evaluation)
+        shown.append(True)
+
     progress, on_step = _progress_imitate(cfg, episodes)
     if live is not None:
         on_step = live.chain(on_step)
@@ -99,16 +110,15 @@ def run_cmd(
         try:
             outcome = pipeline.run_all(
                 cfg, out, on_stage=on_stage, on_step=on_step, episodes=episodes, seed=seed,
-                plant_spec=plant, overwrite=force,
+                plant_spec=plant, overwrite=force, on_evaluation=on_evaluation,
             )  # fmt: skip
         finally:
             end_status()
             progress.stop()
-    phases.begin("summary on screen")
     rep = outcome.reference_report
-    console.print(f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}")
-    console.print(summary_table(outcome.evaluation))
-    _print_plant_table(outcome.evaluation)
+    if not shown:
+        on_evaluation(rep, outcome.evaluation)
+    phases.begin("files listed")
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")
     console.print(f"evaluation: {outcome.evaluation_file}")

@@ -19,9 +19,11 @@ def test_each_stage_s_cpu_seconds_in_order(tmp_path, monkeypatch, capsys):
     cpu = json.loads(phases.read_text())
     assert list(cpu) == [
         "start-up and imports", "record", "fit-reference", "kernels loaded", "imitate",
-        "evaluate", "plots", "write evaluation.json", "summary on screen",
+        "evaluate", "summary on screen", "plots", "write evaluation.json", "files listed",
     ]  # fmt: skip
     assert all(v >= 0 for v in cpu.values()) and cpu["plots"] > 0
+    # the summary comes before the plots are drawn, the files written after
+    assert out.index("episodes successful") < out.index("plot: ")
     assert "plots" not in out.split("evaluate", 1)[1].split("reference:")[0]  # not a stage shown
 
 
