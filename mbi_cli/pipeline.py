@@ -616,9 +616,15 @@ def _run_all(
         episodes=episodes, seed=seed, plant_spec=plant_spec, demos_path=paths["demos"],
     )  # fmt: skip
     stage("evaluate")
+
+    def before_plots(result: dict) -> None:  # the metrics are known: shown while plots draw
+        if on_evaluation is not None:
+            on_evaluation(rep, result)
+        stage("plots")
+
     evaluation, plots = evaluate(
         paths["run"], out / "plots", demos_path=paths["demos"], reference_path=paths["reference"],
-        on_plots=lambda result: (on_evaluation and on_evaluation(rep, result), stage("plots")),
+        on_plots=before_plots,
     )  # fmt: skip
     stage("write evaluation.json")
     write_evaluation(out / EVALUATION_NAME, evaluation)

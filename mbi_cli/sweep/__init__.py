@@ -24,8 +24,8 @@ with the config of its grid point and seed:
   with the sweep's environment and folder. ``dask``: the same runs as tasks on a Dask
   cluster (the optional extra ``pip install 'mbi-cli[cluster]'``); ``scheduler=ADDRESS`` uses
   a running one, whose workers must see ``OUT`` at the same path (a shared file system), else
-  a ``LocalCluster``
-  of ``workers`` processes is started for the sweep. Both give the same table.
+  a ``LocalCluster`` of ``workers`` processes is started for the sweep. Both give the same
+  table.
 - **Interruption.** SIGINT/SIGTERM cancel the runs not started, terminate the running ones
   (their folders are redone on resume), write the table of the finished runs and return with
   ``interrupted`` set (``mbi sweep`` exits 130). On a remote Dask cluster, runs already started
@@ -423,9 +423,9 @@ def _limit_threads() -> None:
 def _init_worker(
     parent: int | None = None, env: dict[str, str] | None = None, cwd: str | None = None
 ) -> None:
-    """Initializer of a local worker process; ``parent``: the pid it dies with (the sweep,
-    or the fork server the sweep's death ends); ``env``, ``cwd``: the sweep's environment
-    and folder now (a worker forked from the fork server has the server's, from its start)."""
+    """Initializer of a local worker process; ``parent``: the sweep's pid (the worker dies
+    with it); ``env``, ``cwd``: the sweep's environment and folder now (a worker forked from
+    the fork server has the server's, from its start)."""
     import signal
 
     if env is not None:
@@ -490,7 +490,11 @@ def _gone(pid: int, was_parent: bool) -> bool:
         return True
     except OSError:  # exists, but not ours to signal
         return False
-    return False
+    try:  # a killed sweep its own parent has not reaped yet is a zombie: gone all the same
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except (OSError, IndexError):  # no /proc (macOS): the pid alone says
+        return False
 
 
 def _orphaned() -> bool:

@@ -177,3 +177,22 @@ def test_the_portable_watcher_alone_ends_an_orphaned_worker(tmp_path):
         assert _wait_gone([child], 20.0) == []
     finally:
         _kill_all([middle.pid, child])
+
+
+def test_a_watched_sweep_that_is_a_zombie_counts_as_gone():
+    """A worker forked by the fork server watches the sweep's pid, not its parent: a sweep
+    killed but not yet reaped by its own parent (a zombie) has ended all the same."""
+    from mbi_cli.sweep import _gone
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 60
+    while _alive(child.pid):  # exited, not reaped: a zombie
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    try:
+        assert Path(f"/proc/{child.pid}/stat").exists()  # still there, as a zombie
+        assert _gone(child.pid, was_parent=False)
+    finally:
+        child.wait()
+    assert _gone(child.pid, was_parent=False)  # reaped: no such process
+    assert not _gone(os.getpid(), was_parent=False)
