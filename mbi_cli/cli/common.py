@@ -256,8 +256,8 @@ def _kernels_cold(stage: str) -> bool:
 
 
 def _compiling_status(stage: str) -> Any:
-    """A status line while a stage compiles its kernels (a cold cache), else nothing; for
-    ``with``, or ``.start()`` / ``.stop()`` across a stage's callbacks."""
+    """A context: a status line while a stage compiles its kernels (a cold cache), else
+    nothing."""
     if _kernels_cold(stage):
         return console.status(_COMPILING)
     return contextlib.nullcontext()

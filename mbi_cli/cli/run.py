@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -65,25 +66,20 @@ def run_cmd(
 
     live = _open_view(cfg, view, force, name=f"run {out.name}")
 
-    fitting: list = []  # the fit stage's status line (a cold kernel cache), until the next
-
-    def end_status() -> None:
-        while fitting:
-            fitting.pop().__exit__(None, None, None)
-
+    # the fit stage's status line (a cold kernel cache), until the next stage
+    fitting = contextlib.ExitStack()
     phases = _Phases()
 
     def on_stage(name: str) -> None:
         phases.begin("kernels loaded" if name == "imitate" else name)
-        end_status()
+        fitting.close()
         if name in ("plots", "write evaluation.json"):  # within evaluate: timed, not shown
             return
         if name == "evaluate":
             progress.stop()
         console.print(f"[bold cyan]{name}[/]")
         if name == "fit-reference":
-            fitting.append(_compiling_status("fit"))
-            fitting[-1].__enter__()
+            fitting.enter_context(_compiling_status("fit"))
         if name == "fit-reference" and live is not None:  # the demonstrations just recorded
             from mbi_cli.io.demos import read_demos
 
@@ -92,8 +88,6 @@ def run_cmd(
             _compile_kernels_visibly()
             phases.begin("imitate")
 
-    shown: list[bool] = []
-
     def on_evaluation(rep, evaluation: dict) -> None:  # on screen while the plots are drawn
         phases.begin("summary on screen")
         console.print(
@@ -101,7 +95,6 @@ def run_cmd(
         )
         console.print(summary_table(evaluation))
         _print_plant_table(evaluation)
-        shown.append(True)
 
     progress, on_step = _progress_imitate(cfg, episodes)
     if live is not None:
@@ -113,11 +106,9 @@ def run_cmd(
                 plant_spec=plant, overwrite=force, on_evaluation=on_evaluation,
             )  # fmt: skip
         finally:
-            end_status()
+            fitting.close()
             progress.stop()
     rep = outcome.reference_report
-    if not shown:
-        on_evaluation(rep, outcome.evaluation)
     phases.begin("files listed")
     for name in ("demos", "reference", "inverse", "run"):
         console.print(f"{name}: {getattr(outcome, name)}")

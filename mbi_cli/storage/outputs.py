@@ -518,7 +518,11 @@ def replace_folder(
                 if target.exists():
                     old = target.with_name(f".{target.name}.{os.getpid()}.old")
                     os.replace(target, old)
-                    os.replace(tmp, target)
+                    try:
+                        os.replace(tmp, target)
+                    except OSError:  # the previous folder back where it was
+                        os.replace(old, target)
+                        raise
                     shutil.rmtree(old, ignore_errors=True)
                 else:
                     os.replace(tmp, target)

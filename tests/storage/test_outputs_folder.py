@@ -44,3 +44,25 @@ def test_a_failed_build_keeps_the_old_folder_and_leaves_nothing(tmp_path):
     with pytest.raises(OutputError, match="is not a test dataset"):
         replace_folder(other, _build("x"), "test dataset", **kw)
     assert list(other.iterdir()) == []
+
+
+def test_a_failed_rename_into_place_puts_the_old_folder_back(tmp_path, monkeypatch):
+    import os
+
+    from mbi_cli.storage import outputs
+
+    target = tmp_path / "ds"
+    kw = {"overwrite": True, "replaceable": _ours, "kind": "a test dataset"}
+    replace_folder(target, _build("one"), "test dataset", **kw)
+    real = os.replace
+
+    def failing(src, dst):  # the new folder cannot be renamed into place
+        if str(src).endswith(".tmp"):
+            raise OSError(5, "Input/output error")
+        return real(src, dst)
+
+    monkeypatch.setattr(outputs.os, "replace", failing)
+    with pytest.raises(OutputError, match="Input/output error"):
+        replace_folder(target, _build("two"), "test dataset", **kw)
+    assert (target / "marker").read_text() == "one"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
