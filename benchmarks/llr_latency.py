@@ -235,7 +235,7 @@ def _learned(config: str, steps: int) -> tuple[LLR, LLR, list[Step]]:
     and ``steps`` replayed steps of a recorded run that continued from it."""
     cfg = load_config(config)
     ref = fit_reference(record_demos(cfg), cfg)
-    inv = new_inverse(cfg)
+    inv = new_inverse(cfg, ref)
     imitate(make_plant(cfg), ref, inv, cfg, seed=0)
     return ref, inv, _replay(config, ref, inv, steps, seed=1)
 
@@ -259,7 +259,7 @@ def scenario(
         how = f"left by {cfg.run.episodes} imitation episodes"
     else:  # a big memory of real plant transitions, with the config's other settings
         X, Y = _excited_transitions(cfg, n_max, seed=2)
-        inv = new_inverse(cfg).add(X, Y)
+        inv = new_inverse(cfg, ref).add(X, Y)
         how = "plant transitions under random held inputs (LLR.add)"
     per = cfg.system.periodic_mask
     note = (

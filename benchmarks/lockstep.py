@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_config("pendulum", [f"teacher.seed={args.seed}"])
     box = load_config("pendulum", [f"teacher.seed={args.seed}", "episode.initial.kind=box"])
     ref = fit_reference(record_demos(cfg), cfg)
-    inv = new_inverse(cfg)
+    inv = new_inverse(cfg, ref)
     imitate(make_plant(cfg), ref, inv, cfg, episodes=10, seed=args.seed)
     starts = initial_states(box, args.episodes, 1000 + args.seed)
     crit = SuccessBands.from_config(box.success, box.system.state_names)

@@ -58,7 +58,7 @@ class _Timed:
 
 
 def _block(cfg, ref, episodes: int, seed: int, with_view: bool, folder: Path):
-    inverse = new_inverse(cfg)
+    inverse = new_inverse(cfg, ref)
     view = None
     on_step = _none  # as mbi's progress bar: the loop computes each step's error for it
     if with_view:

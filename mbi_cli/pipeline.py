@@ -29,6 +29,7 @@ from mbi_cli.errors import (
     PlantError,
     RunNotSavedError,
 )
+from mbi_cli.imitation.choose import with_models
 from mbi_cli.imitation.loop import ImitationResult, StepCallback, imitate
 from mbi_cli.imitation.models import (
     check_demos_fit_config,
@@ -161,11 +162,15 @@ def _fit_reference(demos_path: PathLike, config: Config, out: Path) -> Reference
 
 def load_reference(path: PathLike, config: Config, changed: list[str] | None = None) -> LLR:
     """Load a reference model file, check it fits the config, and run its memory with the
-    config's settings (``reference.k``, ``weights``, ``guard``, ...); each setting the config
-    changes from the file's is appended to ``changed`` as a sentence for the user."""
+    config's settings (``reference.k``, ``weights``, ``guard``, ...; a setting the config
+    leaves at ``auto`` takes the file's, the value chosen at fit time); each setting the
+    config changes from the file's is appended to ``changed`` as a sentence for the user."""
     model = LLR.load(path, kinds=("reference",))
     check_reference(model, config, str(path))
-    used = new_reference(config).adopt_memory(model)
+    used = new_reference(config, ridge=model.ridge, weights=model.weights).adopt_memory(model)
+    for key in ("ridge", "weights"):  # a number in the config is used, not the file's choice
+        if getattr(config.reference, key) != "auto":
+            used.chosen.pop(key, None)
     if changed is not None:
         changed += settings_changed(model, used, str(path), "reference")
     return used
@@ -182,7 +187,9 @@ def load_inverse(path: PathLike, config: Config, changed: list[str] | None = Non
             f"{path}: the inverse memory holds {len(model)} samples, more than the config's "
             f"inverse.n_max = {config.inverse.n_max}"
         )
-    used = new_inverse(config).adopt_memory(model)
+    used = new_inverse(config, weights=model.weights).adopt_memory(model)
+    if config.inverse.weights != "auto":  # the config's number is used, not the file's choice
+        used.chosen.pop("weights", None)
     if changed is not None:
         changed += settings_changed(model, used, str(path), "inverse")
     return used
@@ -292,7 +299,12 @@ def _imitate_files(
 ) -> ImitationOutcome:  # fmt: skip
     changed: list[str] = []  # settings the config changes from the model files
     reference = load_reference(reference_path, config, changed)
-    inverse = load_inverse(inverse_path, config, changed) if inverse_path else new_inverse(config)
+    inverse = (
+        load_inverse(inverse_path, config, changed)
+        if inverse_path
+        else new_inverse(config, reference)
+    )
+    config = with_models(config, reference, inverse)  # auto: what the models run with
     tracker = None
     demo_set = None
     if controller == "tracking":

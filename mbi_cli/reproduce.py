@@ -102,7 +102,7 @@ def pendulum(out: Path, seeds: int = 3, config: str = "pendulum", **_: object) -
         c = load_config(config, [f"teacher.seed={seed}", f"inverse.bootstrap.seed={seed}"])
         box = load_config(config, [f"teacher.seed={seed}", "episode.initial.kind=box"])
         ref = fit_reference(record_demos(c), c)
-        inv = new_inverse(c)
+        inv = new_inverse(c, ref)
         plant = make_plant(c)
         learn = imitate(plant, ref, inv, c, episodes=10, seed=seed)
         verdicts = [ok(e) for e in learn.episodes]

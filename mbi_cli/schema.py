@@ -161,15 +161,25 @@ def unit(value: Any) -> str:
 
 
 def optional(check: Checker, meaning: str) -> Checker:
-    def opt(value: Any) -> Any:
-        if value is None:
-            return None
+    """``check``, or null (None: ``meaning``, e.g. "the plant's default")."""
+    return _or_word(None, check, f"or null for {meaning}")
+
+
+def or_auto(check: Checker, meaning: str) -> Checker:
+    """``check``, or the word ``auto`` (kept as it is: chosen later, as ``meaning`` says)."""
+    return _or_word("auto", check, f"or auto: {meaning}")
+
+
+def _or_word(word: Any, check: Checker, note: str) -> Checker:
+    def either(value: Any) -> Any:
+        if value == word if word is not None else value is None:
+            return value
         try:
             return check(value)
         except Invalid as exc:
-            raise Invalid(f"{exc} (or null for {meaning})") from None
+            raise Invalid(f"{exc} ({note})") from None
 
-    return opt
+    return either
 
 
 def list_of(check: Checker, what: str, min_len: int = 1) -> Checker:

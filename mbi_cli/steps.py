@@ -76,7 +76,8 @@ class ReferenceReport:
     demonstrations as recorded (None when conditioning is off). ``conditioning`` holds the
     noise estimates per demonstration and state; ``warnings`` sentences for the user (e.g.
     a demonstration whose start the reference model holds still). ``path``: the file it was
-    saved to (None in memory).
+    saved to (None in memory). ``chosen``: the settings ``auto`` chose with their evidence
+    (the model's :attr:`~mbi_cli.llr.LLR.chosen`; empty when every setting was a number).
     """
 
     n_samples: int
@@ -87,6 +88,7 @@ class ReferenceReport:
     loo_rmse_raw: dict | None = None
     conditioning: ConditioningReport | None = None
     warnings: list[str] = field(default_factory=list)
+    chosen: dict = field(default_factory=dict)
 
 
 def fit_reference(demos: DemoSet, config: Config) -> tuple[LLR, ReferenceReport]:
@@ -125,6 +127,10 @@ def fit_reference(demos: DemoSet, config: Config) -> tuple[LLR, ReferenceReport]
     conditioned, conditioning = condition_demos(demos.demos, config)
     origin = conditioning.origin  # a demo that rests midway comes back in pieces
     model = fit_reference_model(conditioned, config, condition=False)
+    if model.chosen:  # the leave-one-out models use what auto chose for the whole set
+        from mbi_cli.imitation.choose import with_models
+
+        config = with_models(config, reference=model)
     # each left-out demonstration predicted whole (its rest too), as without conditioning
     loo = leave_one_demo_out(conditioned, config, groups=origin,
                              targets=conditioning.whole or None)  # fmt: skip
@@ -140,7 +146,7 @@ def fit_reference(demos: DemoSet, config: Config) -> tuple[LLR, ReferenceReport]
         )
     ]  # fmt: skip
     report = ReferenceReport(len(model), len(demos.demos), loo["rmse"], loo["per_demo"], None,
-                             raw, conditioning, warnings)  # fmt: skip
+                             raw, conditioning, warnings, dict(model.chosen))  # fmt: skip
     return model, report
 
 
@@ -180,13 +186,15 @@ def imitate(
         The run log (as ``mbi imitate`` saves it), the inverse model learned, and the
         loop's own result (message, delay estimate, interruption).
     """
+    from mbi_cli.imitation.choose import with_models
     from mbi_cli.imitation.loop import imitate as run_imitation
     from mbi_cli.imitation.models import check_reference, new_inverse
     from mbi_cli.llr import warm_up
     from mbi_cli.plants import make_plant
 
     check_reference(reference, config, "reference")
-    inverse = new_inverse(config) if inverse is None else inverse
+    inverse = new_inverse(config, reference) if inverse is None else inverse
+    config = with_models(config, reference, inverse)  # the run log keeps what was used
     starts = demo_starts(config, demos, "demos=...")
     warm_up()
     plant = make_plant(config) if plant is None else plant

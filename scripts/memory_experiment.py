@@ -87,7 +87,7 @@ def run_seed(seed: int, args) -> dict[tuple[str, bool], np.ndarray]:
         cfg_changed = load_config(
             args.config, [*base, *sets, f"plant.params.{args.param}={value!r}"]
         )
-        inverse = new_inverse(cfg)
+        inverse = new_inverse(cfg, reference)
         before = imitate(make_plant(cfg), reference, inverse, cfg, episodes=args.nominal, seed=seed)
         after = imitate(
             make_plant(cfg_changed), reference, inverse, cfg_changed, episodes=args.after,

@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> None:
             args.config, [f"teacher.seed={seed}", f"inverse.bootstrap.seed={seed}", *args.set]
         )
         ref = fit_reference(record_demos(c), c)
-        inv = new_inverse(c)
+        inv = new_inverse(c, ref)
         plant = make_plant(c)
         r1 = imitate(plant, ref, inv, c, episodes=10, seed=seed)
         ok = [_upright(e, Ts) for e in r1.episodes]

@@ -56,7 +56,7 @@ def one(sets: list[str], seed: int) -> tuple:
     crit = SuccessBands.from_config(c.success, c.system.state_names)
     Ts, periodic = c.system.Ts, c.system.periodic_mask
     ref = fit_reference(record_demos(c), c)
-    inv = new_inverse(c)
+    inv = new_inverse(c, ref)
     learn = imitate(make_plant(c), ref, inv, c, episodes=10, seed=seed)
     up = [band_analysis(e, Ts, crit, periodic)[0] for e in learn.episodes]
     rand = imitate(make_plant(box), ref, inv, box, episodes=200, seed=1000 + seed)

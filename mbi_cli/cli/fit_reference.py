@@ -38,9 +38,14 @@ def fit_reference(
 
     Quality: leave-one-demo-out one-step prediction error of the state change (RMSE per
     state dimension), i.e. how well the other demonstrations predict each one.
+
+    A setting left at auto (reference.ridge: auto in the shipped configs) is chosen here
+    from the demonstrations; the candidates and their scores are printed and kept in the
+    file ('mbi inspect' shows them), and 'mbi imitate' uses the chosen value.
     """
     from mbi_cli import pipeline
     from mbi_cli.io.demos import resolve_demos_path
+    from mbi_cli.io.inspect import chosen_lines
 
     cfg = _config(config, overrides)
     with _compiling_status("fit"):
@@ -51,6 +56,8 @@ def fit_reference(
     )
     for line in _conditioning_lines(rep, cfg):
         console.print(line)
+    for line in chosen_lines(rep.chosen):
+        console.print(escape(line))
     if rep.loo_rmse_raw is None:
         console.print(f"leave-one-demo-out one-step RMSE: {_loo_text(rep)}")
     else:

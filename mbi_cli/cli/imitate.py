@@ -94,6 +94,10 @@ def imitate(
         else ""
     )
     console.print(f"[green]saved[/] {model}run log {outcome.run_out}: {res.message}")
+    from mbi_cli.io.inspect import chosen_lines
+
+    for line in chosen_lines(res.inverse.chosen, "inverse"):  # what auto chose, and why
+        console.print(escape(line))
     for warning in outcome.warnings:
         err_console.print(f"[yellow]warning[/]: {escape(warning)}")
     if res.interrupted:

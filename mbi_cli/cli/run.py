@@ -59,6 +59,7 @@ def run_cmd(
     """
     from mbi_cli import pipeline
     from mbi_cli.evaluate.metrics import summary_table
+    from mbi_cli.io.inspect import fmt_value
 
     cfg = _config(_config_either(config, config_pos, "run"), overrides)
     if out is None:
@@ -90,8 +91,11 @@ def run_cmd(
 
     def on_evaluation(rep, evaluation: dict) -> None:  # on screen while the plots are drawn
         phases.begin("summary on screen")
+        chosen = "".join(
+            f", {name} auto -> {fmt_value(info.get('value'))}" for name, info in rep.chosen.items()
+        )
         console.print(
-            f"reference: {rep.n_samples} samples, leave-one-demo-out RMSE {_loo_text(rep)}"
+            f"reference: {rep.n_samples} samples{chosen}, leave-one-demo-out RMSE {_loo_text(rep)}"
         )
         console.print(summary_table(evaluation))
         _print_plant_table(evaluation)

@@ -60,6 +60,7 @@ from mbi_cli.schema import (
     mapping_of,
     number,
     optional,
+    or_auto,
     section,
     setting,
     to_plain,
@@ -210,6 +211,11 @@ class PreprocessConfig:
     rest_keep: int | None = setting(3, optional(integer(1, MAX_STEPS), "keep every sample"))
 
 
+def _weights_setting(what: str, null_means: str):
+    """``*.weights``: ``auto`` (chosen from the data), a list of numbers > 0, or null."""
+    return or_auto(optional(list_of(number(0.0, lo_open=True), "numbers > 0"), null_means), what)
+
+
 @dataclass(frozen=True)
 class ReferenceConfig:
     """The reference model R: LLR over the demonstrated transitions (static memory).
@@ -218,14 +224,18 @@ class ReferenceConfig:
     ----------
     k : int
         Nearest neighbours per local fit.
-    weights : tuple of float, length n_state
+    weights : tuple of float, length n_state, or "auto"
         Weights (> 0) of the weighted L1 metric over the state (null in the file: the
-        plant's default, else 1 each).
+        plant's default, else 1 each). ``auto``: 1 / each state's spread over the
+        demonstrations, the largest 1, chosen by ``fit-reference`` and kept in its file.
     guard : bool
         Extrapolation guard: evaluate the local model at the query clamped to the
         neighbours' bounding box.
-    ridge : float
-        Relative ridge on the local slopes, in [0, 1).
+    ridge : float or "auto"
+        Relative ridge on the local slopes, in [0, 1). ``auto``: chosen by ``fit-reference``
+        from perturbed rollouts of the demonstrations' reference (the smallest candidate
+        whose rollouts stay on the demonstrated path; :mod:`mbi_cli.imitation.choose`), kept
+        in the reference file with its evidence and used from there.
     rcond : float
         Dependence tolerance of the local fit, in [0, 1): an input direction that is, within
         it, a combination of the others among the neighbours gets slope 0.
@@ -234,11 +244,13 @@ class ReferenceConfig:
     """
 
     k: int = setting(10, integer(1, MAX_K))
-    weights: tuple[float, ...] | None = setting(
-        None, optional(list_of(number(0.0, lo_open=True), "numbers > 0"), "1 for every state")
+    weights: tuple[float, ...] | str | None = setting(
+        None, _weights_setting("1 / each state's spread in the demonstrations", "1 for every state")
     )
     guard: bool = setting(False, boolean)
-    ridge: float = setting(1e-12, number(0.0, 1.0, hi_open=True))
+    ridge: float | str = setting(
+        "auto", or_auto(number(0.0, 1.0, hi_open=True), "chosen from the demonstrations")
+    )
     rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
     preprocess: PreprocessConfig = section(PreprocessConfig)
 
@@ -270,16 +282,6 @@ class BootstrapConfig:
 MAX_DELAY = 50
 
 
-def _delay_setting(value):
-    """``inverse.delay``: ``auto`` or a whole number of periods."""
-    if value == "auto":
-        return value
-    try:
-        return integer(0, MAX_DELAY)(value)
-    except Invalid as exc:
-        raise Invalid(f"{exc} (or auto: estimated from the bootstrap steps)") from None
-
-
 @dataclass(frozen=True)
 class InverseConfig:
     """The inverse model P^-1: online LLR from [s_t, wrap(s_t+1 - s_t)] to u_t.
@@ -292,9 +294,11 @@ class InverseConfig:
         Memory size (>= k, at most 1e7); beyond it the least relevant sample is removed.
     gamma : float
         Relevance forgetting factor, in (0, 1].
-    weights : tuple of float, length 2 n_state
+    weights : tuple of float, length 2 n_state, or "auto"
         Weights (> 0) of the L1 metric over [state, state change] (null: the plant's
-        default, else 1 each).
+        default, else 1 each). ``auto``: 1 / the spread of each state and each state change
+        over the reference model's samples (the demonstrated transitions), the largest 1,
+        chosen when a new inverse model is made and kept in its file.
     adjust : bool
         Sample adjustment (Section III-B).
     guard : bool
@@ -339,8 +343,12 @@ class InverseConfig:
     k: int = setting(15, integer(1, MAX_K))
     n_max: int = setting(1000, integer(1, MAX_MEMORY))
     gamma: float = setting(0.9, number(0.0, 1.0, lo_open=True))
-    weights: tuple[float, ...] | None = setting(
-        None, optional(list_of(number(0.0, lo_open=True), "numbers > 0"), "1 for every input")
+    weights: tuple[float, ...] | str | None = setting(
+        None,
+        _weights_setting(
+            "1 / the spread of each state and state change of the demonstrations",
+            "1 for every input",
+        ),
     )
     adjust: bool = setting(True, boolean)
     guard: bool = setting(False, boolean)
@@ -348,7 +356,9 @@ class InverseConfig:
     rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
     replace: str = setting("relevance", choice("relevance", "oldest"))
     bootstrap: BootstrapConfig = section(BootstrapConfig)
-    delay: str | int = setting("auto", _delay_setting)
+    delay: str | int = setting(
+        "auto", or_auto(integer(0, MAX_DELAY), "estimated from the bootstrap steps")
+    )
     delay_max: int = setting(2, integer(0, MAX_DELAY))
     forward: str = setting("linear", choice("linear", "llr"))
     state_filter: tuple[float, ...] | None = setting(
@@ -985,8 +995,11 @@ def _validate(cfg: Config, ctx: Context) -> None:
     _validate_initial(cfg, ctx, need)
     _validate_success(cfg, ctx)
     _validate_preprocess(cfg, ctx, need)
-    need("reference.weights", cfg.reference.weights, n, "one per state")
-    need("inverse.weights", cfg.inverse.weights, 2 * n, "one per state, then one per state change")
+    if cfg.reference.weights != "auto":
+        need("reference.weights", cfg.reference.weights, n, "one per state")
+    if cfg.inverse.weights != "auto":
+        need("inverse.weights", cfg.inverse.weights, 2 * n,
+             "one per state, then one per state change")  # fmt: skip
     if cfg.inverse.state_filter is not None:
         need("inverse.state_filter", cfg.inverse.state_filter, n, "one gain per state")
     if cfg.inverse.n_max < cfg.inverse.k:

@@ -117,16 +117,14 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 0.1                        # relative ridge on the local slopes (assumed; edro.yaml
-                                    # has 1e-12): the lobes bend 4x tighter than the tilted
-                                    # loop (2.5 vs 8 cm radius), and 15 neighbours on such a
-                                    # bend spread across the path only through its curvature;
-                                    # an unregularised fit turns that into steep slopes that
-                                    # throw the arm off the path (measured: one lobe plus
-                                    # shortcuts, period ratio ~0.5, in 24 of 24 runs). 0.1 of
-                                    # the mean spread damps them and leaves the slope along
-                                    # the path (~6x the mean spread) nearly as it is: 24 of 24
-                                    # imitated whole
+  ridge: auto                       # relative ridge on the local slopes, chosen from the
+                                    # demonstrations: perturbed rollouts of the reference
+                                    # (mbi_cli/imitation/choose.py); fit-reference prints the
+                                    # candidates and their scores, the file keeps them. A
+                                    # number here overrides it.
+                                    # Here: 0.1 (1e-12 scores 0.12: the lobes
+                                    # bend 4x tighter than the tilted loop, and 15 neighbours on
+                                    # a bend spread across the path only through its curvature).
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)

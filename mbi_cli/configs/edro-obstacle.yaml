@@ -97,11 +97,13 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only;
-                                    # edro.yaml has 0.1 for the loop: at the box a ridge that
-                                    # large raised the peak contact force to 19-38 N in an
-                                    # earlier study, and the imitation here runs from the
-                                    # loop's reference file with this config's settings)
+  ridge: 1.0e-12                    # hand-set, where auto loses (assumed): against the box,
+                                    # with the tilted loop's reference (auto chooses 0.03 for
+                                    # it), the last episode's mean contact force over seeds
+                                    # 10-19 was 13.0 N against 8.3 N at 1e-12 (10.4 N over the
+                                    # 8 seeds that reached the box), and the arm pressed on
+                                    # twice as long as the tracker. The imitation here runs
+                                    # from the loop's reference file with this number.
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)

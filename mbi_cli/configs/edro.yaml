@@ -91,14 +91,14 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # velocities are weighed half)
   guard: true                       # no extrapolation: the motion stays within the
                                     # demonstrations (paper, Section V-B)
-  ridge: 0.1                        # relative ridge on the local slopes (assumed; as in
-                                    # configs/edro-figure8.yaml). Chosen on the loop's own
-                                    # verdict (mbi evaluate's arm criterion, last of 10
-                                    # episodes): 1e-12 passed 1 of seeds 0-4 (coverage
-                                    # 0.03-0.91 on the others), 0.01 and 0.1 passed 5 of 5;
-                                    # 0.1 passed held-out seeds 5-9 too. The obstacle config
-                                    # keeps 1e-12 (see there). Hand-set until the issue
-                                    # "Settings from the data" chooses it from the data.
+  ridge: auto                       # relative ridge on the local slopes, chosen from the
+                                    # demonstrations: perturbed rollouts of the reference
+                                    # (mbi_cli/imitation/choose.py); fit-reference prints the
+                                    # candidates and their scores, the file keeps them. A
+                                    # number here overrides it.
+                                    # Here: 0.03 (1e-12 scores 0.42: the loop's
+                                    # field leaves the path; it passed the loop's criterion on 1
+                                    # of seeds 0-4, 0.001-0.1 on 5 of 5).
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)
@@ -134,7 +134,7 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # the current state predicted by a forward model. auto:
                                     # estimated from the bootstrap (random inputs) and reported;
                                     # 0 = the paper's step. Tilted loop, sensor 1 / 2 samples
-                                    # late, seeds 8-12: last episode passes 5/5 / 4/5 (with 0,
+                                    # late, seeds 8-12: last episode passes 5/5 / 5/5 (with 0,
                                     # delay 1, seeds 0-2: 1/3). README "Real rigs"
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of

@@ -53,7 +53,11 @@ reference:                          # reference model R: LLR over demonstrated (
   weights: [1.0, 0.3]               # L1 weights over [theta, theta_dot] (assumed: theta_dot spans
                                     # +-8 rad/s, scaled to about the range of theta)
   guard: false                      # extrapolation guard off, as the paper's pendulum config
-  ridge: 1.0e-12                    # numerics only
+  ridge: auto                       # relative ridge on the local slopes, chosen from the
+                                    # demonstrations: perturbed rollouts of the reference
+                                    # (mbi_cli/imitation/choose.py); fit-reference prints the
+                                    # candidates and their scores, the file keeps them. A
+                                    # number here overrides it.
   rcond: 1.0e-6                     # numerics only
   preprocess:
     mode: auto                      # the default: theta_dot is Pendulum-v1's semi-implicit Euler

@@ -60,7 +60,11 @@ reference:                          # reference model R: LLR over demonstrated (
   weights: [1.0, 1.0, 1.0, 1.0]     # L1 weights over [q0, q1, q0_dot, q1_dot] (assumed: all 1;
                                     # angles span +-pi, the reaches' velocities up to ~16 rad/s)
   guard: false
-  ridge: 1.0e-12                    # numerics only
+  ridge: auto                       # relative ridge on the local slopes, chosen from the
+                                    # demonstrations: perturbed rollouts of the reference
+                                    # (mbi_cli/imitation/choose.py); fit-reference prints the
+                                    # candidates and their scores, the file keeps them. A
+                                    # number here overrides it.
   rcond: 1.0e-6                     # numerics only
   preprocess:
     mode: auto                      # the default: the demos are exact, auto finds no noise

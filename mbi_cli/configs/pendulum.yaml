@@ -55,7 +55,13 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # alpha_dot, which spans ~+-25 rad/s, to the range of alpha)
   guard: false                      # extrapolation guard off: measured 0.79-0.82 success from
                                     # random states with it on vs 0.995-1.0 off (assumed)
-  ridge: 1.0e-12                    # relative ridge on the local slopes (numerics only)
+  ridge: auto                       # relative ridge on the local slopes, chosen from the
+                                    # demonstrations: perturbed rollouts of the reference
+                                    # (mbi_cli/imitation/choose.py); fit-reference prints the
+                                    # candidates and their scores, the file keeps them. A
+                                    # number here overrides it.
+                                    # Here: 1e-12 (its unregularised field
+                                    # stays on the swing-ups; 0.03 and more fail in closed loop).
   rcond: 1.0e-6                     # input directions dependent within this tolerance among the
                                     # neighbours get slope 0 (numerics only)
   preprocess:                       # demonstration conditioning before the fit (assumed; see

@@ -185,6 +185,9 @@ def imitate_frozen(
         Bad ``initial_states`` shape or values, models that do not fit the config, or an
         inverse model too small to run without bootstrap inputs.
     """
+    from mbi_cli.imitation.choose import with_models
+
+    config = with_models(config, reference, inverse)  # settings at auto: what the models use
     init = _check(reference, inverse, config, initial_states)
     if _run_delay(config, inverse, None):  # the lockstep kernel knows no delay: one by one
         return frozen_one_by_one(make_plant, reference, inverse, config, init, seed=seed)

@@ -495,6 +495,9 @@ def imitate(
         On Ctrl-C (KeyboardInterrupt) the run stops after the current step and returns what
         was learned and logged, with ``interrupted=True``.
     """
+    from mbi_cli.imitation.choose import with_models
+
+    config = with_models(config, reference, inverse)  # settings at auto: what the models use
     episodes = config.run.episodes if episodes is None else int(episodes)
     seed = config.run.seed if seed is None else int(seed)
     if episodes < 1:

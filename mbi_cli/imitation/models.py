@@ -17,7 +17,7 @@ import numpy as np
 from mbi_cli.config import Config
 from mbi_cli.core.angles import wrapped_diff
 from mbi_cli.core.demo import Demo
-from mbi_cli.errors import DataFormatError
+from mbi_cli.errors import DataFormatError, InputError
 from mbi_cli.llr import LLR
 
 
@@ -41,21 +41,47 @@ def demo_transitions(
     return np.concatenate(Xs), np.concatenate(dSs), np.concatenate(idx)
 
 
-def new_reference(config: Config) -> LLR:
-    """An empty reference model with the config's settings."""
+def new_reference(
+    config: Config, ridge: float | None = None, weights: Sequence[float] | None = None
+) -> LLR:
+    """An empty reference model with the config's settings.
+
+    ``ridge`` / ``weights``: the values to use where ``reference.ridge`` / ``weights`` is
+    ``auto`` (those chosen, e.g. a reference file's); a number in the config wins over them.
+
+    Raises
+    ------
+    InputError
+        A setting is ``auto`` and no value for it is given.
+    """
     sys_, ref = config.system, config.reference
+    ridge = _given(config, "reference.ridge", ref.ridge, ridge)
+    weights = _given(config, "reference.weights", ref.weights, weights)
     return LLR(
         n_inputs=sys_.n_state,
         n_outputs=sys_.n_state,
         k=ref.k,
-        weights=ref.weights,
+        weights=weights,
         periodic=sys_.periodic_mask,
         guard=ref.guard,
-        ridge=ref.ridge,
+        ridge=ridge,
         rcond=ref.rcond,
         input_names=sys_.state_names,
         output_names=[f"d_{n}" for n in sys_.state_names],
     )
+
+
+def _given(config: Config, key: str, setting, value):
+    """A setting's value: the config's number, else (``auto``) the one given."""
+    if setting != "auto":
+        return setting
+    if value is None:
+        raise InputError(
+            f"{config.source}: {key} is auto: it is chosen from the data (fit_reference, or "
+            "a new inverse model from its reference) and kept in the model's file; pass the "
+            "chosen value"
+        )
+    return value
 
 
 def fit_reference(demos: Sequence[Demo], config: Config, *, condition: bool = True) -> LLR:
@@ -63,14 +89,21 @@ def fit_reference(demos: Sequence[Demo], config: Config, *, condition: bool = Tr
 
     The demonstrations are first conditioned as ``reference.preprocess`` says (see
     :mod:`mbi_cli.imitation.preprocess`); ``condition=False`` stores them as given (they
-    were conditioned already).
+    were conditioned already). ``reference.weights: auto`` and ``reference.ridge: auto``
+    are chosen here, the weights first (:mod:`mbi_cli.imitation.choose`); the model's
+    ``chosen`` says what and why, and its file keeps it.
     """
+    from mbi_cli.imitation import choose
+
     if condition:
         from mbi_cli.imitation.preprocess import condition_demos
 
         demos, _ = condition_demos(demos, config)
+    config, chosen = choose.settle_reference(demos, config)
     X, dS, _ = demo_transitions(demos, config.system.periodic_mask)
-    return new_reference(config).add(X, dS)
+    model = new_reference(config).add(X, dS)
+    model.chosen = chosen
+    return model
 
 
 def leave_one_demo_out(
@@ -80,7 +113,8 @@ def leave_one_demo_out(
     targets: Sequence[Demo] | None = None,
 ) -> dict:
     """One-step prediction error of R on each demonstration, R built from the others
-    (the demonstrations as given: condition them first to measure the conditioned model).
+    (the demonstrations as given: condition them first to measure the conditioned model;
+    a reference setting at ``auto`` is chosen once, on all of them).
 
     ``groups`` (one int per demo, 0..n-1) says which demonstration each is a piece of
     (conditioning splits one where it rests); pieces of one are left out together.
@@ -96,6 +130,10 @@ def leave_one_demo_out(
     """
     names = config.system.state_names
     periodic = config.system.periodic_mask
+    if "auto" in (config.reference.ridge, config.reference.weights):
+        from mbi_cli.imitation.choose import settle_reference
+
+        config, _ = settle_reference(demos, config)  # the folds use what auto chose for all
     X, dS, idx = demo_transitions(demos, periodic)
     if groups is not None:
         idx = np.asarray(groups)[idx]
@@ -130,19 +168,39 @@ def online_settings(config: Config) -> dict:
     }  # fmt: skip
 
 
-def new_inverse(config: Config) -> LLR:
-    """An empty inverse model P^-1 with the config's settings."""
+def new_inverse(
+    config: Config, reference: LLR | None = None, *, weights: Sequence[float] | None = None
+) -> LLR:
+    """An empty inverse model P^-1 with the config's settings.
+
+    ``inverse.weights: auto``: ``weights`` when given (a file's), else chosen from
+    ``reference``'s samples (:func:`mbi_cli.imitation.choose.choose_inverse_weights`; the
+    model's ``chosen`` keeps why); a number in the config wins over both.
+
+    Raises
+    ------
+    InputError
+        ``inverse.weights`` is ``auto`` and neither ``weights`` nor ``reference`` is given.
+    """
     sys_ = config.system
     names = list(sys_.state_names) + [f"d_{n}" for n in sys_.state_names]
-    return LLR(
+    chosen = {}
+    if config.inverse.weights == "auto" and weights is None and reference is not None:
+        from mbi_cli.imitation.choose import choose_inverse_weights
+
+        choice = choose_inverse_weights(reference, config)
+        weights, chosen = choice.value, choice.as_dict()
+    model = LLR(
         n_inputs=2 * sys_.n_state,
         n_outputs=sys_.n_input,
-        weights=config.inverse.weights,
+        weights=_given(config, "inverse.weights", config.inverse.weights, weights),
         periodic=np.concatenate([sys_.periodic_mask, np.zeros(sys_.n_state, dtype=bool)]),
         input_names=names,
         output_names=sys_.input_names,
         **online_settings(config),
     )
+    model.chosen = chosen
+    return model
 
 
 #: Settings of a model that its file keeps and a config sets too.

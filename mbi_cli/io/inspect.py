@@ -113,10 +113,56 @@ def _describe_memory(f: h5py.File) -> dict:
         "periodic": _attr(g, "periodic"),
         "adjust": _attr(g, "adjust"),
         "guard": _attr(g, "guard"),
+        "ridge": _attr(g, "ridge"),
+        "rcond": _attr(g, "rcond"),
         "replace": _attr(g, "replace"),
         "input_names": _attr(g, "input_names", []),
         "output_names": _attr(g, "output_names", []),
+        "meta": _json_attr(g, "meta"),
+        "chosen": _json_attr(g, "chosen"),
     }
+
+
+def _json_attr(g: h5py.Group, name: str) -> dict:
+    """A JSON-object attribute, shown (not trusted): {} when absent, the text when broken."""
+    text = _attr(g, name, "{}")
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError):
+        value = None
+    return value if isinstance(value, dict) else {"unreadable": str(text)[:200]}
+
+
+def chosen_lines(chosen: dict, section: str = "reference") -> list[str]:
+    """A model's settings chosen from the data (``auto``), with the evidence, as text lines.
+
+    Parameters
+    ----------
+    chosen : ``{setting: {"value": v, "candidates": [...], "score": [...], "spread": [...],
+        "criterion": "..."}}`` (:attr:`mbi_cli.llr.LLR.chosen`; a file's is shown as it is)
+    section : the config section the settings belong to, for the names shown
+    """
+    lines = []
+    for name, info in chosen.items():
+        if not isinstance(info, dict):
+            lines.append(f"{section}.{name}: auto -> {info!r}")
+            continue
+        lines.append(f"{section}.{name}: auto -> {fmt_value(info.get('value'))}")
+        if info.get("criterion"):
+            lines.append(f"  chosen by {info['criterion']}")
+        names, spreads = info.get("names") or [], info.get("spread") or []
+        if names and len(names) == len(spreads) and not info.get("candidates"):
+            pairs = zip(names, spreads, strict=True)
+            lines.append("  spread: " + ", ".join(f"{n} {fmt_value(v)}" for n, v in pairs))
+        rows = zip(info.get("candidates") or [], info.get("score") or [],
+                   info.get("spread") or [], strict=False)  # fmt: skip
+        for cand, score, spread in rows:
+            mark = "  <- chosen" if cand == info.get("value") else ""
+            try:
+                lines.append(f"  {cand:8.0e}  score {score:.3f} +- {spread:.3f}{mark}")
+            except (TypeError, ValueError):  # a damaged file's entry, shown as it is
+                lines.append(f"  {cand!r}  score {score!r} +- {spread!r}{mark}")
+    return lines
 
 
 def _describe_run(f: h5py.File, path: Path) -> dict:
@@ -198,7 +244,8 @@ def describe(path: str | os.PathLike) -> dict:
           ``sources``;
         - llr / reference / inverse: ``n_samples``, ``n_inputs``, ``n_outputs``, ``k``,
           ``n_max`` (None = unbounded), ``gamma``, ``weights``, ``periodic``, ``adjust``,
-          ``guard``, ``replace``, ``input_names``, ``output_names``;
+          ``guard``, ``ridge``, ``rcond``, ``replace``, ``input_names``, ``output_names``,
+          ``meta``, ``chosen`` (the settings ``auto`` chose, with their evidence);
         - run: ``n_episodes``, ``steps_per_episode``, ``n_steps``, ``interrupted``,
           ``interrupted_episodes``, ``final_memory_size``, ``Ts``, ``state_names``,
           ``units``, ``periodic``, ``input_names``, ``input_units``, ``meta``.
@@ -241,14 +288,14 @@ def describe(path: str | os.PathLike) -> dict:
     return out
 
 
-def _fmt_value(value: Any) -> str:
+def fmt_value(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, list) and len(value) > 12:
-        head = ", ".join(_fmt_value(v) for v in value[:6])
+        head = ", ".join(fmt_value(v) for v in value[:6])
         return f"[{head}, ... ({len(value)} values)]"
     if isinstance(value, list):
-        return "[" + ", ".join(_fmt_value(v) for v in value) + "]"
+        return "[" + ", ".join(fmt_value(v) for v in value) + "]"
     if isinstance(value, dict):
         return json.dumps(value, sort_keys=True)
     return str(value)
@@ -280,14 +327,20 @@ def format_description(info: dict, show_config: bool = True, columns: int | None
     skip = {"path", "kind", "version", "config"}
     width = max((len(k) for k in info if k not in skip), default=0)
     for key, value in info.items():
-        if key in skip or (key == "attrs" and not value):
+        if key in skip or (key in ("attrs", "chosen") and not value):
+            continue
+        if key == "chosen":  # the settings auto chose, a table of their evidence each
+            lines.append(f"  {key}:")
+            for line in chosen_lines(value, "reference" if info["kind"] == "reference"
+                                     else "inverse"):  # fmt: skip
+                lines += wrap(f"    {line}", "        ")
             continue
         if key == "datasets":  # one line each: what it holds and its unit
             lines.append(f"  {key}:")
             for name, text in value.items():
                 lines += wrap(f"    {name}: {text}", "        ")
             continue
-        lines += wrap(f"  {key:<{width}}  {_fmt_value(value)}", " " * (width + 4))
+        lines += wrap(f"  {key:<{width}}  {fmt_value(value)}", " " * (width + 4))
     if show_config:
         config = info.get("config") or ""
         if config.strip():

@@ -210,6 +210,9 @@ class LLR:
         #: what a user of the model records about how it was learned (e.g. the imitation
         #: loop's ``delay_samples``): names -> numbers, strings or booleans, kept in its file
         self.meta: dict[str, int | float | str | bool] = {}
+        #: settings chosen from the data (``auto``) and the evidence, e.g. ``{"ridge":
+        #: {"value": 0.01, "candidates": [...], "score": [...], ...}}``; kept in its file
+        self.chosen: dict[str, dict] = {}
         self._info = np.zeros(6)
         self._nb_idx = np.empty(self.k, dtype=np.int64)
 
@@ -518,6 +521,7 @@ class LLR:
         self._ids[:n] = other._ids[:n]
         self._n, self._next_id = n, other._next_id
         self.meta = dict(other.meta)
+        self.chosen = json.loads(json.dumps(other.chosen))  # a deep copy
         self._index = None  # derived from the samples: rebuilt on its next use
         return self
 
@@ -581,6 +585,8 @@ class LLR:
         g.attrs["output_names"] = str_list(self.output_names)
         if self.meta:
             g.attrs["meta"] = json.dumps(self.meta, sort_keys=True)
+        if self.chosen:
+            g.attrs["chosen"] = json.dumps(self.chosen, sort_keys=True)
 
     @classmethod
     def read_group(cls, g, path: str | os.PathLike) -> LLR:
@@ -672,6 +678,7 @@ class LLR:
         model._n = n
         model._next_id = next_id
         model.meta = _read_meta(g, path)
+        model.chosen = _read_chosen(g, path)
         model._index = None  # derived state, built on first use
         return model
 
@@ -715,23 +722,39 @@ MAX_META_CHARS = 4096
 
 def _read_meta(g, path) -> dict:
     """The optional ``meta`` attribute: a JSON object of names -> scalars (checked)."""
-    if "meta" not in g.attrs:
+    return _json_object(g, path, "meta", MAX_META_CHARS, (int, float, str, bool),
+                        "names -> scalars")  # fmt: skip
+
+
+#: The most characters of a memory's ``chosen`` attribute that a reader accepts.
+MAX_CHOSEN_CHARS = 16384
+
+
+def _read_chosen(g, path) -> dict:
+    """The optional ``chosen`` attribute: a JSON object of setting names -> objects."""
+    return _json_object(g, path, "chosen", MAX_CHOSEN_CHARS, (dict,), "setting names -> objects")
+
+
+def _json_object(g, path, name: str, most: int, kinds: tuple, what: str) -> dict:
+    """An optional JSON-object attribute of ``g`` whose values are of ``kinds``: {} when
+    absent; DataFormatError naming the file and attribute when it is not one."""
+    if name not in g.attrs:
         return {}
-    raw = g.attrs["meta"]
+    raw = g.attrs[name]
     if isinstance(raw, bytes):
         raw = raw.decode("utf-8", "replace")
-    where = f"{path}: attribute 'meta' of '{g.name}'"
-    if not isinstance(raw, str) or len(raw) > MAX_META_CHARS:
-        raise DataFormatError(f"{where}: expected a JSON object of at most {MAX_META_CHARS} chars")
+    where = f"{path}: attribute '{name}' of '{g.name}'"
+    if not isinstance(raw, str) or len(raw) > most:
+        raise DataFormatError(f"{where}: expected a JSON object of at most {most} chars")
     try:
-        meta = json.loads(raw)
+        value = json.loads(raw)
     except ValueError:
         raise DataFormatError(f"{where}: not valid JSON") from None
-    if not isinstance(meta, dict) or not all(
-        isinstance(k, str) and isinstance(v, int | float | str | bool) for k, v in meta.items()
+    if not isinstance(value, dict) or not all(
+        isinstance(k, str) and isinstance(v, kinds) for k, v in value.items()
     ):
-        raise DataFormatError(f"{where}: expected a JSON object of names -> scalars")
-    return meta
+        raise DataFormatError(f"{where}: expected a JSON object of {what}")
+    return value
 
 
 def reference_step(reference: LLR, s) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -64,8 +64,13 @@ def test_the_four_commands_one_by_one_and_reuse_of_the_inverse_model(tmp_path, c
     assert _mbi(capsys, "record", "-c", CONFIG, "--out", d)[0] == 0
     code, out, _ = _mbi(capsys, "fit-reference", d, "--config", CONFIG, "--out", r)
     assert code == 0 and "660 samples" in out and "leave-one-demo-out" in out
+    flat = " ".join(out.split())  # the ridge auto chose, with the candidates' table
+    assert "reference.ridge: auto -> 1e-12" in flat and "chosen by perturbed rollouts" in flat
+    assert flat.count("<- chosen") == 1 and flat.count(" +- ") == 7  # one row a candidate
     args = ["imitate", "-c", CONFIG, "--reference", r, "--inverse-out", i, "--force"]
-    assert _mbi(capsys, *args, "--run-out", run, "-n", "3")[0] == 0
+    code, out, _ = _mbi(capsys, *args, "--run-out", run, "-n", "3", "--set",
+                        "inverse.weights=auto")  # fmt: skip
+    assert code == 0 and "inverse.weights: auto -> [" in " ".join(out.split())
     assert len(read_run(run).episodes) == 3 and len(LLR.load(i)) == 399
     # a second run starting from the saved inverse model needs no bootstrap
     run2 = tmp_path / "run2.h5"

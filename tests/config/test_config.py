@@ -244,10 +244,10 @@ def test_edro_obstacle_config_round_trips():
     (box,) = cfg.plant.obstacles
     assert box == Obstacle((0.36, 0.0, 0.35), (0.04, 0.02, 0.04), 5.0)
     assert config_from_yaml_text(cfg.to_yaml()) == cfg
-    # Everything else is configs/edro.yaml, but for the reference's ridge (the loop's 0.1 was
-    # chosen on the tilted loop; the obstacle's runs keep 1e-12, see the config's comment)
+    # Everything else is configs/edro.yaml, but for the reference's ridge (the loop's is auto;
+    # the obstacle's runs keep 1e-12 by hand, see the config's comment)
     edro = load_config(EDRO)
-    assert (cfg.reference.ridge, edro.reference.ridge) == (1e-12, 0.1)
+    assert (cfg.reference.ridge, edro.reference.ridge) == (1e-12, "auto")
     assert dataclasses.replace(cfg.plant, obstacles=()) == edro.plant
     same = dataclasses.replace(edro.reference, ridge=cfg.reference.ridge)
     assert dataclasses.replace(cfg, plant=edro.plant) == dataclasses.replace(edro, reference=same)

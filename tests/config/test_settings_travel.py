@@ -16,7 +16,7 @@ def test_a_setting_the_config_changes_from_the_file_is_reported(tmp_path):
     demos, ref = tmp_path / "demos.h5", tmp_path / "ref.h5"
     pipeline.record(fitted, demos)
     pipeline.fit_reference(demos, fitted, ref)
-    plain = load_config("pendulum", SHORT)
+    plain = load_config("pendulum", [*SHORT, "reference.ridge=1e-12"])
     out = pipeline.imitate_files(plain, ref, tmp_path / "inv.h5", tmp_path / "run.h5")
     notes = [w for w in out.warnings if str(ref) in w]
     assert len(notes) == 2, out.warnings
@@ -37,3 +37,17 @@ def test_a_setting_the_config_changes_from_the_file_is_reported(tmp_path):
     changed = [w for w in out.warnings if "was written with" in w]
     assert len(changed) == 1
     assert "inverse.k: the file was written with 15, the config says 20" in changed[0]
+
+
+def test_a_setting_left_at_auto_takes_the_files_value_without_a_word(tmp_path):
+    """``reference.ridge: auto`` (the shipped default) in the config given to imitate: the
+    file's ridge is used, whether auto chose it or a number set it at fit time."""
+    fitted = load_config("pendulum", [*SHORT, "reference.ridge=0.1"])
+    demos, ref = tmp_path / "demos.h5", tmp_path / "ref.h5"
+    pipeline.record(fitted, demos)
+    pipeline.fit_reference(demos, fitted, ref)
+    plain = load_config("pendulum", SHORT)
+    assert plain.reference.ridge == "auto"
+    out = pipeline.imitate_files(plain, ref, tmp_path / "inv.h5", tmp_path / "run.h5")
+    assert [w for w in out.warnings if "was written with" in w] == []
+    assert pipeline.load_reference(ref, plain).ridge == 0.1

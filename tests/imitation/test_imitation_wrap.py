@@ -17,6 +17,7 @@ import pytest
 
 from mbi_cli.config import load_config
 from mbi_cli.core.episode import BOOTSTRAP
+from mbi_cli.imitation.choose import with_ridge
 from mbi_cli.imitation.loop import imitate
 from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.plants import make_plant, record_demos
@@ -47,6 +48,7 @@ def setup():
     cfg = load_config(CONFIG)
     demos = record_demos(cfg)
     ref = fit_reference(demos, cfg)
+    cfg = with_ridge(cfg, ref.ridge)  # the oracle is built with the ridge auto chose
     inv = new_inverse(cfg)
     res = imitate(make_plant(cfg), ref, inv, cfg, episodes=len(STARTS), seed=0, initial=STARTS)
     return cfg, demos, res
