@@ -226,8 +226,9 @@ class ReferenceConfig:
         Nearest neighbours per local fit.
     weights : tuple of float, length n_state, or "auto"
         Weights (> 0) of the weighted L1 metric over the state (null in the file: the
-        plant's default, else 1 each). ``auto``: 1 / each state's spread over the
-        demonstrations, the largest 1, chosen by ``fit-reference`` and kept in its file.
+        plant's default, else 1 each). ``auto`` (the default of a plant that sets none): 1 /
+        each state's spread over the demonstrations, the largest 1, chosen by
+        ``fit-reference`` and kept in its file.
     guard : bool
         Extrapolation guard: evaluate the local model at the query clamped to the
         neighbours' bounding box.
@@ -245,7 +246,8 @@ class ReferenceConfig:
 
     k: int = setting(10, integer(1, MAX_K))
     weights: tuple[float, ...] | str | None = setting(
-        None, _weights_setting("1 / each state's spread in the demonstrations", "1 for every state")
+        "auto",
+        _weights_setting("1 / each state's spread in the demonstrations", "1 for every state"),
     )
     guard: bool = setting(False, boolean)
     ridge: float | str = setting(
@@ -296,9 +298,10 @@ class InverseConfig:
         Relevance forgetting factor, in (0, 1].
     weights : tuple of float, length 2 n_state, or "auto"
         Weights (> 0) of the L1 metric over [state, state change] (null: the plant's
-        default, else 1 each). ``auto``: 1 / the spread of each state and each state change
-        over the reference model's samples (the demonstrated transitions), the largest 1,
-        chosen when a new inverse model is made and kept in its file.
+        default, else 1 each). ``auto`` (the default of a plant that sets none): 1 / the
+        spread of each state and each state change over the reference model's samples (the
+        demonstrated transitions), the largest 1, chosen when a new inverse model is made
+        and kept in its file.
     adjust : bool
         Sample adjustment (Section III-B).
     guard : bool
@@ -344,7 +347,7 @@ class InverseConfig:
     n_max: int = setting(1000, integer(1, MAX_MEMORY))
     gamma: float = setting(0.9, number(0.0, 1.0, lo_open=True))
     weights: tuple[float, ...] | str | None = setting(
-        None,
+        "auto",
         _weights_setting(
             "1 / the spread of each state and state change of the demonstrations",
             "1 for every input",

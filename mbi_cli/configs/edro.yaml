@@ -97,8 +97,9 @@ reference:                          # reference model R: LLR over demonstrated (
                                     # candidates and their scores, the file keeps them. A
                                     # number here overrides it.
                                     # Here: 0.03 (1e-12 scores 0.42: the loop's
-                                    # field leaves the path; it passed the loop's criterion on 1
-                                    # of seeds 0-4, 0.001-0.1 on 5 of 5).
+                                    # field leaves the path. Closed loop, seeds 0-4 (run and
+                                    # bootstrap): last episode passes 3/5, 20 of 50 episodes, at
+                                    # 1e-12; 5/5 and 37-44 of 50 at each of 1e-3 ... 0.1).
   rcond: 1.0e-6                     # dependence tolerance of the local fit (numerics only)
   preprocess:                       # demonstration conditioning before the fit (see
                                     # mbi_cli/imitation/preprocess.py)
