@@ -69,7 +69,10 @@ def _table(title: str, rounds: list[dict[str, float]]) -> alt.Spread:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="pendulum", help="config name or file (default pendulum)")
+    ap.add_argument(
+        "--config", default="pendulum",
+        help="config name (each tree's own) or file (default pendulum)",
+    )  # fmt: skip
     ap.add_argument("--repeats", type=int, default=3, help="rounds (default 3)")
     ap.add_argument(
         "--baseline",
@@ -78,9 +81,12 @@ def main() -> None:
         "ratio this / baseline, round by round",
     )
     a = ap.parse_args()
-    from mbi_cli.config import resolve_config_path
+    from mbi_cli.config import packaged_configs, resolve_config_path
 
-    config = str(resolve_config_path(a.config))
+    # a packaged name is each tree's own config (its defaults may differ); a file is shared
+    given = Path(a.config)
+    packaged = a.config in packaged_configs() and not given.exists()
+    config = a.config if packaged else str(resolve_config_path(a.config))
     here = str(Path(__file__).resolve().parents[1])
     trees = {"this tree": here} if a.baseline is None else {
         "baseline": str(Path(a.baseline).resolve()), "this tree": here}  # fmt: skip

@@ -19,10 +19,10 @@ demonstration that it passes within two mean steps of (the reference's weighted 
 metric); the score of a ridge is the mean coverage. The rule has two parts:
 
 1. a diagnosis: when the unregularised field (the smallest candidate) scores
-   ``NEEDED_BELOW`` or more, its rollouts stay on the demonstrated paths and it is kept
-   (a ridge shrinks the local slopes, i.e. the feedback the demonstrations show: the
-   pendulum's swing-up fails in closed loop at 0.03 and more, 16 of 30 episodes at 0.03,
-   none at 0.1, although its rollouts look as good);
+   ``NEEDED_BELOW`` or more, its rollouts stay on the demonstrated paths and it is kept,
+   the others not tried (a ridge shrinks the local slopes, i.e. the feedback the
+   demonstrations show: the pendulum's swing-up fails in closed loop at 0.03 and more, 16
+   of 30 episodes at 0.03, none at 0.1, although its rollouts look as good);
 2. otherwise the smallest candidate on the plateau: within ``PLATEAU`` of the best score.
 
 Measured (the starts' seed 0): tilted loop 1e-12 scores 0.42, 3e-2 1.00 (chosen);
@@ -78,7 +78,7 @@ class RidgeChoice:
     value : float
         The chosen ridge.
     candidates : tuple of float
-        The ridges tried, smallest first.
+        The ridges tried, smallest first (only the smallest when it was kept).
     score : list of float
         Mean coverage of each candidate's perturbed rollouts, in [0, 1].
     spread : list of float
@@ -216,11 +216,10 @@ def choose_ridge(demos: Sequence[Demo], config: Config) -> RidgeChoice:
             cover[j] = float(np.mean(dist.min(axis=1) <= tol))
         score.append(float(cover.mean()))
         spread.append(float(cover.std() / np.sqrt(STARTS)))
+        if score[0] >= NEEDED_BELOW:  # the unregularised field stays on the paths: kept,
+            return RidgeChoice(float(ridge), (ridge,), score, spread)  # no other is tried
     best = max(score)
-    if score[0] >= NEEDED_BELOW:  # the unregularised field stays on the paths
-        value = RIDGE_CANDIDATES[0]
-    else:
-        value = next(r for r, s in zip(RIDGE_CANDIDATES, score, strict=True) if s >= best - PLATEAU)
+    value = next(r for r, s in zip(RIDGE_CANDIDATES, score, strict=True) if s >= best - PLATEAU)
     return RidgeChoice(float(value), RIDGE_CANDIDATES, score, spread)
 
 

@@ -66,7 +66,8 @@ def test_the_four_commands_one_by_one_and_reuse_of_the_inverse_model(tmp_path, c
     assert code == 0 and "660 samples" in out and "leave-one-demo-out" in out
     flat = " ".join(out.split())  # the ridge auto chose, with the candidates' table
     assert "reference.ridge: auto -> 1e-12" in flat and "chosen by perturbed rollouts" in flat
-    assert flat.count("<- chosen") == 1 and flat.count(" +- ") == 7  # one row a candidate
+    # the pendulum's unregularised field stays on its paths: kept, no other ridge tried
+    assert flat.count("<- chosen") == 1 and flat.count(" +- ") == 1
     args = ["imitate", "-c", CONFIG, "--reference", r, "--inverse-out", i, "--force"]
     code, out, _ = _mbi(capsys, *args, "--run-out", run, "-n", "3", "--set",
                         "inverse.weights=auto")  # fmt: skip

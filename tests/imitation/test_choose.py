@@ -66,6 +66,7 @@ def test_the_pendulum_swing_ups_keep_a_small_ridge():
     choice = choose_ridge(demos, cfg)
     assert choice.score[0] >= NEEDED_BELOW  # its unregularised field stays on the paths
     assert choice.value == RIDGE_CANDIDATES[0]
+    assert choice.candidates == (RIDGE_CANDIDATES[0],)  # kept: no other is tried
 
 
 def test_an_explicit_ridge_is_used_as_it_is_and_auto_needs_a_value():
