@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mbi_cli.config import Config
-from mbi_cli.core.angles import wrapped_diff
 from mbi_cli.core.demo import Demo
 from mbi_cli.llr import LLR
 
@@ -207,13 +206,7 @@ def choose_ridge(demos: Sequence[Demo], config: Config) -> RidgeChoice:
         for j, rest in enumerate(rests):
             mine = traj[j, : len(rest)]
             ok = np.all(np.isfinite(mine), axis=1)
-            if not ok.any():
-                cover[j] = 0.0
-                continue
-            # (len(rest), len(mine)) weighted wrapped L1 distances
-            diff = wrapped_diff(rest[:, None, :], mine[None, ok, :], periodic)
-            dist = np.abs(diff) @ w
-            cover[j] = float(np.mean(dist.min(axis=1) <= tol))
+            cover[j] = _covered(rest, mine[ok], w, periodic, tol) if ok.any() else 0.0
         score.append(float(cover.mean()))
         spread.append(float(cover.std() / np.sqrt(STARTS)))
         if score[0] >= NEEDED_BELOW:  # the unregularised field stays on the paths: kept,
@@ -221,6 +214,22 @@ def choose_ridge(demos: Sequence[Demo], config: Config) -> RidgeChoice:
     best = max(score)
     value = next(r for r, s in zip(RIDGE_CANDIDATES, score, strict=True) if s >= best - PLATEAU)
     return RidgeChoice(float(value), RIDGE_CANDIDATES, score, spread)
+
+
+def _covered(rest: np.ndarray, mine: np.ndarray, w: np.ndarray, periodic: np.ndarray,
+             tol: float) -> float:  # fmt: skip
+    """Share of the states ``rest`` (R, d) within ``tol`` of some state of ``mine`` (M, d),
+    in the weighted L1 metric with periodic dimensions wrapped."""
+    from scipy.spatial.distance import cdist  # C loops: no (R, M, d) temporaries
+
+    flat = ~periodic
+    dist = np.zeros((len(rest), len(mine)))
+    if flat.any():
+        dist += cdist(rest[:, flat] * w[flat], mine[:, flat] * w[flat], "cityblock")
+    for j in np.flatnonzero(periodic):
+        a = np.abs(rest[:, j, None] - mine[None, :, j]) % (2 * np.pi)
+        dist += w[j] * np.minimum(a, 2 * np.pi - a)
+    return float(np.mean(dist.min(axis=1) <= tol))
 
 
 # -- metric weights ------------------------------------------------------------------------
