@@ -121,16 +121,14 @@ def fit_reference(demos: DemoSet, config: Config) -> tuple[LLR, ReferenceReport]
     spec = config.plant_spec
     if spec.check_demos is not None:  # e.g. the arm refuses demos outside its joint limits
         spec.check_demos(demos, config, where)
+    from mbi_cli.imitation.choose import with_models
     from mbi_cli.imitation.models import fit_reference as fit_reference_model
     from mbi_cli.imitation.preprocess import condition_demos, still_starts
 
     conditioned, conditioning = condition_demos(demos.demos, config)
     origin = conditioning.origin  # a demo that rests midway comes back in pieces
     model = fit_reference_model(conditioned, config, condition=False)
-    if model.chosen:  # the leave-one-out models use what auto chose for the whole set
-        from mbi_cli.imitation.choose import with_models
-
-        config = with_models(config, reference=model)
+    config = with_models(config, reference=model)  # the leave-one-out models: auto's choice
     # each left-out demonstration predicted whole (its rest too), as without conditioning
     loo = leave_one_demo_out(conditioned, config, groups=origin,
                              targets=conditioning.whole or None)  # fmt: skip

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mbi_cli.config import Config
+from mbi_cli.core.angles import wrap_angle
 from mbi_cli.core.demo import Demo
 from mbi_cli.llr import LLR
 
@@ -104,14 +105,6 @@ class RidgeChoice:
             }
         }
 
-    def table(self) -> list[str]:
-        """One line per candidate: ridge, score +- spread, the chosen one marked."""
-        lines = []
-        for r, s, e in zip(self.candidates, self.score, self.spread, strict=True):
-            mark = "  <- chosen" if r == self.value else ""
-            lines.append(f"  {r:8.0e}  {s:.3f} +- {e:.3f}{mark}")
-        return lines
-
 
 def with_ridge(config: Config, ridge: float) -> Config:
     """The config with ``reference.ridge`` set to a number (e.g. the one ``auto`` chose)."""
@@ -160,7 +153,7 @@ def with_models(config: Config, reference: LLR | None = None, inverse: LLR | Non
 
 
 def _wrap(x: np.ndarray, periodic: np.ndarray) -> np.ndarray:
-    x[:, periodic] = (x[:, periodic] + np.pi) % (2 * np.pi) - np.pi
+    x[:, periodic] = wrap_angle(x[:, periodic])
     return x
 
 
@@ -194,8 +187,9 @@ def choose_ridge(demos: Sequence[Demo], config: Config) -> RidgeChoice:
         rests.append(s[i:])
     x0 = _wrap(np.array(starts), periodic)
     horizon = max(len(r) for r in rests) - 1
-    score, spread = [], []
-    for ridge in RIDGE_CANDIDATES:
+
+    def coverage(ridge: float) -> np.ndarray:
+        """(STARTS,) share of its rest each rollout at ``ridge`` passes near."""
         model = new_reference(with_ridge(config, ridge)).add(X, dS)
         x, path = x0.copy(), [x0]
         for _ in range(horizon):
@@ -207,13 +201,21 @@ def choose_ridge(demos: Sequence[Demo], config: Config) -> RidgeChoice:
             mine = traj[j, : len(rest)]
             ok = np.all(np.isfinite(mine), axis=1)
             cover[j] = _covered(rest, mine[ok], w, periodic, tol) if ok.any() else 0.0
-        score.append(float(cover.mean()))
-        spread.append(float(cover.std() / np.sqrt(STARTS)))
-        if score[0] >= NEEDED_BELOW:  # the unregularised field stays on the paths: kept,
-            return RidgeChoice(float(ridge), (ridge,), score, spread)  # no other is tried
+        return cover
+
+    covers = [coverage(RIDGE_CANDIDATES[0])]
+    if covers[0].mean() < NEEDED_BELOW:  # the unregularised field leaves the paths
+        covers += [coverage(r) for r in RIDGE_CANDIDATES[1:]]
+    tried = RIDGE_CANDIDATES[: len(covers)]
+    score = [float(c.mean()) for c in covers]
+    spread = [float(c.std() / np.sqrt(STARTS)) for c in covers]
     best = max(score)
-    value = next(r for r, s in zip(RIDGE_CANDIDATES, score, strict=True) if s >= best - PLATEAU)
-    return RidgeChoice(float(value), RIDGE_CANDIDATES, score, spread)
+    value = (
+        tried[0]
+        if len(tried) == 1
+        else next(r for r, s in zip(tried, score, strict=True) if s >= best - PLATEAU)
+    )
+    return RidgeChoice(float(value), tried, score, spread)
 
 
 def _covered(rest: np.ndarray, mine: np.ndarray, w: np.ndarray, periodic: np.ndarray,
