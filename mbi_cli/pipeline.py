@@ -188,8 +188,9 @@ def load_inverse(path: PathLike, config: Config, changed: list[str] | None = Non
             f"inverse.n_max = {config.inverse.n_max}"
         )
     used = new_inverse(config, weights=model.weights).adopt_memory(model)
-    if config.inverse.weights != "auto":  # the config's number is used, not the file's choice
-        used.chosen.pop("weights", None)
+    for key in ("weights", "state_filter"):  # a config's number is used, not the file's choice
+        if getattr(config.inverse, key) != "auto":
+            used.chosen.pop(key, None)
     if changed is not None:
         changed += settings_changed(model, used, str(path), "inverse")
     return used

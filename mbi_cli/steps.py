@@ -123,11 +123,13 @@ def fit_reference(demos: DemoSet, config: Config) -> tuple[LLR, ReferenceReport]
         spec.check_demos(demos, config, where)
     from mbi_cli.imitation.choose import with_models
     from mbi_cli.imitation.models import fit_reference as fit_reference_model
+    from mbi_cli.imitation.models import keep_noise
     from mbi_cli.imitation.preprocess import condition_demos, still_starts
 
     conditioned, conditioning = condition_demos(demos.demos, config)
     origin = conditioning.origin  # a demo that rests midway comes back in pieces
     model = fit_reference_model(conditioned, config, condition=False)
+    keep_noise(model, conditioning.noise_table(), demos.demos, config)
     config = with_models(config, reference=model)  # the leave-one-out models: auto's choice
     # each left-out demonstration predicted whole (its rest too), as without conditioning
     loo = leave_one_demo_out(conditioned, config, groups=origin,

@@ -17,21 +17,27 @@ from mbi_cli.imitation.models import fit_reference, new_inverse
 from mbi_cli.plants import make_plant, record_demos
 
 DELAY = "plant.sensor.delay_samples"
+NOISE = "plant.sensor.noise_std=[0.02,0.5]"
+ENCODER = "plant.sensor.encoder_counts=1024"
 EFFECTS = [
     ("clean", []),
     ("delay 1 (auto)", [f"{DELAY}=1"]),
     ("delay 1, paper step (inverse.delay=0)", [f"{DELAY}=1", "inverse.delay=0"]),
     ("delay 2 (auto)", [f"{DELAY}=2"]),
     ("delay 2, paper step", [f"{DELAY}=2", "inverse.delay=0"]),
-    ("noise (0.02 rad, 0.5 rad/s), demos and plant", ["plant.sensor.noise_std=[0.02,0.5]"]),
+    ("noise (0.02 rad, 0.5 rad/s), demos and plant", [NOISE]),
+    ("the same noise, inverse.state_filter: null (off)", [NOISE, "inverse.state_filter=null"]),
+    ("the same noise, inverse.state_filter [1.0, 0.3]", [NOISE, "inverse.state_filter=[1.0,0.3]"]),
+    ("noise (0.01 rad, 0.2 rad/s)", ["plant.sensor.noise_std=[0.01,0.2]"]),
     (
-        "the same noise, inverse.state_filter [1.0, 0.3]",
-        ["plant.sensor.noise_std=[0.02,0.5]", "inverse.state_filter=[1.0,0.3]"],
+        "noise (0.01 rad, 0.2 rad/s), state filter off",
+        ["plant.sensor.noise_std=[0.01,0.2]", "inverse.state_filter=null"],
     ),
     ("differenced velocity (exact angle)", ["plant.sensor.velocity=difference"]),
+    ("encoder 1024 + differenced velocity", [ENCODER, "plant.sensor.velocity=difference"]),
     (
-        "encoder 1024 + differenced velocity",
-        ["plant.sensor.encoder_counts=1024", "plant.sensor.velocity=difference"],
+        "encoder 1024 + differenced velocity, state filter off",
+        [ENCODER, "plant.sensor.velocity=difference", "inverse.state_filter=null"],
     ),
     (
         "dry friction 2e-4 / 3e-4 N m",

@@ -92,7 +92,10 @@ def run_cmd(
     def on_evaluation(rep, evaluation: dict) -> None:  # on screen while the plots are drawn
         phases.begin("summary on screen")
         chosen = "".join(
-            f", {name} auto -> {fmt_value(info.get('value'))}" for name, info in rep.chosen.items()
+            f", sensor noise {fmt_value(info.get('value'))}"
+            if name == "sensor_noise"
+            else f", {name} auto -> {fmt_value(info.get('value'))}"
+            for name, info in rep.chosen.items()
         )
         console.print(
             f"reference: {rep.n_samples} samples{chosen}, leave-one-demo-out RMSE {_loo_text(rep)}"

@@ -332,11 +332,14 @@ class InverseConfig:
         ``plant.rig: typical`` 3 frees the one seed of 0-4 whose later learning episodes
         stayed at the bottom, 7 more swing-ups, but lowers 200 random starts from 0.990 to
         0.923, mean of the 5 seeds, as the pushes near upright overshoot).
-    state_filter : tuple of float or None
-        Per state, the gain in [0, 1] with which a new measurement corrects the state
+    state_filter : tuple of float, "auto" or None
+        Per state, the gain in (0, 1] with which a new measurement corrects the state
         predicted from the last filtered state and input (one-step linear forward model): the
         models are asked at, and learn from, the filtered states. 1 = the measurement as it
-        is, smaller = smoother; null = off (the paper). For heavy noise on a velocity.
+        is, smaller = smoother; null = off (the paper). ``auto`` (the default): off unless
+        the reference file found sensor noise in its demonstrations; then each noisy
+        velocity's gain is chosen online by least one-step prediction error, positions as
+        measured (:mod:`mbi_cli.imitation.state_filter`).
     forward : {"linear", "llr"}
         The forward model that predicts the current state under a delay: ``linear``, one
         affine map of [state (angles as sin, cos), input] fitted to every transition (older
@@ -364,8 +367,13 @@ class InverseConfig:
     )
     delay_max: int = setting(2, integer(0, MAX_DELAY))
     forward: str = setting("linear", choice("linear", "llr"))
-    state_filter: tuple[float, ...] | None = setting(
-        None, optional(list_of(number(0.0, 1.0, lo_open=True), "gains in (0, 1]"), "off")
+    state_filter: tuple[float, ...] | str | None = setting(
+        "auto",
+        or_auto(
+            optional(list_of(number(0.0, 1.0, lo_open=True), "gains in (0, 1]"), "off"),
+            "on where the reference file found noise in its demonstrations, the gains chosen "
+            "online",
+        ),
     )
     stall_steps: int = setting(0, integer(0, MAX_STEPS))
 
@@ -1003,7 +1011,7 @@ def _validate(cfg: Config, ctx: Context) -> None:
     if cfg.inverse.weights != "auto":
         need("inverse.weights", cfg.inverse.weights, 2 * n,
              "one per state, then one per state change")  # fmt: skip
-    if cfg.inverse.state_filter is not None:
+    if cfg.inverse.state_filter not in (None, "auto"):
         need("inverse.state_filter", cfg.inverse.state_filter, n, "one gain per state")
     if cfg.inverse.n_max < cfg.inverse.k:
         raise ctx.error(

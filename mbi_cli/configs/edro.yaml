@@ -140,8 +140,9 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of
                                     # [state, angles as sin/cos, input]) | llr (local)
-  state_filter: null                # per state, gain of a measurement over the predicted state
-                                    # (1 = as measured); null = off
+  state_filter: auto                # per state, gain of a measurement over the predicted state
+                                    # (1 = as measured); null = off; auto: on where the
+                                    # reference found noise in its demos
   stall_steps: 0                    # push a command that moves nothing harder; 0 = off
 
 episode:                            # one imitation episode (assumed)

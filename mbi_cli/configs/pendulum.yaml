@@ -112,10 +112,11 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   delay_max: 2                      # the largest delay auto considers (a serial link: 1)
   forward: linear                   # forward model under a delay: linear (one affine map of
                                     # [state, angles as sin/cos, input]) | llr (local)
-  state_filter: null                # per state, the gain with which a measurement corrects the
+  state_filter: auto                # per state, the gain with which a measurement corrects the
                                     # state predicted from the last filtered one (1 = as
-                                    # measured); null = off. Noise (0.02, 0.5): [1.0, 0.3] gives
-                                    # 0.977 over 200 random starts (0.821 off), README "Real rigs"
+                                    # measured); null = off; auto: on where the reference
+                                    # found noise in its demos, each noisy velocity's gain
+                                    # chosen online (README "Real rigs")
   stall_steps: 0                    # push a command that moves nothing (dead zone) harder after
                                     # this many unchanged steps; 0 = off (it costs random starts)
 

@@ -62,18 +62,33 @@ class DelayEstimate:
         (mean over the state dimensions; 0 = exact, 1 = nothing explained).
     transitions : int
         Transitions the fits used.
+    p_value : float or None
+        Probability (F-test) that the inputs from the acting lag on explain nothing: small =
+        the estimate has evidence (``conclusive``). None when there were too few transitions
+        for the test.
     """
 
     delay: int
     unexplained: tuple[float, ...]
     transitions: int
+    p_value: float | None = None
+
+    @property
+    def conclusive(self) -> bool:
+        """Whether the acting lag's inputs are significant (``p_value < SIGNIFICANCE``)."""
+        return self.p_value is not None and self.p_value < SIGNIFICANCE
 
     def describe(self) -> str:
         """One sentence for the user."""
         lags = ", ".join(f"{j}: {f:.3f}" for j, f in enumerate(self.unexplained))
+        weak = (
+            ""
+            if self.conclusive
+            else "; weak evidence: the inputs explained no significant part of the changes"
+        )
         return (
             f"measurement delay estimated from {self.transitions} bootstrap transitions: "
-            f"{self.delay} sample(s) (unexplained variance by lag {lags})"
+            f"{self.delay} sample(s) (unexplained variance by lag {lags}{weak})"
         )
 
     def as_dict(self) -> dict:
@@ -81,6 +96,7 @@ class DelayEstimate:
             "delay": self.delay,
             "unexplained": list(self.unexplained),
             "transitions": self.transitions,
+            "p_value": self.p_value,
         }
 
 
@@ -174,25 +190,32 @@ def estimate_delay(
     # before a lot (one lag alone picks the latter)
     full = np.hstack([F, U.reshape(len(U), -1)])
     dof = len(Z) - full.shape[1]
-    delay, best = 0, int(np.argmin(unexplained))
+    delay, best, p_value = 0, int(np.argmin(unexplained)), None
     if dof > 0:
         # the F distribution's survival function (scipy.stats.f.sf is this function); here,
         # not at the top: scipy.stats alone cost a run ~0.4 s of CPU to import
         from scipy.special import fdtrc
 
         s_full = max(float(ssr(full).sum()), 1e-12)
-        for j in range(1, n_lags):
-            s_r = float(ssr(np.hstack([F, U[:, j:, :].reshape(len(U), -1)])).sum())
+
+        def p_dropping(j: int) -> float:
+            """p of the loss when the lags 0 .. j - 1 are dropped from the full fit."""
+            rest = U[:, j:, :].reshape(len(U), -1)
+            s_r = float(ssr(np.hstack([F, rest]) if rest.shape[1] else F).sum())
             q = j * m
-            stat = ((s_r - s_full) / q) / (s_full / dof)
+            return float(fdtrc(q, dof, ((s_r - s_full) / q) / (s_full / dof)))
+
+        for j in range(1, n_lags):
             # lag j - 1 acts: its loss is significant, or it explains most alone (with few
             # transitions the test is weak: 12 under noise gave p = 0.003 for a clear lag)
-            if fdtrc(q, dof, stat) < SIGNIFICANCE or best == j - 1:
+            if p_dropping(j) < SIGNIFICANCE or best == j - 1:
                 break
             delay = j
+        # the evidence: dropping the acting lag as well loses significantly
+        p_value = p_dropping(delay + 1)
     else:
         delay = best
-    return DelayEstimate(delay, tuple(unexplained), len(y0))
+    return DelayEstimate(delay, tuple(unexplained), len(y0), p_value)
 
 
 class LinearForward:
@@ -206,22 +229,54 @@ class LinearForward:
     samples (held-out seeds 5-14): 10/10 swing-ups vs 7/10; both pass the arm's loop.
     """
 
-    def __init__(self, n_state: int, n_input: int, periodic: np.ndarray, forget: float = 1.0):
+    def __init__(
+        self,
+        n_state: int,
+        n_input: int,
+        periodic: np.ndarray,
+        forget: float = 1.0,
+        noise_var: np.ndarray | None = None,
+    ):
         self.periodic = np.asarray(periodic, dtype=bool)
         self.n = int(n_state)
         p = 1 + self.n + int(self.periodic.sum()) + int(n_input)
         self._AtA = 1e-9 * np.eye(p)  # a whisker of ridge: solvable from the first sample
         self._AtY = np.zeros((p, self.n))
         self._count = 0
+        self._weight = 0.0  # the faded count of transitions, sum of forget^age
         self._coef: np.ndarray | None = None
         self.forget = float(forget)
+        cols = 1 + np.cumsum([0] + [2 if p else 1 for p in self.periodic])[:-1]
+        self._ang, self._lin = np.flatnonzero(self.periodic), np.flatnonzero(~self.periodic)
+        self._sin_cols, self._lin_cols = cols[self._ang], cols[self._lin]
+        self._u_start = 1 + self.n + int(self.periodic.sum())
+        # errors in variables: measured regressors carry the sensor's noise, which biases a
+        # least-squares slope towards 0 (by var / (var + noise)); a known noise variance of a
+        # state that enters linearly is taken out of the normal equations
+        self._noisy: list[tuple[int, int, float]] = []  # (state, column, variance)
+        if noise_var is not None:
+            col = 1
+            for i in range(self.n):
+                if self.periodic[i]:
+                    col += 2  # (sin, cos) of an angle: its noise is left in (second order)
+                    continue
+                if noise_var[i] > 0:
+                    self._noisy.append((i, col, float(noise_var[i])))
+                col += 1
 
     def __len__(self) -> int:
         return self._count
 
     def _row(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.concatenate([_features(np.asarray(s, dtype=float)[None, :], self.periodic)[0],
-                               np.asarray(u, dtype=float)])  # fmt: skip
+        """The regressors of one transition, as :func:`_features` lays them out, and ``u``."""
+        s = np.asarray(s, dtype=float)
+        row = np.empty(len(self._AtA))
+        row[0] = 1.0
+        ang = s[self._ang]
+        row[self._sin_cols], row[self._sin_cols + 1] = np.sin(ang), np.cos(ang)
+        row[self._lin_cols] = s[self._lin]
+        row[self._u_start :] = u
+        return row
 
     def learn(self, s: np.ndarray, u: np.ndarray, ds: np.ndarray) -> None:
         """One transition: state ``s`` (n,), input ``u`` (m,), wrapped change ``ds`` (n,)."""
@@ -231,13 +286,31 @@ class LinearForward:
         self._AtA += np.outer(a, a)
         self._AtY += np.outer(a, ds)
         self._count += 1
+        self._weight = self._weight * self.forget + 1.0
         self._coef = None
+
+    def _solve(self) -> np.ndarray:
+        if self._coef is None:
+            AtA, AtY = self._AtA, self._AtY
+            if self._noisy:
+                AtA, AtY = AtA.copy(), AtY.copy()
+                for i, c, var in self._noisy:
+                    # E[y y] = E[s s] + var; the change y' - y holds -noise of y: E[y dy] is
+                    # var lower. Kept only while the signal outweighs the noise (else the
+                    # corrected equations are no longer positive definite)
+                    if AtA[c, c] - self._weight * var > 0.1 * AtA[c, c]:
+                        AtA[c, c] -= self._weight * var
+                        AtY[c, i] += self._weight * var
+            self._coef = np.linalg.solve(AtA, AtY)
+        return self._coef
+
+    def coefficients(self) -> np.ndarray:
+        """The fitted map, (p, n): rows for [1, each state (an angle: sin, cos), inputs]."""
+        return self._solve()
 
     def predict(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The wrapped state change (n,) from ``s`` under ``u``."""
-        if self._coef is None:
-            self._coef = np.linalg.solve(self._AtA, self._AtY)
-        return self._row(s, u) @ self._coef
+        return self._row(s, u) @ self._solve()
 
 
 class LLRForward:

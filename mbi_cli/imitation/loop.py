@@ -44,7 +44,6 @@ from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.delay import (
     DelayEstimate,
-    LinearForward,
     estimate_delay,
     forward_model,
     min_transitions,
@@ -52,6 +51,7 @@ from mbi_cli.imitation.delay import (
 )
 from mbi_cli.imitation.initial import InitialStates
 from mbi_cli.imitation.recorder import EpisodeRecorder
+from mbi_cli.imitation.state_filter import state_filter_for
 from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
 
@@ -111,6 +111,9 @@ class ImitationResult:
         (``delay_samples``), so the memory's file says it.
     delay_estimate : DelayEstimate or None
         The estimate, when this run made one.
+    state_filter : list of float or None
+        The state filter's gains at the end of the run, when ``inverse.state_filter: auto``
+        chose them (also in ``inverse.chosen["state_filter"]``, with the evidence).
     """
 
     episodes: list[EpisodeLog] = field(default_factory=list)
@@ -120,6 +123,14 @@ class ImitationResult:
     plant_error: str | None = None
     delay: int | None = None
     delay_estimate: DelayEstimate | None = None
+    state_filter: list[float] | None = None
+
+
+#: The longest bootstrap ``inverse.delay: auto`` runs while its estimate has no evidence, in
+#: bootstrap steps (k_P): on the pendulum with noise (0.02 rad, 0.5 rad/s), 12 transitions
+#: gave teacher seed 61 a delay of 1 (no lag explained anything: 0.38 / 0.37 / 0.39 of the
+#: variance left), 22 and 37 transitions the true 0.
+EVIDENCE_STEPS = 4
 
 
 def episode_steps(config: Config) -> int:
@@ -179,12 +190,9 @@ class _Controller:
         # input is pushed harder the way the model pushes until the state moves
         self.stall_steps = config.inverse.stall_steps
         self._still = 0
-        # inverse.state_filter: its own one-step linear forward model, on raw measurements
-        gain = config.inverse.state_filter
-        self._gain = None if gain is None else np.asarray(gain, dtype=float)
-        n, m = reference.n_inputs, len(self.u_low)
-        self._smooth = LinearForward(n, m, self.periodic, 1.0 - 1.0 / config.inverse.n_max)
-        self._hat: np.ndarray | None = None
+        m = len(self.u_low)
+        #: inverse.state_filter (None: off), with its own forward model on raw measurements
+        self.state_filter = state_filter_for(config, reference, inverse)
         # the last inputs applied this episode (as many as a delay needs), and their count
         self.u_hist: deque[np.ndarray] = deque(maxlen=max(self.delay_max, delay or 0) + 2)
         self._t = 0
@@ -197,7 +205,7 @@ class _Controller:
     def act(self, s, prev_s, prev_u):
         """Return ``(desired, u, flags)`` for the measured state ``s`` and learn the previous
         transition ``prev_s -> s`` under ``prev_u`` (skipped when ``prev_s`` is None)."""
-        if self._gain is not None:
+        if self.state_filter is not None:
             s, prev_s = self._filter(s, prev_s)
         still = prev_s is not None and self.stall_steps and np.array_equal(s, prev_s)
         if self.delay is None:
@@ -251,12 +259,17 @@ class _Controller:
         """``auto`` before the estimate: the paper's bootstrap (random inputs, each
         transition learned as if the sensor were prompt), the transitions also kept for the
         estimate. It ends when the paper's would (the memory holds k_P samples), or later when
-        the estimate needs more transitions (a small k_P). A delay found then relearns the
-        memory with the inputs that caused each transition; none leaves it as it is."""
+        the estimate needs more transitions (a small k_P), or has no evidence yet (the inputs
+        explain no significant part of the changes: heavy sensor noise), up to
+        ``EVIDENCE_STEPS`` x k_P transitions. A delay found then relearns the memory with the
+        inputs that caused each transition; none leaves it as it is."""
         if prev_s is None:  # a step without a transition: nothing to add to the estimate
             return self._bootstrap(s)
         # the estimate uses the kept transitions; this one is learned after it
-        if len(self._pending) + 1 < self.boot_steps or self._full < self._needed:
+        more = len(self._pending) + 1 < self.boot_steps or self._full < self._needed
+        if not more and len(self._pending) + 1 < EVIDENCE_STEPS * self.boot_steps:
+            more = not self._fit_estimate().conclusive
+        if more:
             self._keep(prev_s, s)
             self._learn_pair(prev_s, s, self.u_hist[-1])
             return self._bootstrap(s)
@@ -274,13 +287,17 @@ class _Controller:
         self._pending.append((np.array(prev_s, dtype=float), np.array(s, dtype=float), window))
         self._full += t >= self.delay_max
 
-    def _estimate(self) -> None:
-        """Estimate the delay from the kept transitions; relearn them if it is not 0."""
+    def _fit_estimate(self) -> DelayEstimate:
+        """The delay estimate from the kept transitions (nothing changes)."""
         full = [p for p in self._pending if not np.isnan(p[2]).any()]
-        self.estimate = estimate_delay(
+        return estimate_delay(
             np.array([p[0] for p in full]), np.array([p[1] for p in full]),
             np.array([p[2] for p in full]), self.periodic,
         )  # fmt: skip
+
+    def _estimate(self) -> None:
+        """Estimate the delay from the kept transitions; relearn them if it is not 0."""
+        self.estimate = self._fit_estimate()
         self.delay = d = self.estimate.delay
         if d:  # the memory was learned with the wrong inputs: again, from empty
             self.inverse.adopt_memory(LLR(**self.inverse.hyperparameters()))
@@ -312,25 +329,14 @@ class _Controller:
         return desired, u, GUARD if (g_ref or g_inv) else 0
 
     def _filter(self, y, prev_y):
-        """``(s_hat, previous s_hat)``: the measurement ``y`` blended, per state, with the
-        state predicted from the last filtered one through the input that moved it; the
-        one-step forward model learns from the raw measurements."""
+        """``(s_hat, previous s_hat)``: the measurement ``y`` through the state filter, with
+        the input that caused ``prev_y -> y``."""
         d = self.delay or 0
-        # the input that caused prev_y -> y
         cause = self.u_hist[-1 - d] if prev_y is not None and self._t - 1 - d >= 0 else None
-        if cause is not None:
-            self._smooth.learn(prev_y, cause, _wrapped(y - prev_y, self.periodic))
-        prev_hat = self._hat if prev_y is not None else None
-        if prev_hat is None or cause is None or len(self._smooth) < self._needed:
-            hat = np.array(y, dtype=float)
-        else:
-            pred = _wrapped(prev_hat + self._smooth.predict(prev_hat, cause), self.periodic)
-            hat = _wrapped(pred + self._gain * _wrapped(y - pred, self.periodic), self.periodic)
-        self._hat = hat
-        return hat, prev_hat
+        return self.state_filter.step(y, prev_y, cause, self._needed)
 
     def learn_last(self, prev_s, s, prev_u) -> None:
-        if self._gain is not None:
+        if self.state_filter is not None:
             s, prev_s = self._filter(s, prev_s)
             if prev_s is None:
                 return
@@ -357,7 +363,8 @@ class _Controller:
         self.u_hist.clear()
         self._t = 0
         self._still = 0
-        self._hat = None
+        if self.state_filter is not None:
+            self.state_filter.start_episode()
 
 
 class _TrackerAdapter:
@@ -551,6 +558,10 @@ def imitate(
         result.delay, result.delay_estimate = controller.delay, controller.estimate
         if controller.delay is not None:
             inverse.meta["delay_samples"] = controller.delay
+        sf = controller.state_filter
+        if sf is not None and sf.choosing and sf.gains is not None:  # auto: the file keeps it
+            inverse.chosen.update(sf.as_dict(config.system.state_names))
+            result.state_filter = [float(g) for g in sf.gains]
     done = len(result.episodes)
     if result.plant_error:
         result.message = f"stopped by the plant: {result.plant_error}; kept {done} episode(s)"
@@ -563,6 +574,14 @@ def imitate(
         )
     else:
         result.message = f"completed {done} episode(s) of {n_steps} steps"
+    if result.state_filter is not None:
+        names = config.system.state_names
+        gains = ", ".join(
+            f"{names[i]} {result.state_filter[i]:g}" for i in controller.state_filter.free
+        )
+        result.message += (
+            f"; noisy sensor: filtered with gains {gains} (inverse.state_filter: auto)"
+        )
     if result.delay_estimate is not None:
         result.message += f"; {result.delay_estimate.describe()}"
     elif tracker is None and result.delay is None:

@@ -91,19 +91,46 @@ def fit_reference(demos: Sequence[Demo], config: Config, *, condition: bool = Tr
     :mod:`mbi_cli.imitation.preprocess`); ``condition=False`` stores them as given (they
     were conditioned already). ``reference.weights: auto`` and ``reference.ridge: auto``
     are chosen here, the weights first (:mod:`mbi_cli.imitation.choose`); the model's
-    ``chosen`` says what and why, and its file keeps it.
+    ``chosen`` says what and why, and its file keeps it, with the demonstrations' noise
+    estimate where conditioning found noise (:func:`keep_noise`).
     """
     from mbi_cli.imitation import choose
 
+    raw, noise = demos, None
     if condition:
         from mbi_cli.imitation.preprocess import condition_demos
 
-        demos, _ = condition_demos(demos, config)
+        demos, report = condition_demos(demos, config)
+        noise = report.noise_table()
     config, chosen = choose.settle_reference(demos, config)
     X, dS, _ = demo_transitions(demos, config.system.periodic_mask)
     model = new_reference(config).add(X, dS)
     model.chosen = chosen
+    if noise is not None:
+        keep_noise(model, noise, raw, config)
     return model
+
+
+def keep_noise(
+    model: LLR, noise_std: np.ndarray | None, demos: Sequence[Demo], config: Config
+) -> None:
+    """Keep the demonstrations' noise estimate in the reference model (``chosen
+    ["sensor_noise"]``, nothing when none was found): ``inverse.state_filter: auto`` reads it.
+
+    Parameters
+    ----------
+    model : the reference model
+    noise_std : (n_demos, d) the conditioning's per-demo noise std, or None (off)
+    demos : the demonstrations as recorded (which velocities are differences of positions)
+    config : Config
+    """
+    if noise_std is None or not np.any(np.asarray(noise_std) > 0):
+        return
+    from mbi_cli.imitation.preprocess import differenced_velocities
+    from mbi_cli.imitation.state_filter import sensor_noise_entry
+
+    diff = differenced_velocities(demos, config)
+    model.chosen.update(sensor_noise_entry(noise_std, config.system.state_names, diff))
 
 
 def leave_one_demo_out(

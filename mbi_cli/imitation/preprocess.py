@@ -449,6 +449,34 @@ def _differenced(z: np.ndarray, Ts: float) -> bool:
     )
 
 
+def differenced_velocities(demos: Sequence[Demo], config: Config) -> list[int]:
+    """The velocity states that are a finite difference of their measured position (exact,
+    quantised or noisy) in every demonstration of 3 samples or more: their noise is the
+    position's, differenced, not a sensor's own (``inverse.state_filter: auto`` leaves them
+    as measured).
+
+    Parameters
+    ----------
+    demos : the demonstrations as recorded
+    config : Config (its state layout and ``reference.preprocess.velocity_of``)
+    """
+    sys_ = config.system
+    chains = chains_of(sys_.state_names, sys_.periodic,
+                       _pairs(config.reference.preprocess.velocity_of))  # fmt: skip
+    out = []
+    for ch in chains:
+        if ch.velocity is None:
+            continue
+        zs = [np.asarray(d.state, dtype=float)[:, [ch.position, ch.velocity]] for d in demos]
+        zs = [z for z in zs if len(z) >= 3]
+        for z in zs:
+            if ch.periodic:
+                z[:, 0] = np.unwrap(z[:, 0])
+        if zs and all(_differenced(z, sys_.Ts) for z in zs):
+            out.append(ch.velocity)
+    return out
+
+
 def fit_chain(z: np.ndarray, Ts: float) -> tuple[ChainFit, np.ndarray]:
     """Estimate the noise of one chain and smooth it (``mode: auto``).
 

@@ -147,9 +147,22 @@ def chosen_lines(chosen: dict, section: str = "reference") -> list[str]:
         if not isinstance(info, dict):
             lines.append(f"{section}.{name}: auto -> {info!r}")
             continue
+        if name == "sensor_noise":  # an estimate kept for inverse.state_filter, not a setting
+            lines.append(f"sensor noise in the demonstrations: {_named(info)}")
+            if info.get("criterion"):
+                lines.append(f"  from {info['criterion']} (read by inverse.state_filter: auto)")
+            continue
         lines.append(f"{section}.{name}: auto -> {fmt_value(info.get('value'))}")
         if info.get("criterion"):
             lines.append(f"  chosen by {info['criterion']}")
+        innovation = info.get("innovation")
+        if isinstance(innovation, dict):  # the state filter's gains, per filtered state
+            cands = info.get("candidates") or []
+            for state, scores in innovation.items():
+                cells = zip(cands, scores, strict=False) if isinstance(scores, list) else ()
+                text = ", ".join(f"{fmt_value(c)}: {fmt_value(v)}" for c, v in cells)
+                lines.append(f"  {state}: one-step prediction error (mean square) {text}")
+            continue
         names, spreads = info.get("names") or [], info.get("spread") or []
         if names and len(names) == len(spreads) and not info.get("candidates"):
             pairs = zip(names, spreads, strict=True)
@@ -163,6 +176,14 @@ def chosen_lines(chosen: dict, section: str = "reference") -> list[str]:
             except (TypeError, ValueError):  # a damaged file's entry, shown as it is
                 lines.append(f"  {cand!r}  score {score!r} +- {spread!r}{mark}")
     return lines
+
+
+def _named(info: dict) -> str:
+    """``name value, ...`` of an entry with ``value`` and ``names`` lists (else the value)."""
+    value, names = info.get("value"), info.get("names")
+    if isinstance(value, list) and isinstance(names, list) and len(value) == len(names):
+        return ", ".join(f"{n} {fmt_value(v)}" for n, v in zip(names, value, strict=True))
+    return fmt_value(value)
 
 
 def _describe_run(f: h5py.File, path: Path) -> dict:

@@ -180,3 +180,27 @@ def test_a_link_slower_than_a_period_is_reported_with_the_delay_learned():
     (msg,) = link_warnings({"rtt_p99_s": 0.045}, cfg, 1)
     assert "p99 45.0 ms" in msg and "1.5 periods of 30 ms" in msg
     assert "a delay of 1 sample(s)" in msg and "inverse.delay: auto" in msg
+
+
+def test_an_estimate_without_evidence_says_so_and_one_with_evidence_does_not():
+    # the affine system's inputs explain its changes exactly: conclusive
+    y0, y1, windows = _linear_system(1)
+    est = estimate_delay(y0, y1, windows, [False, False])
+    assert est.conclusive and est.p_value < 1e-6 and "weak evidence" not in est.describe()
+    # changes that are pure noise, independent of the inputs: nothing explains them
+    rng = np.random.default_rng(5)
+    noise = rng.normal(size=y1.shape)
+    weak = estimate_delay(y0, y0 + noise, windows, [False, False])
+    assert not weak.conclusive and weak.p_value > 1e-3, weak
+    assert "weak evidence" in weak.describe() and weak.as_dict()["p_value"] == weak.p_value
+
+
+def test_heavy_noise_lengthens_the_bootstrap_until_the_delay_has_evidence():
+    # teacher seed 61 with noise (0.02, 0.5): from 12 bootstrap transitions the estimate was 1
+    # (no lag explained anything); the bootstrap now runs on until the inputs are significant
+    noise = "plant.sensor.noise_std=[0.02,0.5]"
+    _, res, c, *_ = _first_episode(61, [noise])
+    assert res.delay == 0 and res.delay_estimate.conclusive, res.message
+    assert c.inverse.bootstrap_steps < res.delay_estimate.transitions
+    _, late, *_ = _first_episode(61, [noise, "plant.sensor.delay_samples=1"])
+    assert late.delay == 1 and late.delay_estimate.conclusive, late.message
