@@ -53,7 +53,7 @@ plant:
     velocity: difference            # the only one the arm has (no tachometer)
     delay_samples: 0                # measurement delay, periods: the state seen at step t is
                                     # that of step t - delay (a rig's link: typically 1); 0 = off.
-                                    # Not compensated by the loop yet: 1 breaks the imitation
+                                    # inverse.delay: auto estimates and compensates it
     velocity_filter_s: null         # time constant of a first-order low-pass on the differenced
                                     # velocities, s; null = raw differences
   joint_limits:                     # joint ranges, rad (assumed); demonstrations must stay

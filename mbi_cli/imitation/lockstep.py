@@ -34,6 +34,7 @@ from mbi_cli.core.plant import Plant
 from mbi_cli.errors import InputError, PlantError
 from mbi_cli.imitation.loop import _Controller, _run_delay, episode_steps, run_episode
 from mbi_cli.imitation.recorder import EpisodeRecorder
+from mbi_cli.imitation.state_filter import state_filter_for
 from mbi_cli.llr import LLR, kernels, warm_up
 
 __all__ = ["FrozenController", "frozen_one_by_one", "imitate_frozen", "plant_seed"]
@@ -86,14 +87,25 @@ class FrozenController(_Controller):
     """The loop's controller with learning switched off: every step queries the models as
     the first step of an episode does (no previous transition), and nothing is learned.
     Under the delay the inverse memory was learned with, the current state is predicted
-    from a forward model rebuilt from that memory (and not learned further either).
-    ``inverse.state_filter`` does not act here: it filters along a run's previous step."""
+    from a forward model rebuilt from that memory (and not learned further either). A state
+    filter (``inverse.state_filter``; ``auto`` with the gains the inverse file keeps) filters
+    along each episode with a forward model rebuilt from the memory, and learns nothing."""
 
     def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
         super().__init__(reference, inverse, config, rng, _run_delay(config, inverse, None))
+        if self.state_filter is not None:
+            self.state_filter.freeze_from(inverse)
 
     def act(self, s, prev_s, prev_u):
-        return super().act(s, None, None)
+        sf = self.state_filter
+        if sf is None:
+            return super().act(s, None, None)
+        s, _ = self._filter(s, prev_s)  # along the episode (the filter needs the last step)
+        self.state_filter = None  # the models are asked as at an episode's first step
+        try:
+            return super().act(s, None, None)
+        finally:
+            self.state_filter = sf
 
     def learn_last(self, prev_s, s, prev_u) -> None:
         pass
@@ -169,8 +181,9 @@ def imitate_frozen(
     seed : seeds the plants' random sources (sensor noise)
 
     An inverse memory learned under a measurement delay (``inverse.meta["delay_samples"]``
-    > 0) runs its episodes one by one instead (:func:`frozen_one_by_one`, the same result):
-    the lockstep kernel predicts no state.
+    > 0), or a run whose state filter acts (:func:`~mbi_cli.imitation.state_filter.
+    state_filter_for`), runs its episodes one by one instead (:func:`frozen_one_by_one`):
+    the lockstep kernel predicts and filters no state.
 
     Returns
     -------
@@ -189,7 +202,11 @@ def imitate_frozen(
 
     config = with_models(config, reference, inverse)  # settings at auto: what the models use
     init = _check(reference, inverse, config, initial_states)
-    if _run_delay(config, inverse, None):  # the lockstep kernel knows no delay: one by one
+    if (
+        _run_delay(config, inverse, None)
+        or state_filter_for(config, reference, inverse) is not None
+    ):
+        # the lockstep kernel knows no delay and no state filter: one by one
         return frozen_one_by_one(make_plant, reference, inverse, config, init, seed=seed)
     N, d = init.shape
     n_u = config.system.n_input

@@ -145,6 +145,18 @@ class StateFilter:
         #: the last choice's evidence: per free state the candidates' innovation variance
         self.scores: dict[int, list[float]] = {}
         self.choices = 0
+        #: False: the forward model and the gains stay as they are (a frozen evaluation)
+        self.learning = True
+
+    def freeze_from(self, inverse: LLR) -> None:
+        """Stop learning, with the forward model fitted to an inverse memory's transitions
+        (``[s, wrap(s' - s)] -> u``, oldest first): a frozen evaluation filters with what
+        the run learned, and learns nothing."""
+        n = len(self.periodic)
+        X, U = inverse.inputs, inverse.outputs
+        for i in np.argsort(inverse.ids):
+            self.forward.learn(X[i, :n], U[i], X[i, n:])
+        self.learning = False
 
     def start_episode(self) -> None:
         """A new episode: no filtered state to continue from."""
@@ -154,7 +166,7 @@ class StateFilter:
         """``(s_hat, previous s_hat)`` for the measurement ``y``; ``cause`` the input that
         moved ``prev_y`` to ``y`` (None: unknown, e.g. the first steps under a delay), and
         ``needed`` the transitions the forward model needs before it predicts."""
-        if cause is not None:
+        if cause is not None and self.learning:
             y0 = np.array(prev_y, dtype=float)
             self.forward.learn(y0, cause, _wrap(y - y0, self.periodic))
             if self.choosing:

@@ -208,3 +208,29 @@ def test_the_replay_of_candidate_gains_is_the_filter_run_step_by_step():
             want[r] += nu * nu
             hat, last = wrap(pred + g * nu), y1
     np.testing.assert_allclose(f.innovations(G), want / len(f._window), rtol=1e-9)
+
+
+def test_a_frozen_evaluation_filters_with_what_the_run_learned_and_learns_nothing(tmp_path):
+    import functools
+
+    from mbi_cli.imitation.lockstep import imitate_frozen
+    from mbi_cli.imitation.loop import initial_states
+
+    cfg, ref, res = _noisy_run(tmp_path, episodes=4)
+    box = load_config(CONFIG, ["teacher.seed=43", NOISE, "episode.initial.kind=box"])
+    starts = initial_states(box, 6, 1043)
+    inv = res.inverse
+    before = (inv.inputs.copy(), inv.outputs.copy(), dict(inv.chosen))
+    logs = {}
+    for name, sets in (("auto", []), ("off", ["inverse.state_filter=null"])):
+        c = load_config(CONFIG, ["teacher.seed=43", NOISE, "episode.initial.kind=box", *sets])
+        logs[name] = imitate_frozen(functools.partial(make_plant, c), ref, inv, c, starts,
+                                    seed=1043)  # fmt: skip
+    np.testing.assert_array_equal(inv.inputs, before[0])  # nothing learned
+    np.testing.assert_array_equal(inv.outputs, before[1])
+    assert inv.chosen == before[2]
+    # the same plants and noise: the filtered inputs differ from the raw ones after the
+    # first steps, and never on an episode's first (nothing to filter along yet)
+    for a, b in zip(logs["auto"], logs["off"], strict=True):
+        np.testing.assert_array_equal(a.u[0], b.u[0])
+        assert not np.array_equal(a.u, b.u)
