@@ -11,8 +11,8 @@ episode fail. The reference model stays the nominal demonstrations' (the demonst
 not change with the plant); the inverse model carries over and must relearn. Then
 ``--after`` episodes from hanging rest on the changed plant.
 
-For each of the four settings (``inverse.replace`` relevance | oldest, ``inverse.adjust``
-on | off), over ``--seeds`` teacher seeds (seed s: ``teacher.seed = s``,
+For each of the six settings (``inverse.replace`` relevance | oldest | adaptive,
+``inverse.adjust`` on | off), over ``--seeds`` teacher seeds (seed s: ``teacher.seed = s``,
 ``inverse.bootstrap.seed = s``, the same demonstrations and plants for every setting), the
 table gives:
 
@@ -26,7 +26,8 @@ table gives:
 
 each mean with a 95% percentile bootstrap interval over seeds (10 000 resamples; seeds are
 the independent units, episodes within a seed are not). Below it, the paired differences
-relevance - oldest (same seeds) with their intervals. Success is the config's criterion
+(same seeds) relevance - oldest, adaptive - oldest and adaptive - relevance with their
+intervals. Success is the config's criterion
 (``success.bands`` held for ``success.hold_s``).
 
 Run from the repository root (about 20 s for 20 seeds on one core)::
@@ -52,6 +53,8 @@ SETTINGS = [
     ("relevance", False),
     ("oldest", True),
     ("oldest", False),
+    ("adaptive", True),
+    ("adaptive", False),
 ]
 
 
@@ -145,14 +148,17 @@ def main(argv: list[str] | None = None) -> None:
             f"{key[0]:<10} {'on' if key[1] else 'off':<6} {cells[0]:>20} {cells[1]:>20} "
             f"{cells[2]:>22} {never:>5} {cells[3]:>20} {cells[4]:>20}"
         )
-    print("\npaired differences, relevance - oldest (same seeds), mean [95% bootstrap CI]:")
-    for adjust in (True, False):
-        rel, old = per[("relevance", adjust)], per[("oldest", adjust)]
-        cells = []
-        for name in ("first ok", "success", "last 10"):
-            m, lo, hi = bootstrap_ci(rel[name] - old[name], rng)
-            cells.append(f"{name} {m:+.2f} [{lo:+.2f}, {hi:+.2f}]")
-        print(f"  adjust {'on ' if adjust else 'off'}: " + "; ".join(cells))
+    print("\npaired differences (same seeds), mean [95% bootstrap CI]:")
+    for a, b in (("relevance", "oldest"), ("adaptive", "oldest"), ("adaptive", "relevance")):
+        for adjust in sorted({adj for _, adj in SETTINGS}, reverse=True):
+            if (a, adjust) not in per or (b, adjust) not in per:
+                continue
+            rel, old = per[(a, adjust)], per[(b, adjust)]
+            cells = []
+            for name in ("first ok", "success", "last 10"):
+                m, lo, hi = bootstrap_ci(rel[name] - old[name], rng)
+                cells.append(f"{name} {m:+.2f} [{lo:+.2f}, {hi:+.2f}]")
+            print(f"  {a} - {b}, adjust {'on ' if adjust else 'off'}: " + "; ".join(cells))
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

@@ -311,8 +311,10 @@ class InverseConfig:
     rcond : float
         Dependence tolerance of the local fit, in [0, 1): an input direction that is, within
         it, a combination of the others among the neighbours gets slope 0.
-    replace : {"relevance", "oldest"}
-        Which sample leaves a full memory: the least relevant (the paper) or the oldest.
+    replace : {"relevance", "oldest", "adaptive"}
+        Which sample leaves a full memory: the least relevant (the paper), the oldest, or
+        ``adaptive``: the paper's until the new samples' a-priori errors say the plant has
+        changed, then the oldest for ``n_max`` evictions (:mod:`mbi_cli.llr.change`).
     bootstrap : BootstrapConfig
     delay : "auto" or int
         Measurement delay, sampling periods: the state measured at step t is the plant's at
@@ -360,7 +362,7 @@ class InverseConfig:
     guard: bool = setting(False, boolean)
     ridge: float = setting(1e-12, number(0.0, 1.0, hi_open=True))
     rcond: float = setting(1e-6, number(0.0, 1.0, hi_open=True))
-    replace: str = setting("relevance", choice("relevance", "oldest"))
+    replace: str = setting("relevance", choice("relevance", "oldest", "adaptive"))
     bootstrap: BootstrapConfig = section(BootstrapConfig)
     delay: str | int = setting(
         "auto", or_auto(integer(0, MAX_DELAY), "estimated from the bootstrap steps")

@@ -12,6 +12,7 @@ import numpy as np
 from mbi_cli.errors import DataFormatError, InputError, NotFittedError
 from mbi_cli.llr import index as kdindex
 from mbi_cli.llr import kernels
+from mbi_cli.llr.change import ChangeWatch
 from mbi_cli.llr.metric import TWO_PI, wrap_inputs
 from mbi_cli.storage.hdf5 import (
     annotate,
@@ -34,6 +35,8 @@ from mbi_cli.storage.untrusted import (
 
 #: File kinds that hold an LLR memory.
 MEMORY_KINDS = ("llr", "reference", "inverse")
+#: The eviction rules of a bounded memory (``LLR(replace=...)``).
+REPLACE = ("relevance", "oldest", "adaptive")
 #: Most samples a memory file may hold (and largest n_max it may declare).
 MAX_FILE_SAMPLES = 10_000_000
 #: Largest k a memory file may declare.
@@ -82,9 +85,12 @@ class LLR:
         Relative ridge on the local slopes (see below).
     rcond : float in [0, 1)
         Dependence tolerance of the local fit (see below).
-    replace : {"relevance", "oldest"}
+    replace : {"relevance", "oldest", "adaptive"}
         Which sample :meth:`learn` removes beyond ``n_max``: the least relevant (the paper's
-        memory management) or the oldest (first-in-first-out, a baseline for comparison).
+        memory management), the oldest (first-in-first-out, a baseline for comparison), or
+        ``adaptive``: the paper's, switching to the oldest for ``n_max`` evictions when the
+        new samples' a-priori error says the function has changed
+        (:mod:`mbi_cli.llr.change`; its state travels in :attr:`meta`).
     input_names, output_names : sequence of str, optional
         Names stored with the memory (for files and plots).
     index : {"auto", "scan", "kdtree"}
@@ -157,9 +163,13 @@ class LLR:
         if not isinstance(rcond, int | float) or not (0.0 <= float(rcond) < 1.0):
             raise InputError(f"rcond: expected a number in [0, 1), got {rcond!r}")
         self.rcond = float(rcond)
-        if replace not in ("relevance", "oldest"):
-            raise InputError(f"replace: expected 'relevance' or 'oldest', got {replace!r}")
+        if replace not in REPLACE:
+            raise InputError(
+                f"replace: expected 'relevance', 'oldest' or 'adaptive', got {replace!r}"
+            )
         self.replace = replace
+        #: the change watch of ``replace="adaptive"`` (None otherwise)
+        self.watch: ChangeWatch | None = ChangeWatch() if replace == "adaptive" else None
         if index not in ("auto", "scan", "kdtree"):
             raise InputError(f"index: expected 'auto', 'scan' or 'kdtree', got {index!r}")
         self.index = index
@@ -253,7 +263,7 @@ class LLR:
             ix = self._index_arrays()
             kdindex.build(
                 self._X, self._eps, self._ids, self._n, self._next_id, self._wp,
-                self.replace == "oldest", ix,
+                self._oldest_first(), ix,
             )  # fmt: skip
             self._index = ix
         return ix
@@ -355,7 +365,7 @@ class LLR:
             if st[kdindex.ST_NB] + m <= st[kdindex.ST_BCAP] // 2:
                 kdindex.add_samples(
                     self._X, self._eps, self._ids, self._n, self._n + m, self._wp,
-                    self.replace == "oldest", ix,
+                    self._oldest_first(), ix,
                 )  # fmt: skip
             else:  # many at once: one build on the next use is cheaper
                 self._index = None
@@ -489,10 +499,28 @@ class LLR:
                 raise InputError(f"{name}: contains NaN or inf")
         raise InputError("input contains NaN or inf")  # pragma: no cover - kernel agrees
 
+    def _oldest_first(self) -> bool:
+        """Whether evictions take the oldest sample now (``oldest``, or ``adaptive`` after a
+        change)."""
+        return self.replace == "oldest" or (self.watch is not None and self.watch.oldest_first)
+
+    def _watched(self, err: float) -> None:
+        """``adaptive``: one new sample's a-priori error into the watch; the eviction order
+        follows it (the index's order too: rebuilt on its next use)."""
+        watch = self.watch
+        if watch is None or self.n_max is None:
+            return
+        before = watch.oldest_first
+        watch.update(err, self.n_max)
+        if watch.oldest_first != before:
+            self._hp[kernels.HP_EVICT_OLDEST] = 1.0 if watch.oldest_first else 0.0
+            self._index = None
+
     def _after_learn(self, n: int, info: list[float] | None = None) -> dict:
         self._n = n
         self._next_id += 1
         info = self._info.tolist() if info is None else info  # one conversion, not four
+        self._watched(info[0])
         ev = int(info[1])
         return {
             "relevance": info[0],
@@ -523,6 +551,10 @@ class LLR:
         self.meta = dict(other.meta)
         self.chosen = json.loads(json.dumps(other.chosen))  # a deep copy
         self._index = None  # derived from the samples: rebuilt on its next use
+        if self.watch is not None:  # the other's watch goes on (a saved one from its meta)
+            src = other.watch
+            self.watch = ChangeWatch.from_meta(other.meta if src is None else src.as_meta())
+            self._hp[kernels.HP_EVICT_OLDEST] = 1.0 if self.watch.oldest_first else 0.0
         return self
 
     def neighbours(self, x) -> np.ndarray:
@@ -583,8 +615,11 @@ class LLR:
         g.attrs["next_id"] = self._next_id
         g.attrs["input_names"] = str_list(self.input_names)
         g.attrs["output_names"] = str_list(self.output_names)
-        if self.meta:
-            g.attrs["meta"] = json.dumps(self.meta, sort_keys=True)
+        meta = dict(self.meta)
+        if self.watch is not None:
+            meta.update(self.watch.as_meta())
+        if meta:
+            g.attrs["meta"] = json.dumps(meta, sort_keys=True)
         if self.chosen:
             g.attrs["chosen"] = json.dumps(self.chosen, sort_keys=True)
 
@@ -680,6 +715,9 @@ class LLR:
         model.meta = _read_meta(g, path)
         model.chosen = _read_chosen(g, path)
         model._index = None  # derived state, built on first use
+        if model.watch is not None:
+            model.watch = ChangeWatch.from_meta(model.meta)
+            model._hp[kernels.HP_EVICT_OLDEST] = 1.0 if model.watch.oldest_first else 0.0
         return model
 
     def save(self, path: str | os.PathLike, kind: str = "llr", config_yaml: str = "") -> None:
@@ -941,4 +979,6 @@ class ControlStepper:
         if learn:
             inv._n = n
             inv._next_id += 1
+            if inv.watch is not None:
+                inv._watched(info[0])
         return desired, u, info[5] == 1.0, info[4] == 1.0
