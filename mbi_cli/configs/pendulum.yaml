@@ -96,6 +96,8 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
   rcond: 1.0e-6                     # input directions dependent within this tolerance among the
                                     # neighbours get slope 0 (numerics only)
   replace: relevance                # memory management: drop the least relevant (paper) | oldest
+                                    # | adaptive (the paper's, oldest-first for n_max
+                                    # evictions after a change it notices; README "Real rigs")
   bootstrap:                        # inputs while the memory is too small for LLR (assumed; the
                                     # paper starts from an empty memory and does not say)
     rule: random                    # uniform random inputs within [u_low, u_high]
