@@ -330,10 +330,14 @@ class _Controller:
 
     def _filter(self, y, prev_y):
         """``(s_hat, previous s_hat)``: the measurement ``y`` through the state filter, with
-        the input that caused ``prev_y -> y``."""
+        the input that caused ``prev_y -> y``. While an ``auto`` delay is being estimated the
+        measurements pass as they are (which input caused a transition is not sure yet, and
+        the estimate must see raw measurements: a filter's lag reads as a delay); its
+        forward model learns them as for a prompt sensor, as the bootstrap's memory does."""
         d = self.delay or 0
         cause = self.u_hist[-1 - d] if prev_y is not None and self._t - 1 - d >= 0 else None
-        return self.state_filter.step(y, prev_y, cause, self._needed)
+        out = self.state_filter.step(y, prev_y, cause, self._needed, passive=self.delay is None)
+        return out
 
     def learn_last(self, prev_s, s, prev_u) -> None:
         if self.state_filter is not None:

@@ -162,10 +162,11 @@ class StateFilter:
         """A new episode: no filtered state to continue from."""
         self._hat = None
 
-    def step(self, y, prev_y, cause, needed: int):
+    def step(self, y, prev_y, cause, needed: int, passive: bool = False):
         """``(s_hat, previous s_hat)`` for the measurement ``y``; ``cause`` the input that
         moved ``prev_y`` to ``y`` (None: unknown, e.g. the first steps under a delay), and
-        ``needed`` the transitions the forward model needs before it predicts."""
+        ``needed`` the transitions the forward model needs before it predicts. ``passive``:
+        learn, but neither choose nor filter (``(y, prev_y)`` come back as they are)."""
         if cause is not None and self.learning:
             y0 = np.array(prev_y, dtype=float)
             self.forward.learn(y0, cause, _wrap(y - y0, self.periodic))
@@ -174,8 +175,11 @@ class StateFilter:
                 self._seen += 1
                 # often while the window fills, then twice a window (each costs a replay)
                 every = EVERY if self._seen <= WINDOW else WINDOW // 2
-                if self._seen % every == 0 and len(self.forward) >= needed:
+                if self._seen % every == 0 and len(self.forward) >= needed and not passive:
                     self.choose()
+        if passive:
+            self._hat = None
+            return np.array(y, dtype=float), prev_y
         prev_hat = self._hat if prev_y is not None else None
         if self.gains is None or prev_hat is None or cause is None or len(self.forward) < needed:
             hat = np.array(y, dtype=float)
