@@ -58,7 +58,7 @@ def test_keys_say_what_they_accept_their_unit_and_a_line_of_doc():
     assert ts.doc == "Sampling period, s, in [1e-4, 10]."
     assert keys["inverse.gamma"].type == "a number in (0, 1]"
     assert keys["inverse.gamma"].default == 0.9
-    assert keys["inverse.replace"].type == "one of relevance, oldest"
+    assert keys["inverse.replace"].type == "one of relevance, oldest, adaptive"
     assert keys["reference.guard"].type == "true or false"
     assert keys["plant.params.J"].unit == "kg m^2"  # from the simulator's own parameters
     assert keys["teacher.duration_s"].doc.startswith("Length of each demonstration, s")
