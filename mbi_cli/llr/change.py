@@ -17,8 +17,10 @@ that does not change keeps the paper's rule (and its Fig. 1 advantages) but for 
 spells the rule mistakes for a change.
 
 Set on teacher seeds 0-19 (ratio 4, flushing n_max evictions; 2 or 3, 2 n_max and a 60-sample
-short average were no better): success after the change 0.74 [0.68, 0.79], last 10 episodes
-0.83 [0.76, 0.90], against oldest-first 0.72 [0.64, 0.79] and 0.77 [0.68, 0.85].
+short average were no better): success after the change 0.73 [0.65, 0.80], last 10 episodes
+0.78 [0.67, 0.88], against oldest-first 0.72 [0.64, 0.79] and 0.77 [0.68, 0.85]; held out
+(seeds 20-39, 40-59) adaptive - oldest -0.01 [-0.05, +0.04] and -0.04 [-0.08, +0.00], adaptive
+- relevance +0.11 [+0.04, +0.17] and +0.14 [+0.08, +0.20] (README "Real rigs").
 """
 
 from __future__ import annotations
