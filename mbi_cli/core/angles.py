@@ -12,7 +12,7 @@ import numpy as np
 
 from mbi_cli.errors import InputError
 
-__all__ = ["wrap_angle", "wrapped_diff"]
+__all__ = ["wrap_angle", "wrap_periodic", "wrapped_diff"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -67,3 +67,15 @@ def wrapped_diff(a: np.ndarray, b: np.ndarray, periodic: np.ndarray) -> np.ndarr
     if periodic.any():
         d[..., periodic] = wrap_angle(d[..., periodic])
     return d
+
+
+def wrap_periodic(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    """``v`` with its periodic dimensions mapped to [-pi, pi) by one modulo (no special
+    cases: the loop's state changes and filters, where a value already in range may round).
+
+    Parameters
+    ----------
+    v : ndarray, shape (..., d)
+    periodic : (d,) bool
+    """
+    return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)

@@ -246,10 +246,12 @@ class LinearForward:
         self._weight = 0.0  # the faded count of transitions, sum of forget^age
         self._coef: np.ndarray | None = None
         self.forget = float(forget)
+        # the regressors' layout (:func:`_features`, then the inputs): row 0 the intercept,
+        # an angle's sin and cos side by side, the inputs from u_start on
         cols = 1 + np.cumsum([0] + [2 if p else 1 for p in self.periodic])[:-1]
-        self._ang, self._lin = np.flatnonzero(self.periodic), np.flatnonzero(~self.periodic)
-        self._sin_cols, self._lin_cols = cols[self._ang], cols[self._lin]
-        self._u_start = 1 + self.n + int(self.periodic.sum())
+        self.ang, self.lin = np.flatnonzero(self.periodic), np.flatnonzero(~self.periodic)
+        self.sin_cols, self.lin_cols = cols[self.ang], cols[self.lin]
+        self.u_start = 1 + self.n + int(self.periodic.sum())
         # errors in variables: measured regressors carry the sensor's noise, which biases a
         # least-squares slope towards 0 (by var / (var + noise)); a known noise variance of a
         # state that enters linearly is taken out of the normal equations
@@ -272,10 +274,10 @@ class LinearForward:
         s = np.asarray(s, dtype=float)
         row = np.empty(len(self._AtA))
         row[0] = 1.0
-        ang = s[self._ang]
-        row[self._sin_cols], row[self._sin_cols + 1] = np.sin(ang), np.cos(ang)
-        row[self._lin_cols] = s[self._lin]
-        row[self._u_start :] = u
+        ang = s[self.ang]
+        row[self.sin_cols], row[self.sin_cols + 1] = np.sin(ang), np.cos(ang)
+        row[self.lin_cols] = s[self.lin]
+        row[self.u_start :] = u
         return row
 
     def learn(self, s: np.ndarray, u: np.ndarray, ds: np.ndarray) -> None:

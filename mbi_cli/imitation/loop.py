@@ -32,6 +32,7 @@ import numpy as np
 
 from mbi_cli import signals
 from mbi_cli.config import Config
+from mbi_cli.core.angles import wrap_periodic
 from mbi_cli.core.episode import (
     BOOTSTRAP,
     DEADLINE_MISS,
@@ -83,9 +84,6 @@ class StepDetail:
     error: np.ndarray
     flags: int
     info: dict
-
-
-_TWO_PI = 2.0 * np.pi
 
 
 @dataclass
@@ -336,8 +334,7 @@ class _Controller:
         forward model learns them as for a prompt sensor, as the bootstrap's memory does."""
         d = self.delay or 0
         cause = self.u_hist[-1 - d] if prev_y is not None and self._t - 1 - d >= 0 else None
-        out = self.state_filter.step(y, prev_y, cause, self._needed, passive=self.delay is None)
-        return out
+        return self.state_filter.step(y, prev_y, cause, self._needed, passive=self.delay is None)
 
     def learn_last(self, prev_s, s, prev_u) -> None:
         if self.state_filter is not None:
@@ -390,8 +387,7 @@ class _TrackerAdapter:
         self.tracker.reset()
 
 
-def _wrapped(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
-    return np.where(periodic, (v + np.pi) % _TWO_PI - np.pi, v)
+_wrapped = wrap_periodic
 
 
 def run_episode(

@@ -45,6 +45,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mbi_cli.config import Config
+from mbi_cli.core.angles import wrap_periodic
 from mbi_cli.imitation.delay import LinearForward
 from mbi_cli.llr import LLR
 
@@ -99,10 +100,6 @@ def sensor_noise_entry(
             "criterion": "the demonstrations' noise estimate (conditioning), median over demos",
         }
     }
-
-
-def _wrap(v: np.ndarray, periodic: np.ndarray) -> np.ndarray:
-    return np.where(periodic, (v + np.pi) % (2 * np.pi) - np.pi, v)
 
 
 class StateFilter:
@@ -169,7 +166,7 @@ class StateFilter:
         learn, but neither choose nor filter (``(y, prev_y)`` come back as they are)."""
         if cause is not None and self.learning:
             y0 = np.array(prev_y, dtype=float)
-            self.forward.learn(y0, cause, _wrap(y - y0, self.periodic))
+            self.forward.learn(y0, cause, wrap_periodic(y - y0, self.periodic))
             if self.choosing:
                 self._window.append((y0, np.array(cause, dtype=float), np.array(y, dtype=float)))
                 self._seen += 1
@@ -184,8 +181,10 @@ class StateFilter:
         if self.gains is None or prev_hat is None or cause is None or len(self.forward) < needed:
             hat = np.array(y, dtype=float)
         else:
-            pred = _wrap(prev_hat + self.forward.predict(prev_hat, cause), self.periodic)
-            hat = _wrap(pred + self.gains * _wrap(y - pred, self.periodic), self.periodic)
+            pred = wrap_periodic(prev_hat + self.forward.predict(prev_hat, cause), self.periodic)
+            hat = wrap_periodic(
+                pred + self.gains * wrap_periodic(y - pred, self.periodic), self.periodic
+            )
         self._hat = hat
         return hat, prev_hat
 
@@ -198,13 +197,13 @@ class StateFilter:
         if not self._window:
             return np.zeros(G.shape)
         Y0, U, Y1 = (np.array(a) for a in zip(*self._window, strict=True))
-        per = self.periodic
-        ang, lin = np.flatnonzero(per), np.flatnonzero(~per)
-        # the forward model's rows: [1, per state (sin, cos) or value, inputs] (its features)
-        coef = self.forward.coefficients()
-        rows = np.cumsum([0] + [2 if p else 1 for p in per])[:-1] + 1
-        sin_rows, cos_rows, lin_rows = coef[rows[ang]], coef[rows[ang] + 1], coef[rows[lin]]
-        drive = coef[0] + U @ coef[1 + len(per) + len(ang) :]  # intercept and inputs, (W, n)
+        per, f = self.periodic, self.forward
+        ang, lin = f.ang, f.lin
+        # the forward model's rows split by its regressors' layout
+        coef = f.coefficients()
+        sin_rows, cos_rows = coef[f.sin_cols], coef[f.sin_cols + 1]
+        lin_rows = coef[f.lin_cols]
+        drive = coef[0] + U @ coef[f.u_start :]  # intercept and inputs, (W, n)
         restart = np.ones(len(Y0), dtype=bool)
         restart[1:] = np.any(Y0[1:] != Y1[:-1], axis=1)
         total = np.zeros(G.shape)
@@ -216,10 +215,10 @@ class StateFilter:
                 a = hats[:, ang]
                 pred = hats + drive[t] + np.sin(a) @ sin_rows + np.cos(a) @ cos_rows
                 pred += hats[:, lin] @ lin_rows
-                pred = _wrap(pred, per)
-                nu = _wrap(Y1[t] - pred, per)
+                pred = wrap_periodic(pred, per)
+                nu = wrap_periodic(Y1[t] - pred, per)
                 total += nu * nu
-                hats = _wrap(pred + G * nu, per)
+                hats = wrap_periodic(pred + G * nu, per)
         total[~np.isfinite(total)] = np.inf  # never chosen
         return total / len(Y0)
 

@@ -513,8 +513,12 @@ class LLR:
         before = watch.oldest_first
         watch.update(err, self.n_max)
         if watch.oldest_first != before:
-            self._hp[kernels.HP_EVICT_OLDEST] = 1.0 if watch.oldest_first else 0.0
+            self._follow_watch()
             self._index = None
+
+    def _follow_watch(self) -> None:
+        """The kernels' eviction flag as the change watch says (``adaptive`` only)."""
+        self._hp[kernels.HP_EVICT_OLDEST] = 1.0 if self._oldest_first() else 0.0
 
     def _after_learn(self, n: int, info: list[float] | None = None) -> dict:
         self._n = n
@@ -554,7 +558,7 @@ class LLR:
         if self.watch is not None:  # the other's watch goes on (a saved one from its meta)
             src = other.watch
             self.watch = ChangeWatch.from_meta(other.meta if src is None else src.as_meta())
-            self._hp[kernels.HP_EVICT_OLDEST] = 1.0 if self.watch.oldest_first else 0.0
+            self._follow_watch()
         return self
 
     def neighbours(self, x) -> np.ndarray:
@@ -717,7 +721,7 @@ class LLR:
         model._index = None  # derived state, built on first use
         if model.watch is not None:
             model.watch = ChangeWatch.from_meta(model.meta)
-            model._hp[kernels.HP_EVICT_OLDEST] = 1.0 if model.watch.oldest_first else 0.0
+            model._follow_watch()
         return model
 
     def save(self, path: str | os.PathLike, kind: str = "llr", config_yaml: str = "") -> None:
