@@ -1,7 +1,8 @@
 """Every rig effect on and off on the pendulum: first-episode swing-ups, 200 random starts,
 tracking RMSE, the delay the run used. Prints a Markdown table.
 
-    python scripts/rig_effects.py [SEED ...] [--only TEXT]   # seeds 40-44, ~10 min
+    python scripts/rig_effects.py [SEED ...] [--only TEXT] [--set KEY=VALUE ...]
+    # seeds 40-44, ~10 min; each --set is added to every row (e.g. inverse.stuck_s=null)
 """
 
 from __future__ import annotations
@@ -73,10 +74,12 @@ def one(sets: list[str], seed: int) -> tuple:
     return up[0], sum(up), rate, float(np.sqrt(np.mean(err**2))), learn.delay
 
 
-def main(seeds: list[int], only: str | None = None) -> None:
+def main(seeds: list[int], only: str | None = None, extra: tuple[str, ...] = ()) -> None:
     print(
         f"Pendulum, seeds {seeds[0]}-{seeds[-1]}: 10 learning episodes from hanging rest, "
-        "then 200 random starts (learning on)\n"
+        "then 200 random starts (learning on)"
+        + (f"; every row with {' '.join(extra)}" if extra else "")
+        + "\n"
     )
     print(
         "| effect | first episode up | learning episodes up | 200 random starts, mean "
@@ -86,7 +89,7 @@ def main(seeds: list[int], only: str | None = None) -> None:
     for name, sets in EFFECTS:
         if only is not None and only not in name:
             continue
-        rows = [one(sets, s) for s in seeds]
+        rows = [one([*sets, *extra], s) for s in seeds]
         rates = [r[2] for r in rows]
         n = len(rows)
         cells = [
@@ -103,4 +106,5 @@ def main(seeds: list[int], only: str | None = None) -> None:
 if __name__ == "__main__":
     args = sys.argv[1:]
     only = args[args.index("--only") + 1] if "--only" in args else None
-    main([int(a) for a in args if a.isdigit()] or [40, 41, 42, 43, 44], only)
+    extra = tuple(args[i + 1] for i, a in enumerate(args) if a == "--set")
+    main([int(a) for a in args if a.isdigit()] or [40, 41, 42, 43, 44], only, extra)

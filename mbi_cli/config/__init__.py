@@ -334,6 +334,18 @@ class InverseConfig:
         ``plant.rig: typical`` 3 frees the one seed of 0-4 whose later learning episodes
         stayed at the bottom, 7 more swing-ups, but lowers 200 random starts from 0.990 to
         0.923, mean of the 5 seeds, as the pushes near upright overshoot).
+    stuck_s : float, "auto" or None
+        Seconds a state outside the demonstrated range may stay put while the reference asks
+        it to move (by at least its typical demonstrated step; it moved by at most a tenth of
+        that; at least 3 steps) before the controller sends random inputs, their range
+        doubling every step from the bootstrap's amplitude to the whole input range (the
+        limits the controller may send anyway), until it moves; those transitions are
+        learned. Where inputs do nothing (a joint held on its end stop by gravity and dry
+        friction) the memory otherwise has no sample that says how to leave. ``auto`` (the
+        default): 0.3 s in an episode that the plant could not reset (its ``reset`` info says
+        ``"read"``: a serial rig that begins where it is), never where it was reset to the
+        episode's initial state (a simulator: the next episode starts afresh anyway). None =
+        never (:mod:`mbi_cli.imitation.stuck`).
     state_filter : tuple of float, "auto" or None
         Per state, the gain in (0, 1] with which a new measurement corrects the state
         predicted from the last filtered state and input (one-step linear forward model): the
@@ -378,6 +390,14 @@ class InverseConfig:
         ),
     )
     stall_steps: int = setting(0, integer(0, MAX_STEPS))
+    stuck_s: float | str | None = setting(
+        "auto",
+        or_auto(
+            optional(number(0.0, 60.0, lo_open=True), "off"),
+            "0.3 s in the episodes a plant could not reset (a link: they begin where the rig "
+            "is), off where it did",
+        ),
+    )
 
     @property
     def bootstrap_steps(self) -> int:

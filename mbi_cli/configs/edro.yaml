@@ -146,6 +146,11 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # (1 = as measured); null = off; auto: on where the
                                     # reference found noise in its demos
   stall_steps: 0                    # push a command that moves nothing harder; 0 = off
+  stuck_s: auto                     # s a state outside the demonstrated range may stay put while
+                                    # the reference asks it to move before random inputs free it
+                                    # (a joint fallen onto its stop, held by friction); auto:
+                                    # 0.3 in episodes the plant could not reset (a link), off
+                                    # where it did; null = never. README "Real rigs"
 
 episode:                            # one imitation episode (assumed)
   duration_s: 10.0                  # s: as long as the demonstration (three loops)

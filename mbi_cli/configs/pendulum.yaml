@@ -121,6 +121,11 @@ inverse:                            # inverse model P^-1: online LLR ([s_t, s_t+
                                     # chosen online (README "Real rigs")
   stall_steps: 0                    # push a command that moves nothing (dead zone) harder after
                                     # this many unchanged steps; 0 = off (it costs random starts)
+  stuck_s: auto                     # s a state outside the demonstrated range may stay put while
+                                    # the reference asks it to move before random inputs free it
+                                    # (a joint fallen onto its stop, held by friction); auto:
+                                    # 0.3 in episodes the plant could not reset (a link), off
+                                    # where it did; null = never. README "Real rigs"
 
 episode:                            # one imitation episode (assumed)
   duration_s: 4.0                   # s: swing-up ~1 s, learning in the first episode, then the

@@ -93,6 +93,7 @@ class FrozenController(_Controller):
 
     def __init__(self, reference: LLR, inverse: LLR, config: Config, rng: np.random.Generator):
         super().__init__(reference, inverse, config, rng, _run_delay(config, inverse, None))
+        self.stuck = None  # an evaluation explores nothing (and the lockstep kernel cannot)
         if self.state_filter is not None:
             self.state_filter.freeze_from(inverse)
 

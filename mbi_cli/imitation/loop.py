@@ -53,6 +53,7 @@ from mbi_cli.imitation.delay import (
 from mbi_cli.imitation.initial import InitialStates
 from mbi_cli.imitation.recorder import EpisodeRecorder
 from mbi_cli.imitation.state_filter import state_filter_for
+from mbi_cli.imitation.stuck import StuckWatch
 from mbi_cli.imitation.tracking import TrackingController
 from mbi_cli.llr import LLR, ControlStepper, reference_step, warm_up
 
@@ -112,6 +113,12 @@ class ImitationResult:
     state_filter : list of float or None
         The state filter's gains at the end of the run, when ``inverse.state_filter: auto``
         chose them (also in ``inverse.chosen["state_filter"]``, with the evidence).
+    explored : int
+        Steps with random inputs because a state stood still outside the demonstrations
+        while the reference asked it to move (``inverse.stuck_s``; flagged ``BOOTSTRAP`` in
+        the episode logs).
+    stuck_states : list of str
+        The names of the states that were stuck then.
     """
 
     episodes: list[EpisodeLog] = field(default_factory=list)
@@ -122,7 +129,13 @@ class ImitationResult:
     delay: int | None = None
     delay_estimate: DelayEstimate | None = None
     state_filter: list[float] | None = None
+    explored: int = 0
+    stuck_states: list[str] = field(default_factory=list)
 
+
+#: ``inverse.stuck_s: auto`` in an episode the plant could not reset, s (the EdRo arm over
+#: a link, ``rig: typical``: its shoulder freed from its stop; see :mod:`.stuck`).
+AUTO_STUCK_S = 0.3
 
 #: The longest bootstrap ``inverse.delay: auto`` runs while its estimate has no evidence, in
 #: bootstrap steps (k_P): on the pendulum with noise (0.02 rad, 0.5 rad/s), 12 transitions
@@ -188,6 +201,20 @@ class _Controller:
         # input is pushed harder the way the model pushes until the state moves
         self.stall_steps = config.inverse.stall_steps
         self._still = 0
+        stuck_s = config.inverse.stuck_s
+        #: random inputs where a state does not follow the reference (None: off)
+        self.stuck: StuckWatch | None = (
+            None
+            if stuck_s is None
+            else StuckWatch.from_reference(
+                reference.inputs, reference.outputs, self.periodic, sys_.Ts,
+                AUTO_STUCK_S if stuck_s == "auto" else stuck_s,
+            )
+        )  # fmt: skip
+        # auto: watching only in episodes the plant could not reset (see episode_began)
+        self._stuck_auto = stuck_s == "auto"
+        self._watching = not self._stuck_auto
+        self.boot_amplitude = amp
         m = len(self.u_low)
         #: inverse.state_filter (None: off), with its own forward model on raw measurements
         self.state_filter = state_filter_for(config, reference, inverse)
@@ -218,6 +245,12 @@ class _Controller:
             self._still = self._still + 1 if still else 0
             if self._still >= self.stall_steps and self._asks_motion(s, desired):
                 u = self._push(u)
+        if self.stuck is not None and self._watching:
+            if flags & BOOTSTRAP:  # the bootstrap's own random inputs are not watched
+                self.stuck.start_episode()
+            elif self.stuck.update(prev_s, s, desired) and self.stuck.exploring:
+                u = self._explore()
+                flags |= BOOTSTRAP
         u_applied = np.minimum(np.maximum(u, self.u_low), self.u_high)
         if np.any(u_applied != u):
             flags |= SATURATED
@@ -235,6 +268,13 @@ class _Controller:
         (relative to the middle of the input range)."""
         mid = (self.u_high + self.u_low) / 2
         return mid + (u - mid) * 2.0 ** (self._still - self.stall_steps + 1)
+
+    def _explore(self) -> np.ndarray:
+        """Random inputs about the middle of the range, as the bootstrap's, over a share of
+        the range that doubles every step the state stays stuck (:mod:`.stuck`)."""
+        mid, half = (self.u_high + self.u_low) / 2, (self.u_high - self.u_low) / 2
+        a = self.stuck.amplitude(self.boot_amplitude)
+        return self.rng.uniform(mid - a * half, mid + a * half)
 
     def _bootstrap(self, s):
         _, desired, g_ref = reference_step(self.reference, s)
@@ -359,11 +399,20 @@ class _Controller:
             except InputError:
                 pass  # too few transitions: the run reports the delay as not estimated
 
+    def episode_began(self, reset_info: dict) -> None:
+        """The plant's ``reset`` info of this episode: ``inverse.stuck_s: auto`` watches an
+        episode that begins where the rig was (``reset == "read"``), not one that the plant
+        reset to its initial state."""
+        if self._stuck_auto:
+            self._watching = reset_info.get("reset") == "read"
+
     def start_episode(self) -> None:
         """The models carry over between episodes; the inputs sent do not."""
         self.u_hist.clear()
         self._t = 0
         self._still = 0
+        if self.stuck is not None:
+            self.stuck.start_episode()
         if self.state_filter is not None:
             self.state_filter.start_episode()
 
@@ -385,6 +434,9 @@ class _TrackerAdapter:
 
     def start_episode(self) -> None:
         self.tracker.reset()
+
+    def episode_began(self, reset_info: dict) -> None:
+        pass
 
 
 _wrapped = wrap_periodic
@@ -416,7 +468,8 @@ def run_episode(
     pc = time.perf_counter
     detailed = getattr(on_step, "wants_detail", False) is True
     try:
-        s, _ = plant.reset(state=initial_state)  # a link can die here too
+        s, reset_info = plant.reset(state=initial_state)  # a link can die here too
+        controller.episode_began(reset_info)
         rec.state[0] = s
         measured = True
         for t in range(n_steps):
@@ -581,6 +634,15 @@ def imitate(
         )
         result.message += (
             f"; noisy sensor: filtered with gains {gains} (inverse.state_filter: auto)"
+        )
+    stuck = getattr(controller, "stuck", None)  # a tracker explores nothing
+    if stuck is not None and stuck.explored:
+        names = config.system.state_names
+        result.explored = stuck.explored
+        result.stuck_states = [names[j] for j in sorted(stuck.stuck_states)]
+        result.message += (
+            f"; {result.explored} step(s) of random inputs where {', '.join(result.stuck_states)}"
+            " stood still outside the demonstrations (inverse.stuck_s)"
         )
     if result.delay_estimate is not None:
         result.message += f"; {result.delay_estimate.describe()}"
