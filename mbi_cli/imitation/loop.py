@@ -114,9 +114,9 @@ class ImitationResult:
         The state filter's gains at the end of the run, when ``inverse.state_filter: auto``
         chose them (also in ``inverse.chosen["state_filter"]``, with the evidence).
     explored : int
-        Steps with random inputs because a state stood still outside the demonstrations
-        while the reference asked it to move (``inverse.stuck_s``; flagged ``BOOTSTRAP`` in
-        the episode logs).
+        Steps with random inputs because a state stood still (outside the demonstrated
+        range, or the whole rig) while the reference asked it to move (``inverse.stuck_s``;
+        flagged ``BOOTSTRAP`` in the episode logs).
     stuck_states : list of str
         The names of the states that were stuck then.
     """
@@ -404,7 +404,7 @@ class _Controller:
         episode that begins where the rig was (``reset == "read"``), not one that the plant
         reset to its initial state."""
         if self._stuck_auto:
-            self._watching = reset_info.get("reset") == "read"
+            self._watching = isinstance(reset_info, dict) and reset_info.get("reset") == "read"
 
     def start_episode(self) -> None:
         """The models carry over between episodes; the inputs sent do not."""
@@ -434,9 +434,6 @@ class _TrackerAdapter:
 
     def start_episode(self) -> None:
         self.tracker.reset()
-
-    def episode_began(self, reset_info: dict) -> None:
-        pass
 
 
 _wrapped = wrap_periodic
@@ -469,7 +466,9 @@ def run_episode(
     detailed = getattr(on_step, "wants_detail", False) is True
     try:
         s, reset_info = plant.reset(state=initial_state)  # a link can die here too
-        controller.episode_began(reset_info)
+        began = getattr(controller, "episode_began", None)  # any act/learn_last object runs
+        if began is not None:
+            began(reset_info)
         rec.state[0] = s
         measured = True
         for t in range(n_steps):
@@ -642,7 +641,7 @@ def imitate(
         result.stuck_states = [names[j] for j in sorted(stuck.stuck_states)]
         result.message += (
             f"; {result.explored} step(s) of random inputs where {', '.join(result.stuck_states)}"
-            " stood still outside the demonstrations (inverse.stuck_s)"
+            " did not follow the reference, standing still (inverse.stuck_s)"
         )
     if result.delay_estimate is not None:
         result.message += f"; {result.delay_estimate.describe()}"

@@ -145,7 +145,7 @@ def test_the_arm_that_fell_onto_its_stop_is_freed(seed):
             assert res.explored == 0 and "inverse.stuck_s" not in res.message
         else:  # the run says what it did, and the shoulder is the joint it freed
             assert res.explored > 0 and "delta" in res.stuck_states, res.stuck_states
-            assert "stood still outside the demonstrations (inverse.stuck_s)" in res.message
+            assert "did not follow the reference, standing still (inverse.stuck_s)" in res.message
     off, passed_off = runs["null"]
     delta = [e.state[:, 2] for e in off.episodes[1:]]
     assert min(d.min() for d in delta) > 1.4, "without stuck_s the shoulder stays on its stop"
