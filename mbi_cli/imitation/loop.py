@@ -182,6 +182,7 @@ class _Controller:
         mid, half = (self.u_high + self.u_low) / 2, (self.u_high - self.u_low) / 2
         amp = config.inverse.bootstrap.amplitude
         self.boot_low, self.boot_high = mid - amp * half, mid + amp * half
+        self._u_mid, self._u_half = mid, half  # of the input range
         self.boot_steps = config.inverse.bootstrap_steps
         self.rng = rng
         self.stepper = ControlStepper(reference, inverse)
@@ -266,13 +267,13 @@ class _Controller:
         """The model's input, doubled for each step the stall has lasted beyond
         ``stall_steps`` - 1: push harder the way the model pushes until the state moves
         (relative to the middle of the input range)."""
-        mid = (self.u_high + self.u_low) / 2
+        mid = self._u_mid
         return mid + (u - mid) * 2.0 ** (self._still - self.stall_steps + 1)
 
     def _explore(self) -> np.ndarray:
         """Random inputs about the middle of the range, as the bootstrap's, over a share of
         the range that doubles every step the state stays stuck (:mod:`.stuck`)."""
-        mid, half = (self.u_high + self.u_low) / 2, (self.u_high - self.u_low) / 2
+        mid, half = self._u_mid, self._u_half
         a = self.stuck.amplitude(self.boot_amplitude)
         return self.rng.uniform(mid - a * half, mid + a * half)
 

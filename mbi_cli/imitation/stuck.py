@@ -90,12 +90,13 @@ class StuckWatch:
         """From the reference model's samples: ``inputs`` (n, d) the demonstrated states,
         ``outputs`` (n, d) their changes."""
         periodic = np.asarray(periodic, dtype=bool)
+        steps = max(MIN_STEPS, round(stuck_s / Ts))
         if not len(outputs):
-            return cls(np.zeros(len(periodic)), periodic, max(MIN_STEPS, round(stuck_s / Ts)))
+            return cls(np.zeros(len(periodic)), periodic, steps)  # nothing watched
         scale = np.median(np.abs(outputs), axis=0)
         low, high = inputs.min(axis=0), inputs.max(axis=0)
         low[periodic], high[periodic] = -np.inf, np.inf  # on the circle: nowhere outside
-        return cls(scale, periodic, max(MIN_STEPS, round(stuck_s / Ts)), low, high)
+        return cls(scale, periodic, steps, low, high)
 
     def start_episode(self) -> None:
         """A new episode (or the bootstrap's own random inputs): nothing counted yet."""
