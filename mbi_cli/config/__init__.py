@@ -337,7 +337,8 @@ class InverseConfig:
     stuck_s : float, "auto" or None
         Seconds a state outside the demonstrated range may stay put while the reference asks
         it to move (by at least its typical demonstrated step; it moved by at most a tenth of
-        that; at least 3 steps) before the controller sends random inputs, their range
+        that), or the whole rig may stand still while the reference asks for motion (at
+        least 3 steps either way), before the controller sends random inputs, their range
         doubling every step from the bootstrap's amplitude to the whole input range (the
         limits the controller may send anyway), until it moves; those transitions are
         learned. Where inputs do nothing (a joint held on its end stop by gravity and dry
